@@ -1,0 +1,100 @@
+"""Small SE(3) helpers: rotations, 4x4 transforms, written for jnp and numpy inputs alike.
+
+Convention (URDF): ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``. Transforms are 4x4, row-major.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from regrasp_jax._typing import ArrayLike
+
+
+def rot_x(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:
+    """Rotation by ``a`` rad about x."""
+    c, s = jnp.cos(a), jnp.sin(a)
+    o, z = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack([jnp.stack([o, z, z]), jnp.stack([z, c, -s]), jnp.stack([z, s, c])])
+
+
+def rot_y(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:
+    """Rotation by ``a`` rad about y."""
+    c, s = jnp.cos(a), jnp.sin(a)
+    o, z = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack([jnp.stack([c, z, s]), jnp.stack([z, o, z]), jnp.stack([-s, z, c])])
+
+
+def rot_z(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:
+    """Rotation by ``a`` rad about z."""
+    c, s = jnp.cos(a), jnp.sin(a)
+    o, z = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
+
+
+def rpy_to_matrix(rpy: Float[ArrayLike, "3"]) -> Float[Array, "3 3"]:
+    """URDF roll-pitch-yaw (rad) to a rotation matrix, ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    return rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])
+
+
+def make_T(R: Float[ArrayLike, "3 3"], p: Float[ArrayLike, "3"]) -> Float[Array, "4 4"]:
+    """4x4 transform from a rotation and a translation."""
+    R = jnp.asarray(R)
+    top = jnp.concatenate([R, jnp.asarray(p, dtype=R.dtype)[:, None]], axis=1)
+    bottom = jnp.array([[0.0, 0.0, 0.0, 1.0]], dtype=R.dtype)
+    return jnp.concatenate([top, bottom], axis=0)
+
+
+def inv_T(T: Float[ArrayLike, "*batch 4 4"]) -> Float[Array, "*batch 4 4"]:
+    """Inverse of rigid transforms (uses Rᵀ, not a general inverse)."""
+    T = jnp.asarray(T)
+    Rt = jnp.swapaxes(T[..., :3, :3], -1, -2)
+    p = -jnp.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    top = jnp.concatenate([Rt, p[..., None]], axis=-1)
+    bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], dtype=T.dtype), (*T.shape[:-2], 1, 4))
+    return jnp.concatenate([top, bottom], axis=-2)
+
+
+def transform_points(
+    T: Float[ArrayLike, "4 4"], points: Float[ArrayLike, "n_point 3"]
+) -> Float[Array, "n_point 3"]:
+    """Apply one rigid transform to points."""
+    T = jnp.asarray(T)
+    return jnp.asarray(points) @ T[:3, :3].T + T[:3, 3]
+
+
+def pose_matrix(
+    xyz: Float[ArrayLike, "3"], rpy: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0)
+) -> np.ndarray:
+    """numpy 4x4 transform from xyz (m) and URDF rpy (rad); for static model data."""
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(rpy_to_matrix(jnp.asarray(rpy, dtype=jnp.float64)), dtype=np.float64)
+    T[:3, 3] = np.asarray(xyz, dtype=np.float64)
+    return T
+
+
+def rotation_between(a: Float[ArrayLike, "3"], b: Float[ArrayLike, "3"]) -> np.ndarray:
+    """Smallest rotation taking unit vector ``a`` to unit vector ``b`` (numpy, static data).
+
+    For antiparallel vectors the rotation is π about x when ``a`` is normal to x (so n = +z → −z is
+    π about x, as DESIGN.md fixes), else π about y, else about z.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    c = float(a @ b)
+    if c < -1.0 + 1e-12:
+        for axis in np.eye(3):
+            if abs(axis @ a) < 1e-9:
+                break
+        else:
+            axis = np.cross(a, [1.0, 0.0, 0.0])
+            if np.linalg.norm(axis) < 1e-6:
+                axis = np.cross(a, [0.0, 1.0, 0.0])
+            axis = axis / np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    v = np.cross(a, b)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
