@@ -10,6 +10,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from regrasp_jax._typing import ArrayLike
+from regrasp_jax.errors import RegraspInputError
 
 
 def rot_x(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:
@@ -98,3 +99,47 @@ def rotation_between(a: Float[ArrayLike, "3"], b: Float[ArrayLike, "3"]) -> np.n
     v = np.cross(a, b)
     K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def pose_from_spec(spec: object, *, file: str | None, field: str) -> np.ndarray:
+    """Parse a pose from a file: a 4x4 nested list or ``{xyz: [..], rpy_deg: [r, p, y]}``; numpy (4, 4).
+
+    Raises ``RegraspInputError`` naming ``file`` and ``field`` when the spec is malformed.
+    """
+    fix = "write a 4x4 matrix or {xyz: [x, y, z], rpy_deg: [roll, pitch, yaw]}"
+    if isinstance(spec, dict):
+        unknown = set(spec) - {"xyz", "rpy_deg"}
+        if unknown:
+            raise RegraspInputError(f"{field}: unknown key(s) {sorted(unknown)}", file=file, fix=fix)
+        xyz = finite_vector(spec.get("xyz", [0.0, 0.0, 0.0]), 3, file=file, field=f"{field}.xyz")
+        rpy = finite_vector(spec.get("rpy_deg", [0.0, 0.0, 0.0]), 3, file=file, field=f"{field}.rpy_deg")
+        return pose_matrix(xyz, np.deg2rad(rpy))
+    try:
+        T = np.asarray(spec, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise RegraspInputError(f"{field}: not a pose", file=file, fix=fix) from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise RegraspInputError(f"{field}: a pose matrix must be 4x4 and finite", file=file, fix=fix)
+    R = T[:3, :3]
+    if (
+        not np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+        or np.linalg.det(R) < 0
+        or not np.allclose(T[3], [0, 0, 0, 1])
+    ):
+        raise RegraspInputError(
+            f"{field}: the 4x4 matrix is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)",
+            file=file,
+            fix=fix,
+        )
+    return T
+
+
+def finite_vector(value: object, n: int, *, file: str | None, field: str) -> np.ndarray:
+    """Parse ``n`` finite numbers from a file field, or raise ``RegraspInputError`` naming it."""
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        v = np.zeros(0)
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise RegraspInputError(f"{field}: expected {n} finite numbers, got {value!r}", file=file)
+    return v
