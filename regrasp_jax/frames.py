@@ -65,9 +65,7 @@ def transform_points(
     return jnp.asarray(points) @ T[:3, :3].T + T[:3, 3]
 
 
-def pose_matrix(
-    xyz: Float[ArrayLike, "3"], rpy: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0)
-) -> np.ndarray:
+def pose_matrix(xyz: Float[ArrayLike, "3"], rpy: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0)) -> np.ndarray:
     """numpy 4x4 transform from xyz (m) and URDF rpy (rad); for static model data."""
     T = np.eye(4)
     T[:3, :3] = np.asarray(rpy_to_matrix(jnp.asarray(rpy, dtype=jnp.float64)), dtype=np.float64)
@@ -127,7 +125,7 @@ def pose_from_spec(spec: object, *, file: str | None, field: str) -> np.ndarray:
         or not np.allclose(T[3], [0, 0, 0, 1])
     ):
         raise RegraspInputError(
-            f"{field}: the 4x4 matrix is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)",
+            f"{field}: not a rigid transform (rotation not orthonormal, or last row not 0 0 0 1)",
             file=file,
             fix=fix,
         )
