@@ -67,8 +67,15 @@ def transform_points(
 
 def pose_matrix(xyz: Float[ArrayLike, "3"], rpy: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0)) -> np.ndarray:
     """numpy 4x4 transform from xyz (m) and URDF rpy (rad); for static model data."""
+    # numpy, not jnp: static data must stay float64 whatever jax_enable_x64 says.
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     T = np.eye(4)
-    T[:3, :3] = np.asarray(rpy_to_matrix(jnp.asarray(rpy, dtype=jnp.float64)), dtype=np.float64)
+    T[:3, :3] = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
     T[:3, 3] = np.asarray(xyz, dtype=np.float64)
     return T
 
