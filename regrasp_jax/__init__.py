@@ -1,5 +1,19 @@
 """regrasp_jax: minimum-regrasp planning on dense JAX feasibility maps (re-exports only)."""
 
 from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.geometry import Facet, ObjectGeometry, load_object, object_from_mesh
+from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
+from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
 
-__all__ = ["RegraspInputError"]
+__all__ = [
+    "BUILTIN_PARTS",
+    "Facet",
+    "ObjectGeometry",
+    "PlacementClasses",
+    "RegraspInputError",
+    "T_world_object",
+    "builtin_part",
+    "load_object",
+    "object_from_mesh",
+    "placement_classes",
+]
