@@ -1,0 +1,268 @@
+"""Signed distances as JAX kernels for ONE point or primitive pair (callers vmap); negative inside.
+
+Every kernel is differentiable and NaN-free, gradients included: norms of vectors that may vanish go
+through `_safe_norm` (the double-where trick), so kinks (box corners, edges, a degenerate segment) give
+finite, if arbitrary, subgradients.
+
+The object itself is described by `MeshSDF`, a grid of exact signed distances precomputed with trimesh
+and interpolated trilinearly: one gather of 8 values per query, whatever the mesh size, which is what the
+dense feasibility maps need; its error is at most (√3/2)·spacing (the SDF is 1-Lipschitz), and in
+practice well below (see tests/test_sdf.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+from jaxtyping import Array, Float
+
+from regrasp_jax._typing import ArrayLike, Scalar
+from regrasp_jax.errors import RegraspInputError
+
+#: Cross axes of the separating-axis test whose unnormalised length (the sine of the angle between the
+#: two edges) is below this are parallel edges: they add no separating direction, so they are dropped.
+PARALLEL_EDGE_EPS = 1e-9
+
+#: Golden-section contraction per iteration, (√5 − 1)/2.
+GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+#: Largest grid `mesh_sdf_grid` builds (points); a bigger one is a unit mistake (mm vs m), not a wish.
+MAX_GRID_POINTS = 8_000_000
+
+
+def _safe_norm(v: Float[Array, "3"]) -> Float[Array, ""]:
+    """Euclidean norm with a zero (not NaN) gradient at v = 0."""
+    sq = jnp.sum(v * v)
+    nonzero = sq > 0.0
+    return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
+
+
+def sdf_box(p: Float[ArrayLike, "3"], half_extents: Float[ArrayLike, "3"]) -> Float[Array, ""]:
+    """Exact signed distance (m) from p to an origin-centred, axis-aligned box; negative inside.
+
+    p (3,) in the box frame, half_extents (3,) m.
+    """
+    p = jnp.asarray(p)
+    q = jnp.abs(p) - jnp.asarray(half_extents, dtype=p.dtype)
+    outside = _safe_norm(jnp.maximum(q, 0.0))
+    inside = jnp.minimum(jnp.max(q), 0.0)
+    return outside + inside
+
+
+def sdf_box_posed(
+    p: Float[ArrayLike, "3"], T_world_box: Float[ArrayLike, "4 4"], half_extents: Float[ArrayLike, "3"]
+) -> Float[Array, ""]:
+    """Signed distance (m) from world point p (3,) to the box at T_world_box (4, 4), half_extents (3,)."""
+    T = jnp.asarray(T_world_box)
+    p_box = T[:3, :3].T @ (jnp.asarray(p, dtype=T.dtype) - T[:3, 3])
+    return sdf_box(p_box, half_extents)
+
+
+def _segment_param(
+    p: Float[Array, "3"], a: Float[Array, "3"], b: Float[Array, "3"]
+) -> tuple[Float[Array, ""], Float[Array, "3"]]:
+    """Parameter t in [0, 1] of the point of segment ab closest to p, and that point; a == b is fine."""
+    ab = b - a
+    denom = jnp.sum(ab * ab)
+    nonzero = denom > 0.0
+    t = jnp.where(nonzero, jnp.sum((p - a) * ab) / jnp.where(nonzero, denom, 1.0), 0.0)
+    t = jnp.clip(t, 0.0, 1.0)
+    return t, a + t * ab
+
+
+def sdf_capsule(
+    p: Float[ArrayLike, "3"], a: Float[ArrayLike, "3"], b: Float[ArrayLike, "3"], radius: Scalar
+) -> Float[Array, ""]:
+    """Signed distance (m) from p (3,) to the capsule of axis a (3,) → b (3,) and radius (m)."""
+    p = jnp.asarray(p)
+    a = jnp.asarray(a, dtype=p.dtype)
+    b = jnp.asarray(b, dtype=p.dtype)
+    _, closest = _segment_param(p, a, b)
+    return _safe_norm(p - closest) - radius
+
+
+def sdf_halfspace(
+    p: Float[ArrayLike, "3"], normal: Float[ArrayLike, "3"], offset: Scalar
+) -> Float[Array, ""]:
+    """normal·p − offset (m): the signed distance to {x: normal·x ≤ offset} for a unit normal (3,)."""
+    p = jnp.asarray(p)
+    return jnp.sum(jnp.asarray(normal, dtype=p.dtype) * p) - offset
+
+
+def box_box_separation(
+    T_a: Float[ArrayLike, "4 4"],
+    half_a: Float[ArrayLike, "3"],
+    T_b: Float[ArrayLike, "4 4"],
+    half_b: Float[ArrayLike, "3"],
+) -> Float[Array, ""]:
+    """Separating-axis margin (m) of two boxes: > 0 iff they are disjoint; negative = SAT penetration.
+
+    T_a, T_b (4, 4) world poses, half_a, half_b (3,) half extents. The value is the max over the 15
+    SAT axes (3 + 3 faces, 9 edge cross products, unit length) of |d·n| − r_a(n) − r_b(n): a lower
+    bound on the distance, equal to it when the closest features are parallel faces, continuous and
+    1-Lipschitz in the translation. Cross axes of parallel edges are masked (−inf), not NaN.
+    """
+    T_a = jnp.asarray(T_a)
+    T_b = jnp.asarray(T_b, dtype=T_a.dtype)
+    half_a = jnp.asarray(half_a, dtype=T_a.dtype)
+    half_b = jnp.asarray(half_b, dtype=T_a.dtype)
+    R_a, R_b = T_a[:3, :3], T_b[:3, :3]
+    d = T_b[:3, 3] - T_a[:3, 3]
+    # Rows are the box axes in the world frame.
+    A, B = R_a.T, R_b.T
+    cross = jnp.cross(A[:, None, :], B[None, :, :]).reshape(9, 3)
+    axes = jnp.concatenate([A, B, cross], axis=0)
+    sq = jnp.sum(axes * axes, axis=1)
+    valid = sq > PARALLEL_EDGE_EPS**2
+    n = axes / jnp.sqrt(jnp.where(valid, sq, 1.0))[:, None]
+    r_a = jnp.abs(n @ R_a) @ half_a
+    r_b = jnp.abs(n @ R_b) @ half_b
+    gap = jnp.abs(n @ d) - r_a - r_b
+    return jnp.max(jnp.where(valid, gap, -jnp.inf))
+
+
+def segment_box_distance(
+    a: Float[ArrayLike, "3"],
+    b: Float[ArrayLike, "3"],
+    T_world_box: Float[ArrayLike, "4 4"],
+    half_extents: Float[ArrayLike, "3"],
+    iters: int = 24,
+) -> Float[Array, ""]:
+    """min over t ∈ [0, 1] of the box's signed distance (m) at a + t(b − a); capsule vs box = this − radius.
+
+    a, b (3,) world points, T_world_box (4, 4), half_extents (3,). The signed distance of a convex body
+    is convex along a line, so a golden-section search brackets the minimiser; the result is never
+    below the true minimum and at most |b − a|·GOLDEN**iters above it (24 iterations: ≈ 1e-5·|b − a|).
+    The search points do not depend on a, b or the box (only comparisons do), so the gradient is the
+    box SDF's gradient at the found t: the envelope theorem's answer.
+    """
+    T = jnp.asarray(T_world_box)
+    R, t0 = T[:3, :3], T[:3, 3]
+    a_box = R.T @ (jnp.asarray(a, dtype=T.dtype) - t0)
+    b_box = R.T @ (jnp.asarray(b, dtype=T.dtype) - t0)
+    half = jnp.asarray(half_extents, dtype=T.dtype)
+
+    def f(t: Float[Array, ""]) -> Float[Array, ""]:
+        return sdf_box(a_box + t * (b_box - a_box), half)
+
+    def step(_: int, state: tuple[Array, Array, Array, Array, Array, Array]) -> tuple[Array, ...]:
+        lo, hi, x1, x2, f1, f2 = state
+        left = f1 <= f2  # the minimiser lies in [lo, x2]
+        new_lo = jnp.where(left, lo, x1)
+        new_hi = jnp.where(left, x2, hi)
+        probe = jnp.where(left, new_hi - GOLDEN * (new_hi - new_lo), new_lo + GOLDEN * (new_hi - new_lo))
+        f_probe = f(probe)
+        new_x1 = jnp.where(left, probe, x2)
+        new_x2 = jnp.where(left, x1, probe)
+        new_f1 = jnp.where(left, f_probe, f2)
+        new_f2 = jnp.where(left, f1, f_probe)
+        return new_lo, new_hi, new_x1, new_x2, new_f1, new_f2
+
+    zero = jnp.zeros((), dtype=T.dtype)
+    one = jnp.ones((), dtype=T.dtype)
+    x1 = one - GOLDEN
+    x2 = zero + GOLDEN
+    state = (zero, one, x1, x2, f(x1), f(x2))
+    _, _, _, _, f1, f2 = jax.lax.fori_loop(0, iters, step, state)
+    # The endpoints are cheap insurance for minima at t = 0 or 1 (where the bracket only converges).
+    return jnp.min(jnp.stack([f1, f2, f(zero), f(one)]))
+
+
+def points_in_boxes_min_sdf(
+    points: Float[ArrayLike, "n_point 3"],
+    T_world_box: Float[ArrayLike, "4 4"],
+    half_extents: Float[ArrayLike, "3"],
+) -> Float[Array, ""]:
+    """Smallest signed distance (m) of points (n_point, 3) to one box (T_world_box (4, 4), half_extents (3,))."""
+    d = jax.vmap(sdf_box_posed, in_axes=(0, None, None))(jnp.asarray(points), T_world_box, half_extents)
+    return jnp.min(d)
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=["values", "origin"], meta_fields=["spacing"])
+@dataclasses.dataclass(frozen=True)
+class MeshSDF:
+    """Signed distances (m, negative inside) of a mesh sampled on a regular grid.
+
+    values (nx, ny, nz) at origin + spacing·(i, j, k); origin (3,) m; spacing m (static).
+    """
+
+    values: Float[Array, "nx ny nz"]
+    origin: Float[Array, "3"]
+    spacing: float
+
+
+def mesh_sdf_grid(mesh: trimesh.Trimesh, spacing: float, pad: float) -> MeshSDF:
+    """Precompute a `MeshSDF` over the mesh's bounds grown by pad (m), every spacing (m).
+
+    Uses trimesh's exact closest-point distances; trimesh's sign (positive inside) is flipped. The mesh
+    must be watertight, or inside and outside mean nothing.
+    """
+    if not spacing > 0.0 or not pad >= 0.0:
+        raise RegraspInputError(f"mesh SDF grid needs spacing > 0 and pad >= 0, got {spacing}, {pad}")
+    if not mesh.is_watertight:
+        raise RegraspInputError(
+            "mesh SDF grid needs a watertight mesh (inside/outside undefined)", fix="repair the mesh"
+        )
+    lo = np.asarray(mesh.bounds[0], dtype=np.float64) - pad
+    hi = np.asarray(mesh.bounds[1], dtype=np.float64) + pad
+    counts = np.maximum(np.ceil((hi - lo) / spacing).astype(np.int64) + 1, 2)
+    if int(np.prod(counts)) > MAX_GRID_POINTS:
+        raise RegraspInputError(
+            f"mesh SDF grid of {counts.tolist()} points is too large",
+            fix="use a coarser spacing or check the mesh scale",
+        )
+    axes = [lo[k] + spacing * np.arange(counts[k]) for k in range(3)]
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    values = -np.asarray(trimesh.proximity.signed_distance(mesh, pts), dtype=np.float64)
+    return MeshSDF(
+        values=jnp.asarray(values.reshape(tuple(int(c) for c in counts))),
+        origin=jnp.asarray(lo),
+        spacing=float(spacing),
+    )
+
+
+def mesh_sdf(grid: MeshSDF, p: Float[ArrayLike, "3"]) -> Float[Array, ""]:
+    """Trilinearly interpolated signed distance (m) of p (3,) to the gridded mesh.
+
+    Outside the grid: the distance to the grid box plus the value at the nearest boundary point, so it
+    stays positive there whenever pad > 0.
+    """
+    values = grid.values
+    p = jnp.asarray(p, dtype=values.dtype)
+    u = (p - grid.origin) / grid.spacing
+    last = jnp.asarray(values.shape, dtype=values.dtype) - 1.0
+    q = jnp.clip(u, 0.0, last)
+    beyond = _safe_norm(u - q) * grid.spacing
+    i0f = jnp.clip(jnp.floor(q), 0.0, last - 1.0)
+    f = q - i0f
+    i, j, k = (i0f[0].astype(jnp.int32), i0f[1].astype(jnp.int32), i0f[2].astype(jnp.int32))
+    fx, fy, fz = f[0], f[1], f[2]
+    c00 = values[i, j, k] * (1.0 - fx) + values[i + 1, j, k] * fx
+    c10 = values[i, j + 1, k] * (1.0 - fx) + values[i + 1, j + 1, k] * fx
+    c01 = values[i, j, k + 1] * (1.0 - fx) + values[i + 1, j, k + 1] * fx
+    c11 = values[i, j + 1, k + 1] * (1.0 - fx) + values[i + 1, j + 1, k + 1] * fx
+    c0 = c00 * (1.0 - fy) + c10 * fy
+    c1 = c01 * (1.0 - fy) + c11 * fy
+    return c0 * (1.0 - fz) + c1 * fz + beyond
+
+
+__all__ = [
+    "GOLDEN",
+    "PARALLEL_EDGE_EPS",
+    "MeshSDF",
+    "box_box_separation",
+    "mesh_sdf",
+    "mesh_sdf_grid",
+    "points_in_boxes_min_sdf",
+    "sdf_box",
+    "sdf_box_posed",
+    "sdf_capsule",
+    "sdf_halfspace",
+    "segment_box_distance",
+]
