@@ -357,12 +357,15 @@ def _sharp_edges(mesh: trimesh.Trimesh, angle_tol_deg: float, convex_only: bool 
     return np.asarray(mesh.vertices, dtype=np.float64)[edges[order]]
 
 
-def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal in-plane axes (e1, e2) with e1 × e2 = normal; e1 from the axis least along normal."""
-    axis = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    e1 = axis - (axis @ normal) * normal
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(normal, e1)
+def _plane_axes(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """In-plane unit axes (m, 3) each, e1 × e2 = normal; e1 from the world axis least along the normal.
+
+    Computed for all facets at once: per-facet numpy calls dominated the cost of large meshes.
+    """
+    axes = np.eye(3)[np.argmin(np.abs(normals), axis=1)]
+    e1 = axes - np.sum(axes * normals, axis=1, keepdims=True) * normals
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(normals, e1)
 
 
 def _grow_regions(mesh: trimesh.Trimesh, cos_tol: float) -> np.ndarray:
@@ -431,27 +434,26 @@ def planar_facets(
     )
     order = np.argsort(labels, kind="stable")
     bounds = np.searchsorted(labels[order], np.arange(n_label + 1))
+    norms = np.linalg.norm(sums, axis=1)
+    kept = np.flatnonzero((facet_area >= min_area) & (facet_area > 0.0) & (norms > 0.0))
+    facet_normals = sums[kept] / norms[kept, None]
+    centroids_kept = weighted_centroid[kept] / facet_area[kept, None]
+    offsets = np.sum(centroids_kept * facet_normals, axis=1)
+    e1s, e2s = _plane_axes(facet_normals)
     facets: list[Facet] = []
-    for label in range(n_label):
+    for k, label in enumerate(kept.tolist()):
         area = float(facet_area[label])
-        norm = float(np.linalg.norm(sums[label]))
-        if area < min_area or area <= 0.0 or norm <= 0.0:
-            continue
-        normal = sums[label] / norm
-        centroid = weighted_centroid[label] / area
-        offset = float(centroid @ normal)
-        e1, e2 = _plane_axes(normal)
         face_indices = np.sort(order[bounds[label] : bounds[label + 1]])
-        polygon = _facet_polygon(triangles[face_indices] - centroid, e1, e2, area)
+        polygon = _facet_polygon(triangles[face_indices] - centroids_kept[k], e1s[k], e2s[k], area)
         facets.append(
             Facet(
-                normal=normal,
-                offset=offset,
+                normal=facet_normals[k],
+                offset=float(offsets[k]),
                 face_indices=face_indices,
                 area=area,
-                origin=centroid,
-                e1=e1,
-                e2=e2,
+                origin=centroids_kept[k],
+                e1=e1s[k],
+                e2=e2s[k],
                 polygon=polygon,
             )
         )
