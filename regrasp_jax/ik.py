@@ -1,0 +1,509 @@
+"""Inverse kinematics of 6R arms: the OPW closed form (all 8 branches) and a numeric fallback.
+
+OPW = Brandstötter, Angerer & Hofbaur 2014, "An analytical solution of the inverse kinematics problem of
+industrial serial manipulators with an ortho-parallel basis and a spherical wrist". Our OPW model, in the
+OPW base frame (z = joint 1 axis, y = joint 2 axis at θ1 = 0)::
+
+    T_base_tool(θ) = Rz(θ1) Trans(a1, b, c1) Ry(θ2) Trans(0, 0, c2) Ry(θ3) Trans(a2, 0, c3)
+                     Rz(θ4) Ry(θ5) Rz(θ6) Trans(0, 0, c4),      θ_i = sign_i q_i + offset_i,
+
+and ``T_root_flange = T_root_base T_base_tool T_tool_flange``. Its parameters are derived from the URDF's
+chain at q = 0 and verified by FK on random q (`build_ik_params`).
+
+Branch order (the paper's): index = 4 wrist + 2 shoulder + elbow; shoulder 0 = "front" (wrist on the
++x side of the shoulder), elbow 0 = θ3 + atan2(a2, c3) > 0, wrist 0 = θ5 ≥ 0 in OPW terms.
+
+Conventions at singularities (never NaN):
+- wrist (sin θ5 ≈ 0): joint 4 is put at the centre of its range (q4 = 0 for symmetric limits), joint 6
+  takes the whole rotation about the aligned axes (the other wrist branch adds π to θ4 and θ6);
+- shoulder (b = 0 and the wrist centre on the joint 1 axis): joint 1 at the centre of its range.
+
+Validity of a branch = reachable AND inside the joint limits AND FK(q) matches the target (POS_TOL m,
+ROT_TOL on rotation-matrix entries; looser for float32). A joint whose range is wider than 2π gets the
+in-range representative closest to the centre of its range.
+
+Margins (rad; > 0 exactly where valid): min over (a) reach slack, the distance in metres of the
+shoulder-to-wrist length s from the ends of its feasible interval [|c2 - k|, c2 + k] (where the acos
+arguments reach ±1), and for b ≠ 0 the slack ρ - |b| of the sqrt argument, both divided by the reach scale
+c2 (a metre of slack ≈ c2 rad of elbow motion... i.e. turned into radians of elbow angle); (b) the
+joint-limit slack of every joint. Kinks: where the min switches, at the angle wrap of a joint, and at the
+wrist singularity (θ4, θ6 jump there).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from regrasp_jax._typing import ArrayLike
+from regrasp_jax.robot import Chain, chain_frames
+
+# float64: what "FK(q) = T" means; the solver reaches ~1e-12 away from singular points, 1e-8 near them.
+POS_TOL = 1e-6  # m
+ROT_TOL = 1e-6  # rotation-matrix entries
+# float32: ~1e-7 relative rounding through ~50 operations, amplified near the wrist/elbow singularities.
+POS_TOL_F32 = 2e-4
+ROT_TOL_F32 = 2e-4
+# sin θ5 below this is the wrist singularity (θ4 and θ6 computed separately would lose ~eps/sinθ5).
+WRIST_SING = 1e-8
+WRIST_SING_F32 = 1e-3
+# Verification of derived OPW parameters by FK on random q.
+OPW_VERIFY_TOL = 1e-9
+# Numeric fallback: iterations of damped least squares from each seed.
+NUMERIC_ITERATIONS = 80
+
+_TINY = 1e-30
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class IKParams:
+    """IK constants for one arm (a pytree: arrays are leaves; chain, flags and scales are static).
+
+    OPW: ``a1 a2 b c1 c2 c3 c4`` m (0-d), ``offsets`` (6,) rad, ``signs`` (6,) ±1, ``R_root_base`` (3, 3),
+    ``p_root_base`` (3,), ``R_tool_flange`` (3, 3), ``p_tool_flange`` (3,) m; ``lower``/``upper`` (6,)
+    rad; ``seeds`` (8, 6) rad for the numeric fallback; ``reach_scale`` m turns reach slack into rad.
+    """
+
+    a1: Array
+    a2: Array
+    b: Array
+    c1: Array
+    c2: Array
+    c3: Array
+    c4: Array
+    offsets: Array
+    signs: Array
+    lower: Array
+    upper: Array
+    R_root_base: Array
+    p_root_base: Array
+    R_tool_flange: Array
+    p_tool_flange: Array
+    seeds: Array
+    chain: Chain
+    is_opw: bool
+    reach_scale: float
+
+    def describe(self) -> dict[str, Any]:
+        """The OPW parameters as plain floats (for reports)."""
+        out: dict[str, Any] = {k: float(getattr(self, k)) for k in ("a1", "a2", "b", "c1", "c2", "c3", "c4")}
+        out["offsets"] = [float(v) for v in np.asarray(self.offsets)]
+        out["signs"] = [int(v) for v in np.asarray(self.signs)]
+        return out
+
+
+_DATA_FIELDS = [
+    "a1", "a2", "b", "c1", "c2", "c3", "c4", "offsets", "signs", "lower", "upper",
+    "R_root_base", "p_root_base", "R_tool_flange", "p_tool_flange", "seeds",
+]  # fmt: skip
+jax.tree_util.register_dataclass(
+    IKParams, data_fields=_DATA_FIELDS, meta_fields=["chain", "is_opw", "reach_scale"]
+)
+
+
+# --------------------------------------------------------------------------------------------------
+# Derivation (numpy, at load time).
+
+
+def _rx(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _ry(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _rz(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _axis_angle(u, t):
+    u = np.asarray(u, dtype=np.float64)
+    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
+
+
+def chain_fk_numpy(chain: Chain, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """float64 numpy FK of one q (6,): (joint frames before each rotation [6 x 4x4], T_root_flange)."""
+    T = np.eye(4)
+    joint_frames = []
+    for k in range(6):
+        T = T @ np.asarray(chain.T_prev_joint[k])
+        joint_frames.append(T.copy())
+        Rk = np.eye(4)
+        Rk[:3, :3] = _axis_angle(chain.axes[k], q[k])
+        T = T @ Rk
+    return joint_frames, T @ np.asarray(chain.T_last_flange)
+
+
+def opw_fk_numpy(p: dict[str, Any], theta: np.ndarray) -> np.ndarray:
+    """T_base_tool (4, 4) of the OPW model for OPW angles θ (6,)."""
+    R1 = _rz(theta[0])
+    pos = R1 @ np.array([p["a1"], p["b"], p["c1"]])
+    R2 = R1 @ _ry(theta[1])
+    pos = pos + R2 @ np.array([0.0, 0.0, p["c2"]])
+    R3 = R2 @ _ry(theta[2])
+    pos = pos + R3 @ np.array([p["a2"], 0.0, p["c3"]])
+    R = R3 @ _rz(theta[3]) @ _ry(theta[4]) @ _rz(theta[5])
+    pos = pos + R @ np.array([0.0, 0.0, p["c4"]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, pos
+    return T
+
+
+def _line_meet(points, dirs):
+    """Least-squares point nearest to lines (point, unit direction); with its largest distance."""
+    A = np.zeros((3, 3))
+    rhs = np.zeros(3)
+    for p, d in zip(points, dirs, strict=True):
+        P = np.eye(3) - np.outer(d, d)
+        A += P
+        rhs += P @ p
+    x = np.linalg.lstsq(A, rhs, rcond=None)[0]
+    dist = max(
+        np.linalg.norm((np.eye(3) - np.outer(d, d)) @ (x - p)) for p, d in zip(points, dirs, strict=True)
+    )
+    return x, dist
+
+
+def derive_opw(chain: Chain) -> tuple[dict[str, Any] | None, str]:
+    """OPW parameters of a chain from its joint axes at q = 0, or (None, why not)."""
+    tol = 1e-9
+    frames, T_flange0 = chain_fk_numpy(chain, np.zeros(6))
+    u = [f[:3, :3] @ np.asarray(chain.axes[k]) for k, f in enumerate(frames)]
+    pts = [f[:3, 3] for f in frames]
+    if abs(u[0] @ u[1]) > tol:
+        return None, "joint axes 1 and 2 are not orthogonal"
+    if np.linalg.norm(np.cross(u[1], u[2])) > tol:
+        return None, "joint axes 2 and 3 are not parallel"
+    if abs(u[3] @ u[1]) > tol or abs(u[3] @ u[4]) > tol or abs(u[4] @ u[5]) > tol:
+        return None, "wrist axes 4-5-6 are not mutually orthogonal in sequence (no spherical wrist)"
+    W, dist = _line_meet(pts[3:], u[3:])
+    if dist > 1e-9:
+        return None, f"joint axes 4, 5, 6 do not meet at one point (off by {dist:.3g} m: no spherical wrist)"
+    z_b = u[0]
+    y_b = u[1]
+    x_b = np.cross(y_b, z_b)
+    O = pts[0] + (-(pts[0]) @ z_b) * z_b
+
+    def P(x):
+        d = x - O
+        return np.array([d @ x_b, d @ y_b, d @ z_b])
+
+    j2, j3, w = P(pts[1]), P(pts[2]), P(W)
+    a1, c1 = j2[0], j2[2]
+    b = w[1]
+    sign3 = 1.0 if u[2] @ y_b > 0 else -1.0
+    d23 = np.array([j3[0] - a1, j3[2] - c1])
+    c2 = float(np.hypot(*d23))
+    off2 = float(np.arctan2(d23[0], d23[1]))
+    f = np.array([u[3] @ x_b, u[3] @ y_b, u[3] @ z_b])
+    d3w = np.array([w[0] - j3[0], w[2] - j3[2]])
+    sign4 = 1.0 if d3w @ f[[0, 2]] >= 0 else -1.0
+    f = sign4 * f
+    phi = float(np.arctan2(f[0], f[2]))
+    c3 = float(d3w @ np.array([f[0], f[2]]))
+    a2 = float(d3w @ np.array([np.cos(phi), -np.sin(phi)]))
+    off3 = phi - off2
+    R_root_base = np.stack([x_b, y_b, z_b], axis=1)
+    l5 = _ry(phi).T @ (R_root_base.T @ u[4])
+    off4 = float(np.arctan2(-l5[0], l5[1]))
+    m6 = (_ry(phi) @ _rz(off4)).T @ (R_root_base.T @ u[5])
+    off5 = float(np.arctan2(m6[0], m6[2]))
+    c4 = float((T_flange0[:3, 3] - W) @ u[5])
+    p = dict(a1=float(a1), a2=a2, b=float(b), c1=float(c1), c2=c2, c3=c3, c4=c4)
+    # snap round-off (cos(π/2) = 6e-17) so that reports and folding see exact zeros
+    offsets = np.array([0.0, off2, off3, off4, off5, 0.0])
+    p["offsets"] = np.where(np.abs(offsets) < 1e-12, 0.0, offsets)
+    p["signs"] = np.array([1.0, 1.0, sign3, sign4, 1.0, 1.0])
+    T_root_base = np.eye(4)
+    T_root_base[:3, :3], T_root_base[:3, 3] = R_root_base, O
+    T_base_tool0 = opw_fk_numpy(p, p["offsets"])
+    p["T_root_base"] = T_root_base
+    p["T_tool_flange"] = np.linalg.inv(T_root_base @ T_base_tool0) @ T_flange0
+    if c2 < 1e-6 or np.hypot(a2, c3) < 1e-6:
+        return None, "upper arm or forearm of zero length"
+    return p, ""
+
+
+def verify_opw(chain: Chain, p: dict[str, Any], lower: np.ndarray, upper: np.ndarray, n: int = 200) -> float:
+    """Largest |URDF FK - OPW FK| entry over n random q inside the limits."""
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(n):
+        q = rng.uniform(lower, upper)
+        _, T_urdf = chain_fk_numpy(chain, q)
+        T_opw = p["T_root_base"] @ opw_fk_numpy(p, p["signs"] * q + p["offsets"]) @ p["T_tool_flange"]
+        worst = max(worst, float(np.abs(T_urdf - T_opw).max()))
+    return worst
+
+
+def _seeds(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """8 fixed seeds: joints 1, 3, 5 at centre ± min(range/4, π/2), the others at their centre."""
+    c = 0.5 * (lower + upper)
+    d = np.minimum(0.25 * (upper - lower), 0.5 * np.pi)
+    out = np.tile(c, (8, 1))
+    for i in range(8):
+        for bit, j in enumerate((0, 2, 4)):
+            out[i, j] += d[j] if (i >> bit) & 1 else -d[j]
+    return out
+
+
+def build_ik_params(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKParams, str]:
+    """IK parameters for a chain: OPW when derivation and FK verification succeed, else the fallback."""
+    p, reason = derive_opw(chain)
+    if p is not None:
+        err = verify_opw(chain, p, lower, upper)
+        if err > OPW_VERIFY_TOL:
+            p, reason = None, f"the derived OPW model misses the URDF FK by {err:.3g}"
+    is_opw = p is not None
+    if p is None:
+        p = dict(a1=0.0, a2=0.0, b=0.0, c1=0.0, c2=1.0, c3=1.0, c4=0.0, offsets=np.zeros(6), signs=np.ones(6))
+        p["T_root_base"] = np.eye(4)
+        p["T_tool_flange"] = np.eye(4)
+    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    params = IKParams(
+        a1=f(p["a1"]),
+        a2=f(p["a2"]),
+        b=f(p["b"]),
+        c1=f(p["c1"]),
+        c2=f(p["c2"]),
+        c3=f(p["c3"]),
+        c4=f(p["c4"]),
+        offsets=f(p["offsets"]),
+        signs=f(p["signs"]),
+        lower=f(lower),
+        upper=f(upper),
+        R_root_base=f(p["T_root_base"][:3, :3]),
+        p_root_base=f(p["T_root_base"][:3, 3]),
+        R_tool_flange=f(p["T_tool_flange"][:3, :3]),
+        p_tool_flange=f(p["T_tool_flange"][:3, 3]),
+        seeds=f(_seeds(lower, upper)),
+        chain=chain,
+        is_opw=is_opw,
+        reach_scale=float(p["c2"]) if is_opw else 1.0,
+    )
+    return params, reason
+
+
+# --------------------------------------------------------------------------------------------------
+# Kernels (one pose; batch with vmap).
+
+
+def _safe_sqrt(x):
+    return jnp.sqrt(jnp.where(x > _TINY, x, _TINY))
+
+
+def _safe_atan2(y, x, default):
+    """atan2 with a finite gradient everywhere; ``default`` where (x, y) = (0, 0)."""
+    ok = x * x + y * y > _TINY
+    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), default)
+
+
+def _safe_acos(a):
+    a = jnp.clip(a, -1.0, 1.0)
+    return jnp.arctan2(_safe_sqrt(1.0 - a * a), a)
+
+
+def _wrap_to_limits(q, lower, upper):
+    """The representative q + 2πk nearest the centre of each joint's range."""
+    c = jnp.broadcast_to(0.5 * (lower + upper), q.shape)
+    d = q - c
+    return c + d - _TWO_PI * jnp.round(d / _TWO_PI)
+
+
+def _tolerances(dtype) -> tuple[float, float, float]:
+    if jnp.dtype(dtype) == jnp.float32:
+        return POS_TOL_F32, ROT_TOL_F32, WRIST_SING_F32
+    return POS_TOL, ROT_TOL, WRIST_SING
+
+
+def _fk_errors(chain: Chain, q, R_t, p_t):
+    """Largest position (m) and rotation-entry errors of FK(q) against the target; q (..., 6)."""
+    R, p = chain_frames(chain, q)[-1]
+    ep = jnp.max(jnp.stack([jnp.abs(p[i] - p_t[i]) for i in range(3)], axis=-1), axis=-1)
+    er = jnp.max(
+        jnp.stack([jnp.abs(R[i][j] - R_t[i, j]) for i in range(3) for j in range(3)], axis=-1), axis=-1
+    )
+    return ep, er
+
+
+def opw_branches(P: IKParams, R_root_flange, p_root_flange) -> dict[str, Array]:
+    """All 8 OPW branches for one pose with their slack terms (see the module docstring)."""
+    R_rf = jnp.asarray(R_root_flange)
+    p_rf = jnp.asarray(p_root_flange)
+    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
+    rr = range(3)
+    # T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange), as scalar sums
+    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
+    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
+    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
+    pbt = [a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr]
+    cx, cy, cz = (pbt[i] - P.c4 * Rbt[i][2] for i in rr)
+
+    sign, off, lo, hi = P.signs, P.offsets, P.lower, P.upper
+    centre = 0.5 * (lo + hi)
+    theta_centre = sign * centre + off
+
+    rho2 = cx * cx + cy * cy
+    r = _safe_sqrt(rho2 - P.b * P.b)
+    rho_slack = jnp.where(jnp.abs(P.b) > 0, _safe_sqrt(rho2) - jnp.abs(P.b), jnp.inf)
+    phi = _safe_atan2(cy, cx, theta_centre[0])
+    th1 = jnp.stack([phi - _safe_atan2(P.b, r, 0.0), phi - _safe_atan2(P.b, -r, jnp.pi)])  # (2,) shoulder
+    vx = jnp.stack([r - P.a1, -(r + P.a1)])
+    vz = cz - P.c1
+    s2 = vx * vx + vz * vz
+    s = _safe_sqrt(s2)
+    k2 = P.a2 * P.a2 + P.c3 * P.c3
+    k = jnp.sqrt(k2)
+    gamma = _safe_acos((s2 - P.c2 * P.c2 - k2) / (2.0 * P.c2 * k))
+    delta = _safe_acos((s2 + P.c2 * P.c2 - k2) / (2.0 * s * P.c2))
+    beta = _safe_atan2(vx, vz, 0.0)
+    psi = jnp.arctan2(P.a2, P.c3)
+    reach = jnp.minimum(P.c2 + k - s, s - jnp.abs(P.c2 - k))  # (2,) m
+    elbow = jnp.asarray([1.0, -1.0], dtype=vz.dtype)
+    # (4,) = shoulder-major, elbow-minor
+    t1 = jnp.repeat(th1, 2)
+    t2 = (beta[:, None] - elbow[None, :] * delta[:, None]).reshape(4)
+    t3 = (elbow[None, :] * gamma[:, None] - psi).reshape(4)
+    reach4 = jnp.repeat(reach, 2)
+
+    c1_, s1_ = jnp.cos(t1), jnp.sin(t1)
+    ct, st = jnp.cos(t2 + t3), jnp.sin(t2 + t3)
+    R3 = [[c1_ * ct, -s1_, c1_ * st], [s1_ * ct, c1_, s1_ * st], [-st, 0.0 * ct, ct]]
+    Rw = [[sum(R3[m][i] * Rbt[m][j] for m in rr) for j in rr] for i in rr]
+    _, _, sing_eps = _tolerances(vz.dtype)
+    sb = _safe_sqrt(Rw[0][2] ** 2 + Rw[1][2] ** 2)
+    t5 = jnp.arctan2(sb, Rw[2][2])
+    sing = sb < sing_eps
+    t4_reg = _safe_atan2(jnp.where(sing, 0.0, Rw[1][2]), jnp.where(sing, 1.0, Rw[0][2]), 0.0)
+    t6_reg = _safe_atan2(jnp.where(sing, 0.0, Rw[2][1]), jnp.where(sing, 1.0, -Rw[2][0]), 0.0)
+    r11 = jnp.where(sing, Rw[0][0], 1.0)
+    r21 = jnp.where(sing, Rw[1][0], 0.0)
+    t4_conv = theta_centre[3]
+    t6_sing = jnp.where(
+        Rw[2][2] > 0, _safe_atan2(r21, r11, 0.0) - t4_conv, t4_conv - _safe_atan2(-r21, -r11, 0.0)
+    )
+    t4 = jnp.where(sing, t4_conv, t4_reg)
+    t6 = jnp.where(sing, t6_sing, t6_reg)
+
+    theta = jnp.stack(
+        [
+            jnp.concatenate([t1, t1]),
+            jnp.concatenate([t2, t2]),
+            jnp.concatenate([t3, t3]),
+            jnp.concatenate([t4, t4 + jnp.pi]),
+            jnp.concatenate([t5, -t5]),
+            jnp.concatenate([t6, t6 + jnp.pi]),
+        ],
+        axis=-1,
+    )  # (8, 6)
+    q = _wrap_to_limits(sign[None, :] * (theta - off[None, :]), lo, hi)
+    joint_slack = jnp.minimum(q - lo[None, :], hi[None, :] - q)  # (8, 6)
+    reach8 = jnp.concatenate([reach4, reach4]) / P.reach_scale
+    return dict(
+        q=q,
+        reach_slack=jnp.minimum(reach8, rho_slack / P.reach_scale),
+        joint_slack=joint_slack,
+        sin_theta5=jnp.concatenate([sb, sb]),
+    )
+
+
+def _finish(P: IKParams, q, margin_raw, R_t, p_t):
+    """valid and margin (> 0 exactly where valid) from branch joints and their raw slack."""
+    pos_tol, rot_tol, _ = _tolerances(q.dtype)
+    ep, er = _fk_errors(P.chain, q, R_t, p_t)
+    fk_ok = (ep <= pos_tol) & (er <= rot_tol)
+    finite = jnp.all(jnp.isfinite(q), axis=-1) & jnp.isfinite(margin_raw)
+    valid = (margin_raw > 0) & fk_ok & finite
+    margin = jnp.where(fk_ok & finite, margin_raw, jnp.minimum(margin_raw, -pos_tol))
+    margin = jnp.where(jnp.isfinite(margin), margin, -1.0)
+    return jnp.where(jnp.isfinite(q), q, 0.0), valid, margin
+
+
+def opw_kernel(P: IKParams, R_root_flange, p_root_flange):
+    """OPW IK for one pose: q (8, 6) rad, valid (8,), margin (8,) rad."""
+    br = opw_branches(P, R_root_flange, p_root_flange)
+    margin_raw = jnp.minimum(br["reach_slack"], jnp.min(br["joint_slack"], axis=-1))
+    return _finish(P, br["q"], margin_raw, jnp.asarray(R_root_flange), jnp.asarray(p_root_flange))
+
+
+def _pose_error(chain: Chain, q, R_t, p_t):
+    """(6,) error: target minus FK position, and ½ Σ_k R(q)e_k × R_t e_k (zero when aligned)."""
+    R, p = chain_frames(chain, q)[-1]
+    ep = [p_t[i] - p[i] for i in range(3)]
+    eo = [0.0, 0.0, 0.0]
+    for kcol in range(3):
+        a = [R[i][kcol] for i in range(3)]
+        bb = [R_t[i, kcol] for i in range(3)]
+        eo[0] = eo[0] + 0.5 * (a[1] * bb[2] - a[2] * bb[1])
+        eo[1] = eo[1] + 0.5 * (a[2] * bb[0] - a[0] * bb[2])
+        eo[2] = eo[2] + 0.5 * (a[0] * bb[1] - a[1] * bb[0])
+    return jnp.stack([jnp.asarray(e) for e in ep + eo])
+
+
+def numeric_kernel(P: IKParams, R_root_flange, p_root_flange):
+    """Damped-least-squares IK from 8 fixed seeds: q (8, 6) rad, valid (8,), margin (8,) rad."""
+    R_t = jnp.asarray(R_root_flange)
+    p_t = jnp.asarray(p_root_flange)
+    lo, hi = P.lower, P.upper
+    err = lambda q: _pose_error(P.chain, q, R_t, p_t)  # noqa: E731
+
+    def step(_, q):
+        e = err(q)
+        J = jax.jacfwd(err)(q)
+        # Levenberg-Marquardt with λ = |e|² (Yamashita-Fukushima): Gauss-Newton near a solution
+        lam = jnp.sum(e * e) + 1e-12
+        H = J.T @ J + lam * jnp.eye(6, dtype=q.dtype)
+        dq = -jnp.linalg.solve(H, J.T @ e)
+        scale = jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-30))
+        q = _wrap_to_limits(q + scale * dq, lo, hi)
+        return jnp.clip(q, lo, hi)
+
+    solve = lambda q0: jax.lax.fori_loop(0, NUMERIC_ITERATIONS, step, q0)  # noqa: E731
+    q = jax.vmap(solve)(P.seeds.astype(p_t.dtype))
+    pos_tol, rot_tol, _ = _tolerances(q.dtype)
+    ep, er = _fk_errors(P.chain, q, R_t, p_t)
+    joint_slack = jnp.min(jnp.minimum(q - lo[None, :], hi[None, :] - q), axis=-1)
+    margin_raw = jnp.minimum(jnp.minimum(joint_slack, (pos_tol - ep) / P.reach_scale), rot_tol - er)
+    return _finish(P, q, margin_raw, R_t, p_t)
+
+
+def ik_kernel(
+    params: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
+) -> tuple[Float[Array, "n_branch 6"], Bool[Array, " n_branch"], Float[Array, " n_branch"]]:
+    """IK for ONE pose: q (8, 6) rad, valid (8,), margin (8,) rad (> 0 exactly where valid)."""
+    if params.is_opw:
+        return opw_kernel(params, R_root_flange, p_root_flange)
+    return numeric_kernel(params, R_root_flange, p_root_flange)
+
+
+def ik_batched(
+    params: IKParams, T_root_flange: Float[ArrayLike, "*batch 4 4"]
+) -> tuple[Float[Array, "*batch 8 6"], Bool[Array, "*batch 8"], Float[Array, "*batch 8"]]:
+    """`ik_kernel` vmapped over any batch shape of 4x4 targets."""
+    T = jnp.asarray(T_root_flange)
+    if not jnp.issubdtype(T.dtype, jnp.floating):
+        T = T.astype(jnp.result_type(float))
+    batch = T.shape[:-2]
+    flat = T.reshape((-1, 4, 4))
+    q, valid, margin = jax.vmap(lambda t: ik_kernel(params, t[:3, :3], t[:3, 3]))(flat)
+    return q.reshape((*batch, 8, 6)), valid.reshape((*batch, 8)), margin.reshape((*batch, 8))
+
+
+def soft_max_margin(
+    margins: Float[ArrayLike, "*batch n_branch"], temperature: float = 0.01
+) -> Float[Array, "*batch"]:
+    """Smooth max over branches, rad: temperature·logsumexp(margins / temperature)."""
+    m = jnp.asarray(margins)
+    return temperature * jax.nn.logsumexp(m / temperature, axis=-1)
