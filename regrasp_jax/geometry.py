@@ -103,8 +103,9 @@ class ObjectGeometry:
         """Deterministic surface points (n, 3) (m): vertices, points along sharp edges, then face samples.
 
         When ``n`` is smaller than the vertex count, an evenly strided subset of vertices is returned.
-        Of what remains after the vertices, up to half goes to sharp edges (spread by length) and the
-        rest to area-weighted random points on the faces (``seed`` fixes them).
+        Of what remains after the vertices, half goes to sharp edges (at least one point on each when
+        there are enough, the rest spread by length) and the rest to area-weighted random points on the
+        faces (``seed`` fixes them).
         """
         if n <= 0:
             return np.zeros((0, 3))
@@ -120,7 +121,10 @@ class ObjectGeometry:
             budget = remaining // 2
             lengths = np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
             # interior points only: endpoints are vertices, already sampled
-            counts = np.floor(budget * lengths / lengths.sum()).astype(int)
+            # every sharp edge gets a point when the budget allows, the rest goes by length
+            base = 1 if budget >= len(edges) else 0
+            spare = budget - base * len(edges)
+            counts = base + np.floor(spare * lengths / lengths.sum()).astype(int)
             short = budget - int(counts.sum())
             if short > 0:
                 counts[np.argsort(-lengths, kind="stable")[:short]] += 1

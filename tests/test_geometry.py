@@ -145,6 +145,14 @@ def test_surface_samples_are_deterministic_and_on_the_surface():
     np.testing.assert_array_equal(a[: len(geometry.mesh.vertices)], geometry.mesh.vertices)
     distance = np.abs(trimesh.proximity.signed_distance(geometry.mesh, a))
     assert distance.max() < 1e-9
+    # every sharp edge carries a sample point strictly between its ends
+    edges = geometry.sharp_edges()
+    samples = geometry.surface_samples(len(geometry.mesh.vertices) + 2 * len(edges) + 10)
+    for p, q in edges:
+        d = q - p
+        t = (samples - p) @ d / (d @ d)
+        off_line = np.linalg.norm(samples - p - t[:, None] * d, axis=1)
+        assert np.any((off_line < 1e-12) & (t > 1e-6) & (t < 1 - 1e-6))
     few = geometry.surface_samples(5)
     assert few.shape == (5, 3)
     assert not np.array_equal(geometry.surface_samples(500, seed=4), a)
