@@ -10,6 +10,7 @@ unambiguous. Open meshes are refused: closing holes is a modelling decision the 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import math
@@ -90,6 +91,15 @@ class ObjectGeometry:
     hull: trimesh.Trimesh
     hull_facets: tuple[Facet, ...]
     sha256: str  # of the source bytes (builtin or in-memory mesh: of `mesh_stl_bytes` of it, unscaled)
+
+    @functools.cached_property
+    def facet_of_face(self) -> np.ndarray:
+        """Index into ``facets`` of each mesh triangle (n_face,), −1 for triangles of dropped tiny facets."""
+        out = np.full(len(self.mesh.faces), -1, dtype=np.int64)
+        for k, facet in enumerate(self.facets):
+            out[facet.face_indices] = k
+        out.flags.writeable = False
+        return out
 
     def sharp_edges(self, angle_tol_deg: float = DEFAULT_ANGLE_TOL_DEG) -> np.ndarray:
         """Mesh edges whose dihedral angle exceeds the tolerance: (n_edge, 2, 3) endpoints (m)."""

@@ -75,6 +75,7 @@ def test_subdivided_faces_merge_into_one_facet_each():
     assert len(mesh.faces) == 12 * 4**3
     assert len(geometry.facets) == 6
     assert all(len(f.face_indices) == 2 * 4**3 for f in geometry.facets)
+    assert sorted(np.bincount(geometry.facet_of_face).tolist()) == [2 * 4**3] * 6
 
 
 def test_holes_are_kept():
