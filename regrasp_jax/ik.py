@@ -56,7 +56,10 @@ WRIST_SING_F32 = 1e-3
 # Verification of derived OPW parameters by FK on random q.
 OPW_VERIFY_TOL = 1e-9
 # Numeric fallback: iterations of damped least squares from each seed.
-NUMERIC_ITERATIONS = 80
+NUMERIC_ITERATIONS = 40
+# Levenberg-Marquardt damping λ = NUMERIC_DAMPING |e|² (Yamashita-Fukushima); step capped per joint (rad).
+NUMERIC_DAMPING = 1e-2
+NUMERIC_MAX_STEP = 0.3
 
 _TINY = 1e-30
 _TWO_PI = 2.0 * math.pi
@@ -439,17 +442,14 @@ def opw_kernel(P: IKParams, R_root_flange, p_root_flange):
 
 
 def _pose_error(chain: Chain, q, R_t, p_t):
-    """(6,) error: target minus FK position, and ½ Σ_k R(q)e_k × R_t e_k (zero when aligned)."""
+    """(12,) error: target minus FK position (m) and rotation entries R_t - R(q).
+
+    The full rotation difference (|·|² = 4(1 - cos angle)) has its only zero at R = R_t; a cross-product
+    error would also vanish at half-turns and trap the solver there.
+    """
     R, p = chain_frames(chain, q)[-1]
-    ep = [p_t[i] - p[i] for i in range(3)]
-    eo = [0.0, 0.0, 0.0]
-    for kcol in range(3):
-        a = [R[i][kcol] for i in range(3)]
-        bb = [R_t[i, kcol] for i in range(3)]
-        eo[0] = eo[0] + 0.5 * (a[1] * bb[2] - a[2] * bb[1])
-        eo[1] = eo[1] + 0.5 * (a[2] * bb[0] - a[0] * bb[2])
-        eo[2] = eo[2] + 0.5 * (a[0] * bb[1] - a[1] * bb[0])
-    return jnp.stack([jnp.asarray(e) for e in ep + eo])
+    terms = [p_t[i] - p[i] for i in range(3)] + [R_t[i, j] - R[i][j] for i in range(3) for j in range(3)]
+    return jnp.stack([jnp.asarray(e) for e in terms])
 
 
 def numeric_kernel(P: IKParams, R_root_flange, p_root_flange):
@@ -462,11 +462,11 @@ def numeric_kernel(P: IKParams, R_root_flange, p_root_flange):
     def step(_, q):
         e = err(q)
         J = jax.jacfwd(err)(q)
-        # Levenberg-Marquardt with λ = |e|² (Yamashita-Fukushima): Gauss-Newton near a solution
-        lam = jnp.sum(e * e) + 1e-12
+        # damping vanishes with the error: Gauss-Newton (quadratic) near a solution
+        lam = NUMERIC_DAMPING * jnp.sum(e * e) + 1e-12
         H = J.T @ J + lam * jnp.eye(6, dtype=q.dtype)
         dq = -jnp.linalg.solve(H, J.T @ e)
-        scale = jnp.minimum(1.0, 0.5 / (jnp.max(jnp.abs(dq)) + 1e-30))
+        scale = jnp.minimum(1.0, NUMERIC_MAX_STEP / (jnp.max(jnp.abs(dq)) + 1e-30))
         q = _wrap_to_limits(q + scale * dq, lo, hi)
         return jnp.clip(q, lo, hi)
 

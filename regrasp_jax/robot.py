@@ -272,7 +272,9 @@ def _floats(text: str | None, n: int, default: Sequence[float], file: Path, what
     try:
         vals = np.asarray([float(v) for v in text.split()], dtype=np.float64)
     except ValueError:
-        raise RegraspInputError(f"{what}: {text!r} is not {n} numbers", file=file, fix="write plain numbers")
+        raise RegraspInputError(
+            f"{what}: {text!r} is not {n} numbers", file=file, fix="write plain numbers"
+        ) from None
     if vals.shape != (n,) or not np.all(np.isfinite(vals)):
         raise RegraspInputError(f"{what}: {text!r} is not {n} finite numbers", file=file)
     return vals
