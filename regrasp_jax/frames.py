@@ -5,6 +5,8 @@ Convention (URDF): ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``. Transforms are 4x4, r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -65,7 +67,10 @@ def transform_points(
     return jnp.asarray(points) @ T[:3, :3].T + T[:3, 3]
 
 
-def pose_matrix(xyz: Float[ArrayLike, "3"], rpy: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0)) -> np.ndarray:
+def pose_matrix(
+    xyz: Float[ArrayLike, "3"] | Sequence[float],
+    rpy: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 0.0, 0.0),
+) -> np.ndarray:
     """numpy 4x4 transform from xyz (m) and URDF rpy (rad); for static model data."""
     # numpy, not jnp: static data must stay float64 whatever jax_enable_x64 says.
     r, p, y = (float(v) for v in rpy)
