@@ -2,17 +2,21 @@
 
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.geometry import Facet, ObjectGeometry, load_object, object_from_mesh
+from regrasp_jax.intervals import IntervalSet, RowIntervals, grid_to_intervals
 from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
 from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
 
 __all__ = [
     "BUILTIN_PARTS",
     "Facet",
+    "IntervalSet",
     "ObjectGeometry",
     "PlacementClasses",
     "RegraspInputError",
+    "RowIntervals",
     "T_world_object",
     "builtin_part",
+    "grid_to_intervals",
     "load_object",
     "object_from_mesh",
     "placement_classes",
