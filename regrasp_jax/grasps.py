@@ -38,6 +38,7 @@ SHARP_EDGE_ANGLE = math.radians(
 PATCH_FACING = math.cos(math.radians(45.0))  # a facet tilted more from the pad than this is not under it
 CONTACT_TOL = 5e-4  # m: a pad "touches" what lies within this of its plane (DESIGN.md plan tolerances)
 EDGE_CONE_MARGIN = math.radians(1.0)  # rad: a closing axis this close to a face normal is a face contact
+GRASP_POINT_INSET = 3e-3  # m: keep the closing axis this far inside the contact region's rim
 N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps)
 N_SURFACE_SAMPLES = 3000  # object surface points for the finger clearance test
 
@@ -529,7 +530,7 @@ def _grasp_points(
     """
     pad_len = max(pad[0][1] - pad[0][0], pad[1][1] - pad[1][0])
     points = []
-    for part in _split_elongated(force_uv, pad_len):
+    for part in _split_elongated(_inset(force_uv), pad_len):
         best, best_key = None, None
         for c in _candidate_points(part, com_uv):
             areas = np.asarray(shapely.area(shapely.intersection(_pad_polygons(pad, c, thetas), area_uv)))
@@ -540,6 +541,15 @@ def _grasp_points(
         if best is not None:
             points.append(best)
     return points
+
+
+def _inset(region: BaseGeometry) -> BaseGeometry:
+    """The region shrunk by GRASP_POINT_INSET (less where it is thinner), so C never sits on its rim."""
+    if region.area <= 0.0:
+        return region
+    thickness = 2.0 * region.area / max(region.length, 1e-12)  # ~ the narrowest width of a strip
+    inner = region.buffer(-min(GRASP_POINT_INSET, 0.25 * thickness))
+    return inner if not inner.is_empty else region
 
 
 def _split_elongated(region: BaseGeometry, pad_len: float) -> list[BaseGeometry]:

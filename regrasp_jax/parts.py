@@ -56,11 +56,12 @@ def t_part() -> trimesh.Trimesh:
 
 
 def u_channel() -> trimesh.Trimesh:
-    """A U-channel: 60 mm wide, 40 mm tall, 50 mm long, 8 mm walls on a 10 mm floor (non-convex).
+    """A U-channel: 50 mm wide, 40 mm tall, 50 mm long, a 12 mm slot between 19 mm walls (non-convex).
 
-    Object frame at the centre of the bottom face.
+    The slot is narrower than a 13 mm finger, so no grasp may put a finger inside it: the part tests
+    that grasp classes respect the object's concavities. Object frame at the centre of the bottom face.
     """
-    return _extrude_xz([(-30, 0), (30, 0), (30, 40), (22, 40), (22, 10), (-22, 10), (-22, 40), (-30, 40)], 50)
+    return _extrude_xz([(-25, 0), (25, 0), (25, 40), (6, 40), (6, 12), (-6, 12), (-6, 40), (-25, 40)], 50)
 
 
 def wedge() -> trimesh.Trimesh:

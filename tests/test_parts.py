@@ -61,7 +61,9 @@ def test_l_bracket_is_two_plates_at_right_angles():
 
 def test_u_channel_is_not_convex():
     geometry = load_object("builtin:u_channel")
-    assert geometry.hull.volume > 1.3 * geometry.volume
+    # 50 x 40 x 50 mm block with a 12 x 28 mm slot along its length
+    assert geometry.hull.volume == pytest.approx(50 * 40 * 50 * 1e-9, rel=1e-9)
+    assert geometry.volume == pytest.approx((50 * 40 - 12 * 28) * 50 * 1e-9, rel=1e-9)
     concave = len(geometry.sharp_edges()) - len(geometry.convex_edges())
     assert concave == 2  # the two inner corners of the channel floor
 

@@ -1,0 +1,221 @@
+"""Grasp classes against analytic cases: cube, tetrahedron, octahedron, wedge, U-channel, a shaft."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from regrasp_jax.geometry import load_object, object_from_mesh
+from regrasp_jax.grasps import KINDS, T_object_flange, T_object_hand, grasp_classes
+from regrasp_jax.gripper import load_gripper
+from regrasp_jax.parts import _extrude_xz
+
+EXACT = 1e-9  # m: values computed from mesh coordinates that are exact in binary up to round-off
+GRIPPER = load_gripper("builtin:parallel_jaw")
+
+
+def _classes(mesh: trimesh.Trimesh):
+    return grasp_classes(object_from_mesh(mesh), GRIPPER)
+
+
+def _axis(n: np.ndarray) -> tuple[float, ...]:
+    """The line through ±n, as a hashable key (sign fixed by the first non-zero component)."""
+    n = np.round(n, 9)
+    sign = np.sign(n[np.flatnonzero(n)[0]])
+    return tuple(sign * n + 0.0)
+
+
+def _tetrahedron(a: float = 0.03) -> trimesh.Trimesh:
+    v = a * np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
+    return trimesh.convex.convex_hull(v)
+
+
+def test_cube_has_six_face_face_classes_of_its_edge_length() -> None:
+    gc = grasp_classes(load_object("builtin:cube"), GRIPPER)
+    assert gc.kinds == ("face-face",) * 6
+    np.testing.assert_allclose(gc.widths, 0.04, atol=EXACT)
+    # the three pairs of opposite faces, each with both hand flips
+    axes = Counter(_axis(n) for n in gc.normals)
+    assert sorted(axes.values()) == [2, 2, 2]
+    # symmetric part: grasp points at the centre of mass, no eccentricity
+    np.testing.assert_allclose(gc.grasp_points, 0.0, atol=EXACT)
+    np.testing.assert_allclose(gc.eccentricity, 0.0, atol=EXACT)
+    assert gc.diagnosis == ""
+
+
+def test_class_frames_follow_the_design_convention() -> None:
+    gc = grasp_classes(load_object("builtin:l_bracket"), GRIPPER)
+    x, y = np.eye(3)[0], np.eye(3)[1]
+    for T in gc.T_object_grasp:
+        R = T[:3, :3]
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=EXACT)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        u, w = R[:, 0], R[:, 2]
+        ref = x if abs(x @ w) <= 0.9 else y
+        expected_u = ref - (ref @ w) * w
+        np.testing.assert_allclose(u, expected_u / np.linalg.norm(expected_u), atol=EXACT)
+
+
+def test_both_flips_are_classes_turned_by_pi_about_u() -> None:
+    gc = grasp_classes(load_object("builtin:wedge"), GRIPPER)
+    by_features = {f: k for k, f in enumerate(gc.features)}
+    pairs = 0
+    for k, (plus, minus) in enumerate(gc.features):
+        m = by_features.get((minus, plus))
+        if m is None:
+            continue
+        pairs += 1
+        Rk, Rm = gc.T_object_grasp[k, :3, :3], gc.T_object_grasp[m, :3, :3]
+        np.testing.assert_allclose(Rm, Rk @ np.diag([1.0, -1.0, -1.0]), atol=EXACT)
+        assert gc.widths[k] == pytest.approx(gc.widths[m], abs=EXACT)
+    assert pairs == gc.n_grasp, "every class has its flip"
+
+
+def test_regular_tetrahedron_has_face_vertex_classes_only() -> None:
+    a = 0.03
+    gc = _classes(_tetrahedron(a))
+    assert set(gc.kinds) == {"face-vertex"}
+    assert gc.n_grasp == 8  # 4 faces x 2 flips
+    edge = 2 * np.sqrt(2) * a
+    np.testing.assert_allclose(gc.widths, edge * np.sqrt(2.0 / 3.0), atol=EXACT)
+
+
+def test_octahedron_has_four_parallel_face_pairs() -> None:
+    a = 0.03
+    v = a * np.concatenate([np.eye(3), -np.eye(3)])
+    gc = _classes(trimesh.convex.convex_hull(v))
+    assert set(gc.kinds) == {"face-face"}
+    assert gc.n_grasp == 8
+    assert len({_axis(n) for n in gc.normals}) == 4
+    np.testing.assert_allclose(gc.widths, 2 * a / np.sqrt(3.0), atol=EXACT)
+
+
+def test_wedge_has_face_edge_classes_with_analytic_widths() -> None:
+    gc = grasp_classes(load_object("builtin:wedge"), GRIPPER)
+    kinds = Counter(gc.kinds)
+    assert kinds["face-edge"] >= 2
+    fe = [k for k in range(gc.n_grasp) if gc.kinds[k] == "face-edge"]
+    widths = sorted(round(float(gc.widths[k]), 9) for k in fe)
+    # base to the ridge 30 mm above it; each sloped face to the opposite base corner edge
+    ridge = 0.03
+    steep = 50 * 30 / np.hypot(30, 15) * 1e-3  # distance of (50, 0) from the line through (0,0), (15,30)
+    gentle = 50 * 30 / np.hypot(30, 35) * 1e-3  # distance of (0, 0) from the line through (50,0), (15,30)
+    assert widths == pytest.approx(sorted([ridge, ridge, steep, steep, gentle, gentle]), abs=EXACT)
+
+
+def _inner_slot_faces(geometry, half_gap: float, floor: float) -> set[int]:
+    inner = set()
+    for k, f in enumerate(geometry.facets):
+        centre = f.to_3d(np.array(f.polygon.representative_point().coords))[0]
+        in_slot_x = abs(centre[0]) <= half_gap + 1e-9
+        if (abs(abs(centre[0]) - half_gap) < 1e-9 and abs(f.normal[0]) > 0.99) or (
+            in_slot_x and abs(centre[2] - floor) < 1e-9 and f.normal[2] > 0.99
+        ):
+            inner.add(k)
+    return inner
+
+
+def test_u_channel_no_finger_inside_the_slot() -> None:
+    geometry = load_object("builtin:u_channel")
+    inner = _inner_slot_faces(geometry, half_gap=0.006, floor=0.012)
+    assert len(inner) == 3  # two slot walls and the slot floor
+    gc = grasp_classes(geometry, GRIPPER)
+    assert gc.n_grasp > 0
+    for plus, minus in gc.features:
+        assert plus[1] not in inner and minus[1] not in inner, (plus, minus)
+    assert gc.rejected["fingers-blocked"] > 0, "the slot pinches are candidates, rejected for the fingers"
+
+
+def test_wide_channel_allows_a_finger_inside() -> None:
+    # The same shape with a 44 mm channel: a 13 mm finger fits, so pinching one wall is a real grasp.
+    mesh = _extrude_xz([(-30, 0), (30, 0), (30, 40), (22, 40), (22, 10), (-22, 10), (-22, 40), (-30, 40)], 50)
+    geometry = object_from_mesh(mesh)
+    inner = _inner_slot_faces(geometry, half_gap=0.022, floor=0.010)
+    gc = grasp_classes(geometry, GRIPPER)
+    wall_pinches = [k for k, (p, m) in enumerate(gc.features) if p[1] in inner or m[1] in inner]
+    assert wall_pinches
+    assert {round(float(gc.widths[k]), 9) for k in wall_pinches} >= {0.008}
+
+
+def test_object_wider_than_the_gripper_is_a_diagnosis() -> None:
+    gc = _classes(trimesh.creation.box(extents=(0.3, 0.25, 0.21)))
+    assert gc.n_grasp == 0
+    assert gc.diagnosis == "no grasp class: smallest width 0.21 m > max opening 0.08 m"
+
+
+def test_classes_whose_pad_can_never_cover_the_minimum_area_are_dropped() -> None:
+    # 1.5 mm square bar: a 55 mm pad covers at most 1.5 x 55 = 82 mm² < 100 mm² of the long faces
+    gc = _classes(trimesh.creation.box(extents=(0.0015, 0.0015, 0.06)))
+    assert gc.n_grasp == 0
+    assert gc.rejected["pad-area"] > 0
+    assert "pad-area" in gc.diagnosis
+
+
+def test_tessellated_shaft_gives_tens_of_classes_not_thousands() -> None:
+    r = 0.015
+    mesh = trimesh.creation.cylinder(radius=r, height=0.1, sections=750)
+    assert len(mesh.faces) == 3000
+    gc = _classes(mesh)
+    assert 10 <= gc.n_grasp <= 60
+    assert set(gc.kinds) == {"face-face"}
+    # across the diameter: the pads touch within the contact tolerance of the tangent planes
+    np.testing.assert_allclose(gc.widths, 2 * r, atol=1e-4)
+    assert np.all(gc.max_contact_area >= GRIPPER.min_contact_area)
+
+
+def test_contact_area_is_the_pad_clipped_to_the_face() -> None:
+    gc = grasp_classes(load_object("builtin:cube"), GRIPPER)
+    # pad: i in [-45, 10] mm, j in [-10.5, 10.5] mm about the centre of a 40 mm face
+    areas = gc.contact_area(0, np.array([0.0, np.pi / 2, np.pi]))
+    np.testing.assert_allclose(areas, 30e-3 * 21e-3, rtol=1e-9)
+
+
+def test_class_order_is_deterministic_and_by_kind() -> None:
+    a = grasp_classes(load_object("builtin:wedge"), GRIPPER)
+    b = grasp_classes(load_object("builtin:wedge"), GRIPPER)
+    assert a.features == b.features
+    np.testing.assert_array_equal(a.T_object_grasp, b.T_object_grasp)
+    assert [KINDS.index(k) for k in a.kinds] == sorted(KINDS.index(k) for k in a.kinds)
+
+
+def test_T_object_flange_places_the_hand_as_designed() -> None:
+    gc = grasp_classes(load_object("builtin:l_bracket"), GRIPPER)
+    f = jax.jit(jax.vmap(lambda i, t: T_object_flange(gc, i, t)))
+    idx = jnp.arange(gc.n_grasp)
+    theta = jnp.linspace(0.1, 6.0, gc.n_grasp)
+    T_of = np.asarray(f(idx, theta))
+    T_oh = T_of @ GRIPPER.T_flange_hand
+    for k in range(gc.n_grasp):
+        u, v, w, C = gc.T_object_grasp[k, :3].T
+        i_axis = np.cos(theta[k]) * u + np.sin(theta[k]) * v
+        np.testing.assert_allclose(T_oh[k, :3, 0], i_axis, atol=EXACT)
+        np.testing.assert_allclose(T_oh[k, :3, 2], w, atol=EXACT)
+        np.testing.assert_allclose(T_oh[k, :3, 3], C, atol=EXACT)
+        np.testing.assert_allclose(
+            np.asarray(T_object_hand(gc.T_object_grasp[k], theta[k])), T_oh[k], atol=EXACT
+        )
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    rotvec=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
+    shift=st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+)
+def test_classes_are_invariant_to_the_mesh_frame(rotvec, shift) -> None:
+    base = load_object("builtin:l_bracket")
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    T[:3, 3] = shift
+    moved = object_from_mesh(base.mesh.copy().apply_transform(T))
+    a, b = grasp_classes(base, GRIPPER), grasp_classes(moved, GRIPPER)
+    assert Counter(a.kinds) == Counter(b.kinds)
+    np.testing.assert_allclose(np.sort(a.widths), np.sort(b.widths), atol=1e-7)  # m: round-off of the move
+    np.testing.assert_allclose(np.sort(np.abs(a.eccentricity)), np.sort(np.abs(b.eccentricity)), atol=1e-7)
