@@ -302,7 +302,7 @@ def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None
         "gripper yaml",
     )
     T_world_root = (
-        pose_from_spec(data["robot_base"], file=label, field="robot_base")
+        _pose(data["robot_base"], file=label, field="robot_base")
         if data.get("robot_base") is not None
         else np.eye(4)
     )
@@ -404,11 +404,12 @@ def _parse(text: str, is_json: bool, label: str) -> Any:
         mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         what = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise RegraspInputError(
-            f"not valid YAML: {what}{where}",
-            file=label,
-            fix="fix the YAML syntax there (indent nested keys by two spaces, `key: value`)",
-        ) from None
+        fix = (
+            "keep only one of the two (yaml would silently use the last)"
+            if "duplicate key" in str(what)
+            else "fix the YAML syntax there (indent nested keys by two spaces, `key: value`)"
+        )
+        raise RegraspInputError(f"not valid YAML: {what}{where}", file=label, fix=fix) from None
 
 
 # ------------------------------------------------------------------------------------------- validation
@@ -483,6 +484,19 @@ def _vector(value: Any, n: int, label: str, field_name: str, fix: str) -> np.nda
         return finite_vector(value, n, file=label, field=field_name)
     except RegraspInputError as error:
         raise RegraspInputError(error.problem, file=label, fix=fix) from None
+
+
+def _pose(spec: Any, *, file: str, field: str) -> np.ndarray:
+    try:
+        return pose_from_spec(spec, file=file, field=field)
+    except RegraspInputError as error:
+        if error.fix:
+            raise
+        raise RegraspInputError(
+            error.problem,
+            file=file,
+            fix="write {xyz: [x, y, z], rpy_deg: [roll, pitch, yaw]} or a 4x4 matrix",
+        ) from None
 
 
 def _builtin_name(text: str, kind: str, names: list[str], label: str, field_name: str) -> str:
@@ -643,7 +657,7 @@ def _checked_resolution(value: Any, label: str | None, field_name: str) -> int:
 
 
 def _class_index(value: Any, label: str, field_name: str) -> int:
-    fix = "write the grasp class's index, an integer ≥ 0; `regrasp inspect TASK` lists the classes"
+    fix = f"write the grasp class's index, an integer ≥ 0; `regrasp inspect {label}` lists the classes"
     if isinstance(value, bool) or not isinstance(value, int):
         raise RegraspInputError(f"{field_name}: expected an integer, got {_kind(value)}", file=label, fix=fix)
     if value < 0:
@@ -746,7 +760,7 @@ def _situation(value: Any, label: str, prefix: str) -> Situation:
         f"write {prefix}: {{T_world_object: {{xyz: [..], rpy_deg: [..]}}, obstacles: [...]}}",
     )
     _check_keys(data, ("T_world_object", "obstacles"), ("T_world_object",), label, prefix)
-    T = pose_from_spec(data["T_world_object"], file=label, field=f"{prefix}.T_world_object")
+    T = _pose(data["T_world_object"], file=label, field=f"{prefix}.T_world_object")
     raw = data.get("obstacles") or []
     if not isinstance(raw, list):
         raise RegraspInputError(
@@ -773,14 +787,14 @@ def _box(value: Any, label: str, prefix: str) -> Box:
             raise RegraspInputError(
                 f"{prefix}.box: give T_world_box or xyz/rpy_deg, not both", file=label, fix=fix
             )
-        T = pose_from_spec(data["T_world_box"], file=label, field=f"{prefix}.box.T_world_box")
+        T = _pose(data["T_world_box"], file=label, field=f"{prefix}.box.T_world_box")
     else:
         if data.get("xyz") is None:
             raise RegraspInputError(
                 f"{prefix}.box: needs xyz (its centre, m) or T_world_box", file=label, fix=fix
             )
         spec = {k: data[k] for k in ("xyz", "rpy_deg") if data.get(k) is not None}
-        T = pose_from_spec(spec, file=label, field=f"{prefix}.box")
+        T = _pose(spec, file=label, field=f"{prefix}.box")
     return Box(size=size, T_world_box=T)
 
 
