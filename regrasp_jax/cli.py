@@ -1,11 +1,167 @@
-"""The ``regrasp`` command."""
+"""The ``regrasp`` command: demo, inspect, map, plan, show, layout.
+
+Exit codes: 0 success (an infeasible plan is a success), 2 bad input (one line on stderr naming the
+file and the problem), 1 internal error.
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
 import sys
+import traceback
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from regrasp_jax.errors import RegraspInputError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
 
-def main(argv: list[str] | None = None) -> int:
+def _add_task_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("task", help="task file (.yaml or .json)")
+    p.add_argument("--table-point", metavar="X,Y,Z", help="override the table point H (m)")
+    p.add_argument("--resolution", metavar="NTHETA,NPHI", help="override the map resolution")
+    p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
+
+
+def _load_task(args: argparse.Namespace):
+    from regrasp_jax.task import load_task
+
+    return load_task(args.task, table_point=args.table_point, resolution=args.resolution)
+
+
+def _print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    """``regrasp inspect TASK [--json] [--pictures DIR]``."""
+    from regrasp_jax.model import load_model
+    from regrasp_jax.report import inspect_report
+
+    task = _load_task(args)
+    model = load_model(task, with_robot=False, check_classes=False)
+    report = inspect_report(model)
+    if args.pictures:
+        from regrasp_jax import viz
+
+        out = Path(args.pictures)
+        viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
+        viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
+    if model.grasps.diagnosis:
+        print(f"warning: {model.grasps.diagnosis}", file=sys.stderr)
+    if args.json:
+        _print_json(report)
+    else:
+        _print_inspect_text(report)
+    return EXIT_OK
+
+
+def _print_inspect_text(report: dict[str, Any]) -> None:
+    obj = report["object"]
+    print(f"object: {report['task']['object_file']}")
+    print(
+        f"  volume {obj['volume'] * 1e6:.2f} cm³, extents {[round(e * 1000, 1) for e in obj['extents']]} mm"
+    )
+    print(f"{len(report['grasps'])} grasp classes:")
+    for g in report["grasps"]:
+        n = [round(x, 3) for x in g["normal"]]
+        print(
+            f"  G{g['class']:<3} {g['kind']:<12} width {g['width'] * 1000:6.1f} mm  normal {n}"
+            f"  pad area ≤ {g['contact_area'] * 1e4:.2f} cm²"
+        )
+    print(f"{len(report['placements'])} placement classes:")
+    for p in report["placements"]:
+        n = [round(x, 3) for x in p["normal"]]
+        print(f"  P{p['class']:<3} normal {n}  margin {p['stability_margin'] * 1000:.1f} mm")
+
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO_TASK = REPO / "scripts" / "tasks" / "l_bracket_fig1.yaml"
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``regrasp demo [--out DIR]``: the paper's Figure 1 scene end to end."""
+    from regrasp_jax import viz
+    from regrasp_jax.model import load_model
+    from regrasp_jax.report import inspect_report
+    from regrasp_jax.task import load_task
+
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"regrasp demo: the L-bracket of the paper's Figure 1 ({DEMO_TASK.name}) -> {out}")
+    task = load_task(DEMO_TASK)
+    model = load_model(task, with_robot=True, object_dir=out)
+    report = inspect_report(model)
+    (out / "inspect.json").write_text(json.dumps(report, indent=2) + "\n")
+    viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
+    viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
+    print(f"  {model.grasps.n_grasp} grasp classes, {model.placements.n_place} placements")
+    for name in ("inspect.json", "grasps.png", "placements.png"):
+        print(f"  wrote {out / name}")
+    return EXIT_OK
+
+
+COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
+    "demo": (cmd_demo, "run the paper's Figure 1 scene (L-bracket, PUMA 560, parallel jaw) end to end"),
+    "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="regrasp",
+        description="Minimum-regrasp planning with dense JAX feasibility maps (Tournassoud et al. 1987).",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo", help=COMMANDS["demo"][1])
+    p.add_argument("--out", default="regrasp_demo", help="output folder (default: ./regrasp_demo)")
+    p = sub.add_parser("inspect", help=COMMANDS["inspect"][1])
+    _add_task_options(p)
+    p.add_argument("--json", action="store_true", help="print the regrasp-inspect/1 JSON")
+    p.add_argument("--pictures", metavar="DIR", help="draw the classes into DIR")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
-    print("regrasp: under construction", file=sys.stderr)
-    return 1
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
+    if args.__dict__.get("no_cache"):
+        os.environ["REGRASP_NO_CACHE"] = "1"
+    handler = COMMANDS[args.command][0]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.formatwarning = _one_line_warning  # type: ignore[assignment]
+            return handler(args)
+    except RegraspInputError as e:
+        print(f"regrasp {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("regrasp: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # an internal error: say so plainly, traceback only on request
+        if debug:
+            traceback.print_exc()
+        print(
+            f"regrasp {args.command}: internal error: {type(e).__name__}: {e} "
+            "(this is a bug; rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    return f"warning: {message}\n"
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
