@@ -5,6 +5,14 @@ from regrasp_jax.geometry import Facet, ObjectGeometry, load_object, object_from
 from regrasp_jax.intervals import IntervalSet, RowIntervals, grid_to_intervals
 from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
 from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
+from regrasp_jax.task import (
+    Task,
+    load_task,
+    parse_resolution,
+    parse_table_point,
+    task_from_dict,
+    task_from_resolved,
+)
 
 __all__ = [
     "BUILTIN_PARTS",
@@ -15,9 +23,15 @@ __all__ = [
     "RegraspInputError",
     "RowIntervals",
     "T_world_object",
+    "Task",
     "builtin_part",
     "grid_to_intervals",
     "load_object",
+    "load_task",
     "object_from_mesh",
+    "parse_resolution",
+    "parse_table_point",
     "placement_classes",
+    "task_from_dict",
+    "task_from_resolved",
 ]
