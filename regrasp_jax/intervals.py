@@ -71,11 +71,11 @@ def _canonical(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.array([0.0]), np.array([TAU])
     shift = np.where((lo >= 0.0) & (lo < TAU), 0.0, np.floor(lo / TAU) * TAU)
     lo, hi = lo - shift, hi - shift
-    # Rounding in the shift can land on 2π or just below 0.
-    over = lo >= TAU
-    lo, hi = np.where(over, lo - TAU, lo), np.where(over, hi - TAU, hi)
+    # Rounding in the shift can land just below 0 (or lo/2π underflows), and −tiny + 2π rounds to 2π.
     under = lo < 0.0
     lo, hi = np.where(under, lo + TAU, lo), np.where(under, hi + TAU, hi)
+    over = lo >= TAU
+    lo, hi = np.where(over, lo - TAU, lo), np.where(over, hi - TAU, hi)
     keep = hi > lo  # a sliver can round to nothing in the shift
     lo, hi = lo[keep], hi[keep]
     if lo.size == 0:
@@ -317,12 +317,18 @@ class RowIntervals:
         ext = np.concatenate([grid_angles(n), grid_angles(n) + TAU])
         first = np.searchsorted(ext, self.lo, side="left")
         stop = np.searchsorted(ext, self.hi, side="right")
-        rows = np.repeat(np.arange(self.n_row, dtype=np.int64), np.diff(self.offsets))
         width = 2 * n + 1
-        marks = np.zeros(self.n_row * width, dtype=np.int8)
-        np.add.at(marks, rows * width + first, 1)
-        np.add.at(marks, rows * width + stop, -1)
-        inside = np.cumsum(marks.reshape(self.n_row, width), axis=1, dtype=np.int8) > 0
+        base = np.repeat(np.arange(self.n_row, dtype=np.int64) * width, np.diff(self.offsets))
+        some = stop > first
+        # Disjoint intervals holding a sample have distinct first and distinct stop indices, so plain
+        # assignment marks them (no np.add.at).
+        up = np.zeros(self.n_row * width, dtype=np.int8)
+        down = np.zeros(self.n_row * width, dtype=np.int8)
+        up[(base + first)[some]] = 1
+        down[(base + stop)[some]] = 1
+        up -= down
+        del down
+        inside = np.cumsum(up.reshape(self.n_row, width), axis=1, dtype=np.int8) > 0
         out = inside[:, :n] | inside[:, n : 2 * n]
         return out.reshape((*self.shape, n))
 
@@ -352,40 +358,53 @@ def grid_to_intervals(grid: Bool[np.ndarray, "*shape n"]) -> RowIntervals:
     n_row = math.prod(shape)
     g = g.reshape(n_row, n)
     starts = g & ~np.roll(g, 1, axis=1)
-    ends = g & ~np.roll(g, -1, axis=1)
+    runs = np.count_nonzero(starts, axis=1).astype(np.int64)
     s_flat = np.flatnonzero(starts)
-    e_flat = np.flatnonzero(ends)
-    del starts, ends
-    row = s_flat // n
-    s_col = s_flat - row * n
-    e_col = e_flat - (e_flat // n) * n
-    runs = np.bincount(row, minlength=n_row).astype(np.int64)
+    del starts
+    e_flat = np.flatnonzero(g & ~np.roll(g, -1, axis=1))
+    # Every row has as many run ends as run starts, so both flat lists share the row of each run.
+    row_base = np.repeat(np.arange(n_row, dtype=np.int64) * n, runs)
+    s_col = s_flat - row_base
+    e_col = e_flat - row_base
+    del s_flat, e_flat, row_base
     run_off = np.concatenate([[0], np.cumsum(runs)])
-    local = np.arange(row.size, dtype=np.int64) - run_off[row]
-    c = runs[row]
-    # A run through index n−1 → 0 starts last in its row and ends first: pair ends one place on.
+    has = runs > 0
+    first_of, last_of = run_off[:-1][has], run_off[1:][has] - 1
+    # A run through index n−1 → 0 starts last in its row but ends first: pair each start with the next
+    # end, and the last start with the row's first end, one turn on.
     wraps = g[:, 0] & g[:, -1]
-    w = wraps[row]
-    e_col = e_col[run_off[row] + np.where(w, (local + 1) % np.maximum(c, 1), local)]
-    e_col = np.where(w & (local == c - 1), e_col + n, e_col)
-    # A run starting at sample 0 (not wrapping) would start below 0: move it by one turn, to the end.
-    at0 = (s_col == 0) & ~w
-    s_col = np.where(at0, s_col + n, s_col)
-    e_col = np.where(at0, e_col + n, e_col)
-    rot = np.zeros(n_row, dtype=bool)
-    rot[row[at0]] = True
-    perm = run_off[row] + np.where(rot[row], (local + 1) % np.maximum(c, 1), local)
-    lo_runs = TAU * (s_col[perm] - 0.5) / n
-    hi_runs = TAU * (e_col[perm] + 0.5) / n
-    full = g.all(axis=1)
-    counts = runs + full
-    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    lo = np.empty(int(offsets[-1]))
-    hi = np.empty(int(offsets[-1]))
-    dest = offsets[row] + local
-    lo[dest], hi[dest] = lo_runs, hi_runs
-    full_at = offsets[:-1][full]
-    lo[full_at], hi[full_at] = 0.0, TAU
+    if np.any(wraps):
+        w_i = np.repeat(wraps, runs)
+        e_next = np.concatenate([e_col[1:], [0]])
+        e_first = e_col[first_of].copy()
+        e_col = np.where(w_i, e_next, e_col)
+        wl = wraps[has]
+        e_col[last_of[wl]] = e_first[wl] + n
+        del w_i, e_next
+    # A run starting at sample 0 (not wrapping) would start below 0: move it one turn on, to the end.
+    rot = g[:, 0] & ~g[:, -1]
+    if np.any(rot):
+        r_i = np.repeat(rot, runs)
+        s0, e0 = s_col[first_of] + n, e_col[first_of] + n
+        s_col = np.where(r_i, np.concatenate([s_col[1:], [0]]), s_col)
+        e_col = np.where(r_i, np.concatenate([e_col[1:], [0]]), e_col)
+        rl = rot[has]
+        s_col[last_of[rl]], e_col[last_of[rl]] = s0[rl], e0[rl]
+        del r_i
+    lo = TAU * (s_col - 0.5) / n
+    hi = TAU * (e_col + 0.5) / n
+    full = ~has & g[:, 0]  # no run start but not empty: every sample True
+    if np.any(full):
+        counts = runs + full
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        dest = np.arange(lo.size, dtype=np.int64) + np.repeat(np.cumsum(full) - full, runs)
+        lo_all, hi_all = np.empty(int(offsets[-1])), np.empty(int(offsets[-1]))
+        lo_all[dest], hi_all[dest] = lo, hi
+        full_at = offsets[:-1][full]
+        lo_all[full_at], hi_all[full_at] = 0.0, TAU
+        lo, hi = lo_all, hi_all
+    else:
+        offsets = run_off.astype(np.int64)
     return RowIntervals(lo=lo, hi=hi, offsets=offsets, shape=shape, n=n)
 
 
