@@ -332,7 +332,8 @@ def test_mesh_sdf_accuracy_vs_exact():
     got = np.asarray(jax.jit(jax.vmap(mesh_sdf, in_axes=(None, 0)))(grid, jnp.asarray(pts)))
     err = np.abs(got - exact)
     # Trilinear interpolation of a 1-Lipschitz function errs by at most (√3/2)·spacing; measured
-    # (this mesh, spacing 4 mm): max ≈ 0.3·spacing, mean ≈ 0.02·spacing, sign agreement off the surface.
+    # (this mesh, spacing 4 mm): max ≈ 0.36·spacing (at edges and the inner corner, where the SDF kinks),
+    # mean ≈ 0.025·spacing; the sign agrees wherever |d| exceeds the bound.
     assert err.max() <= np.sqrt(3) / 2 * spacing
     assert err.mean() <= 0.1 * spacing
     clear = np.abs(exact) > np.sqrt(3) / 2 * spacing
