@@ -224,7 +224,7 @@ def derive_opw(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     m6 = (_ry(phi) @ _rz(off4)).T @ (R_root_base.T @ u[5])
     off5 = float(np.arctan2(m6[0], m6[2]))
     c4 = float((T_flange0[:3, 3] - W) @ u[5])
-    p = dict(a1=float(a1), a2=a2, b=float(b), c1=float(c1), c2=c2, c3=c3, c4=c4)
+    p: dict[str, Any] = dict(a1=float(a1), a2=a2, b=float(b), c1=float(c1), c2=c2, c3=c3, c4=c4)
     # snap round-off (cos(π/2) = 6e-17) so that reports and folding see exact zeros
     offsets = np.array([0.0, off2, off3, off4, off5, 0.0])
     p["offsets"] = np.where(np.abs(offsets) < 1e-12, 0.0, offsets)

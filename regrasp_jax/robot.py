@@ -338,8 +338,8 @@ def _parse_tree(root: Any, path: Path):
                 file=path,
             )
         joints[child] = el
-        parent_of[child] = parent  # type: ignore[assignment]
-        children[parent].append(child)  # type: ignore[index]
+        parent_of[child] = parent
+        children[parent].append(child)
     roots = [n for n in links if n not in parent_of]
     if len(roots) != 1:
         what = "no root link (the joints form a cycle)" if not roots else f"{len(roots)} root links {roots}"

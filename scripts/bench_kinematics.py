@@ -1,0 +1,111 @@
+"""Benchmark: our jitted FK / IK (JAX, CPU) against pytorch-kinematics FK and batched PseudoInverseIK.
+
+Prints, per arm, FK poses/s at batches 1e3, 1e5, 1e6 (torch chunked by 1e5), and IK-feasibility decisions/s
+(ours: analytic, all 8 branches + FK check; pk: PseudoInverseIK on a small sample, extrapolated), with the
+agreement of the two feasibility verdicts. Run: ``python scripts/bench_kinematics.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytorch_kinematics as pk  # noqa: E402
+import torch  # noqa: E402
+
+from regrasp_jax.robot import load_robot  # noqa: E402
+
+
+def _best_of(fn, repeats=3):
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def bench_arm(name: str, batches: list[int], n_ik: int, n_pk: int) -> list[tuple[str, float, float]]:
+    robot = load_robot(f"builtin:{name}")
+    rows = []
+    chain = pk.build_serial_chain_from_urdf(open(robot.source).read(), robot.flange_link).to(
+        dtype=torch.float64
+    )
+    rng = np.random.default_rng(0)
+    for n in batches:
+        q = rng.uniform(robot.lower, robot.upper, size=(n, 6))
+        qj = jax.device_put(q)
+        robot.fk(qj).block_until_ready()  # compile for this shape
+        t_ours = _best_of(lambda qj=qj: robot.fk(qj).block_until_ready())
+        qt = torch.tensor(q)
+
+        def run_pk(qt=qt):
+            with torch.no_grad():
+                for i in range(0, len(qt), 100_000):
+                    chain.forward_kinematics(qt[i : i + 100_000]).get_matrix()
+
+        if n < 1_000_000:
+            run_pk()  # warm-up (allocator, first-call setup)
+        t_pk = _best_of(run_pk, repeats=1 if n >= 1_000_000 else 3)
+        rows.append((f"{name} fk  n={n:.0e}", n / t_ours, n / t_pk))
+
+    # IK targets: half reachable (FK of q inside the limits), half random positions near the arm
+    q = rng.uniform(robot.lower, robot.upper, size=(n_ik, 6))
+    T = np.array(robot.fk(q))
+    half = n_ik // 2
+    c1 = float(robot.ik_params.c1)
+    T[half:, :3, 3] = rng.uniform(-1.0, 1.0, size=(n_ik - half, 3)) + np.array([0.0, 0.0, c1])
+    Tj = jax.device_put(T)
+    robot.ik(Tj)[1].block_until_ready()
+    t_ours = _best_of(lambda: robot.ik(Tj)[1].block_until_ready())
+    ours = np.asarray(robot.ik(Tj)[1]).any(-1)
+
+    idx = np.concatenate([np.arange(n_pk // 2), half + np.arange(n_pk - n_pk // 2)])
+    limits = torch.tensor(np.stack([robot.lower, robot.upper], axis=1))
+    solver = pk.PseudoInverseIK(
+        chain,
+        max_iterations=100,
+        num_retries=8,
+        joint_limits=limits,
+        early_stopping_any_converged=True,
+        pos_tolerance=1e-4,
+        rot_tolerance=1e-3,
+        lr=0.5,
+    )
+    Tt = pk.Transform3d(matrix=torch.tensor(T[idx]), dtype=torch.float64)
+    t0 = time.perf_counter()
+    sol = solver.solve(Tt)
+    t_pk = time.perf_counter() - t0
+    theirs = sol.converged_any.numpy()
+    agree = float((theirs == ours[idx]).mean())
+    rows.append((f"{name} ik  n={n_ik:.0e} (pk: {n_pk})", n_ik / t_ours, n_pk / t_pk))
+    print(
+        f"  {name}: verdicts agree on {agree:.1%} of {n_pk} targets "
+        f"(ours feasible {ours[idx].mean():.1%}, pk converged {theirs.mean():.1%}; "
+        f"ours feasible on the full set {ours.mean():.1%})"
+    )
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="small batches (smoke test)")
+    args = ap.parse_args()
+    batches = [1_000, 10_000] if args.quick else [1_000, 100_000, 1_000_000]
+    n_ik, n_pk = (2_000, 50) if args.quick else (100_000, 100)
+    print(f"device: {jax.devices()[0].platform}, torch threads {torch.get_num_threads()}, float64")
+    rows = []
+    for name in ("puma560", "irb120"):
+        rows += bench_arm(name, batches, n_ik, n_pk)
+    print(f"\n{'case':<34}{'ours /s':>14}{'pk /s':>14}{'ratio':>10}")
+    for case, ours, theirs in rows:
+        print(f"{case:<34}{ours:>14.3g}{theirs:>14.3g}{ours / theirs:>9.0f}x")
+
+
+if __name__ == "__main__":
+    main()
