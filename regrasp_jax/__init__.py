@@ -5,6 +5,7 @@ from regrasp_jax.geometry import Facet, ObjectGeometry, load_object, object_from
 from regrasp_jax.intervals import IntervalSet, RowIntervals, grid_to_intervals
 from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
 from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
+from regrasp_jax.robot import Robot, load_robot
 from regrasp_jax.task import (
     Task,
     load_task,
@@ -21,12 +22,14 @@ __all__ = [
     "ObjectGeometry",
     "PlacementClasses",
     "RegraspInputError",
+    "Robot",
     "RowIntervals",
     "T_world_object",
     "Task",
     "builtin_part",
     "grid_to_intervals",
     "load_object",
+    "load_robot",
     "load_task",
     "object_from_mesh",
     "parse_resolution",
