@@ -22,12 +22,12 @@ Validity of a branch = reachable AND inside the joint limits AND FK(q) matches t
 ROT_TOL on rotation-matrix entries; looser for float32). A joint whose range is wider than 2π gets the
 in-range representative closest to the centre of its range.
 
-Margins (rad; > 0 exactly where valid): min over (a) reach slack, the distance in metres of the
-shoulder-to-wrist length s from the ends of its feasible interval [|c2 - k|, c2 + k] (where the acos
-arguments reach ±1), and for b ≠ 0 the slack ρ - |b| of the sqrt argument, both divided by the reach scale
-c2 (a metre of slack ≈ c2 rad of elbow motion... i.e. turned into radians of elbow angle); (b) the
-joint-limit slack of every joint. Kinks: where the min switches, at the angle wrap of a joint, and at the
-wrist singularity (θ4, θ6 jump there).
+Margins (rad; > 0 exactly where valid): the min of (a) the reach slack, i.e. how far (m) the
+shoulder-to-wrist length s is inside its feasible interval [|c2 - k|, c2 + k] (the ends are where the
+acos arguments reach ±1), and for b ≠ 0 the slack ρ - |b| of the sqrt argument, both divided by the
+reach scale c2 so that a metre of slack reads as the elbow rotation that would use it up; (b) the
+joint-limit slack of every joint. Kinks: where the min switches, at the angle wrap of a joint
+(centre ± π), and at the wrist singularity (θ4, θ6 jump there); gradients stay finite at all of them.
 """
 
 from __future__ import annotations
