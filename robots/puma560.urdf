@@ -61,19 +61,19 @@
     <parent link="link_1"/><child link="link_2"/>
     <origin xyz="0 0 0.67183" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.9198621771937625" upper="1.9198621771937625" effort="186.4" velocity="1.4"/>
+    <limit lower="-0.7853981633974483" upper="3.9269908169872414" effort="186.4" velocity="1.4"/>
   </joint>
   <joint name="joint_3" type="revolute">
     <parent link="link_2"/><child link="link_3"/>
     <origin xyz="0.4318 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-2.356194490192345" upper="2.356194490192345" effort="89.4" velocity="1.4"/>
+    <limit lower="-3.9269908169872414" upper="0.7853981633974483" effort="89.4" velocity="1.4"/>
   </joint>
   <joint name="joint_4" type="revolute">
     <parent link="link_3"/><child link="link_4"/>
     <origin xyz="0.0203 -0.15005 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-4.642575810304916" upper="4.642575810304916" effort="24.2" velocity="2.0"/>
+    <limit lower="-1.9198621771937625" upper="2.9670597283903604" effort="24.2" velocity="2.0"/>
   </joint>
   <joint name="joint_5" type="revolute">
     <parent link="link_4"/><child link="link_5"/>

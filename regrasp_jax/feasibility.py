@@ -1,0 +1,389 @@
+"""Feasibility of (grasp class, ϑ) × (placement class, φ): the constraints of PAPER.md, one sample each.
+
+The model (``MapModel``: part, classes, gripper, robot) is static and closed over; the query
+(``Layout``: table point H, table centre, robot base) is a pytree, so maps can be differentiated with
+respect to it. Kernels are written for ONE (ϑ, φ) and batched with ``jax.vmap``.
+
+Constraints, in the order ``rejected_by`` reports the first that fails:
+1 ``hand-object``  the hand (jaw at the class width) sinks into the part beyond ``contact_tol``;
+2 ``contact-area`` the pad covers less than the gripper's minimum contact area;
+3 ``hand-table``   a hand box within ``clearance`` of the table box, with the jaw closed, opened to
+                   min(width + 2·retreat, max opening), or opened and backed off ``retreat`` along −i;
+4 ``ik``           no IK branch within the joint limits reaches the flange pose;
+5 ``arm-table``    every branch that reaches it has a link capsule within ``clearance`` of the table;
+and at the pick / destination situations 6 ``hand-obstacle``, 7 ``arm-obstacle`` (obstacle boxes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from regrasp_jax._typing import ArrayLike
+from regrasp_jax.grasps import T_object_hand
+from regrasp_jax.ik import ik_kernel
+from regrasp_jax.model import Model
+from regrasp_jax.sdf import box_box_separation, sdf_box
+from regrasp_jax.task import Box
+
+REJECTED_BY_NAMES = (
+    "feasible",
+    "hand-object",
+    "contact-area",
+    "hand-table",
+    "ik",
+    "arm-table",
+    "hand-obstacle",
+    "arm-obstacle",
+)
+HAND_OBJECT, CONTACT_AREA, HAND_TABLE, IK, ARM_TABLE, HAND_OBSTACLE, ARM_OBSTACLE = range(1, 8)
+
+CONTACT_TOL = 5e-4  # m: a pad touching its feature may sit this deep (DESIGN.md plan tolerance "contact")
+CLEARANCE = 1e-3  # m: hand and arm keep this far from the table and obstacles ("clearance")
+RETREAT = 0.01  # m: the jaw opens by 2·RETREAT to let go, and the hand backs off RETREAT along −i
+N_OBJECT_POINTS = 3000  # surface samples of the part for the hand-object test (vertices, edges, faces)
+_AXIS_EPS = 1e-9  # |d × e| below this: segment parallel to a box axis, that cross axis is dropped
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The query: where the table point is, where the table and the robot stand (a pytree)."""
+
+    table_point: Float[Array, "3"]  # H, m, on the table's top face
+    table_center: Float[Array, "2"]  # m, footprint centre (x, y)
+    T_world_root: Float[Array, "4 4"]  # the robot's URDF root in the cell
+
+
+jax.tree_util.register_dataclass(
+    Layout, data_fields=["table_point", "table_center", "T_world_root"], meta_fields=[]
+)
+
+
+def layout_of(model: Model, dtype: Any = jnp.float32) -> Layout:
+    """The task's own layout, as arrays of ``dtype``."""
+    t = model.task
+    return Layout(
+        jnp.asarray(t.table.point, dtype=dtype),
+        jnp.asarray(t.table.center, dtype=dtype),
+        jnp.asarray(t.T_world_root, dtype=dtype),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class MapModel:
+    """Static arrays of a model, ready to be closed over by the kernels (numpy, float64)."""
+
+    model: Model
+    T_object_grasp: np.ndarray  # (n_grasp, 4, 4)
+    T_hand_flange: np.ndarray  # (4, 4)
+    widths: np.ndarray  # (n_grasp,)
+    R_rest: np.ndarray  # (n_place, 3, 3)
+    H_object: np.ndarray  # (n_place, 3)
+    box_half: np.ndarray  # (n_box, 3) hand boxes
+    T_flange_box: np.ndarray  # (n_box, 4, 4) jaw closed
+    box_open_sign: np.ndarray  # (n_box,) +1 finger+, −1 finger−, 0 fixed parts
+    hand_i: np.ndarray  # (3,) flange frame
+    hand_k: np.ndarray  # (3,) flange frame
+    max_opening: float
+    table_size: np.ndarray  # (2,)
+    object_points: np.ndarray  # (n_point, 3) object frame
+    contact_tol: float = CONTACT_TOL
+    clearance: float = CLEARANCE
+    retreat: float = RETREAT
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def n_grasp(self) -> int:
+        """Number of grasp classes."""
+        return len(self.widths)
+
+    @property
+    def n_place(self) -> int:
+        """Number of placement classes."""
+        return len(self.H_object)
+
+
+def map_model(
+    model: Model,
+    *,
+    contact_tol: float = CONTACT_TOL,
+    clearance: float = CLEARANCE,
+    retreat: float = RETREAT,
+    n_object_points: int = N_OBJECT_POINTS,
+) -> MapModel:
+    """Collect the static arrays the kernels need from a loaded ``Model``."""
+    if model.robot is None:
+        raise ValueError("map_model needs a model loaded with its robot")
+    g = model.gripper
+    boxes = g.boxes
+    return MapModel(
+        model=model,
+        T_object_grasp=np.asarray(model.grasps.T_object_grasp, dtype=np.float64).reshape(-1, 4, 4),
+        T_hand_flange=np.asarray(model.grasps.T_hand_flange, dtype=np.float64),
+        widths=np.asarray(model.grasps.widths, dtype=np.float64),
+        R_rest=np.asarray(model.placements.R_rest, dtype=np.float64).reshape(-1, 3, 3),
+        H_object=np.asarray(model.placements.H_object, dtype=np.float64).reshape(-1, 3),
+        box_half=np.array([b.half_extents for b in boxes], dtype=np.float64),
+        T_flange_box=np.array([b.T_flange_box for b in boxes], dtype=np.float64),
+        box_open_sign=np.array([{"finger+": 1.0, "finger-": -1.0}.get(b.name, 0.0) for b in boxes]),
+        hand_i=np.asarray(g.hand_i, dtype=np.float64),
+        hand_k=np.asarray(g.hand_k, dtype=np.float64),
+        max_opening=float(g.max_opening),
+        table_size=np.asarray(model.task.table.size, dtype=np.float64),
+        object_points=np.asarray(model.geometry.surface_samples(n_object_points), dtype=np.float64),
+        contact_tol=contact_tol,
+        clearance=clearance,
+        retreat=retreat,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Geometry of one sample.
+
+
+def T_object_flange_at(mm: MapModel, i: Int[ArrayLike, ""], theta: Float[ArrayLike, ""], dtype) -> Array:
+    """(4, 4) flange pose in the object frame for class ``i`` (traced) at ϑ (rad)."""
+    T_object_grasp = jnp.asarray(mm.T_object_grasp, dtype=dtype)[i]
+    return T_object_hand(T_object_grasp, theta) @ jnp.asarray(mm.T_hand_flange, dtype=dtype)
+
+
+def T_world_object_at(mm: MapModel, j: Int[ArrayLike, ""], phi: Float[ArrayLike, ""], H: Array) -> Array:
+    """(4, 4) ``Trans(H) · Rz(φ) · R_j · Trans(−H_j)`` for placement ``j`` (traced) and φ (rad)."""
+    dtype = H.dtype
+    R_j = jnp.asarray(mm.R_rest, dtype=dtype)[j]
+    H_j = jnp.asarray(mm.H_object, dtype=dtype)[j]
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    Rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=dtype)
+    R = Rz @ R_j
+    top = jnp.concatenate([R, (H - R @ H_j)[:, None]], axis=1)
+    return jnp.concatenate([top, jnp.array([[0.0, 0.0, 0.0, 1.0]], dtype=dtype)], axis=0)
+
+
+def hand_boxes(mm: MapModel, width: Array, dtype) -> tuple[Array, Array]:
+    """Hand boxes in the flange frame for the three hand states, (3·n_box, 4, 4) poses and half extents.
+
+    States: jaw closed on the part (``width``), opened to min(width + 2·retreat, max opening), and
+    opened and backed off ``retreat`` along −hand_i.
+    """
+    T = jnp.asarray(mm.T_flange_box, dtype=dtype)
+    sign = jnp.asarray(mm.box_open_sign, dtype=dtype)
+    k = jnp.asarray(mm.hand_k, dtype=dtype)
+    i = jnp.asarray(mm.hand_i, dtype=dtype)
+    opened = jnp.minimum(width + 2.0 * mm.retreat, mm.max_opening)
+    poses = []
+    for w, back in ((width, 0.0), (opened, 0.0), (opened, mm.retreat)):
+        shift = (0.5 * w * sign)[:, None] * k[None, :] - back * i[None, :]
+        poses.append(T.at[:, :3, 3].add(shift))
+    half = jnp.asarray(mm.box_half, dtype=dtype)
+    return jnp.concatenate(poses, axis=0), jnp.concatenate([half, half, half], axis=0)
+
+
+def segment_aabb_separation(a: Array, b: Array, center: Array, half: Array) -> Array:
+    """Separating-axis margin (m) of segment ab and an axis-aligned box: > 0 iff they are disjoint.
+
+    Axes: the 3 box axes and the 3 cross products of the segment with them (a segment is a box with two
+    zero half extents), so the verdict is exact; the value is continuous in a, b and the box.
+    """
+    m = 0.5 * (a + b) - center
+    h = 0.5 * (b - a)
+    face_gap = jnp.abs(m) - jnp.abs(h) - half  # (3,)
+    e = jnp.eye(3, dtype=a.dtype)
+    cross = jnp.cross(h[None, :], e)  # (3, 3), rows h × e_k
+    sq = jnp.sum(cross * cross, axis=1)
+    ok = sq > _AXIS_EPS**2 * jnp.maximum(jnp.sum(h * h), 1e-30)
+    n = cross / jnp.sqrt(jnp.where(ok, sq, 1.0))[:, None]
+    cross_gap = jnp.abs(n @ m) - jnp.abs(n) @ half
+    return jnp.maximum(jnp.max(face_gap), jnp.max(jnp.where(ok, cross_gap, -jnp.inf)))
+
+
+def table_box(layout: Layout, mm: MapModel) -> tuple[Array, Array]:
+    """The table as an axis-aligned box (centre (3,), half extents (3,)): top at H.z, down to the floor."""
+    H = layout.table_point
+    dtype = H.dtype
+    half_xy = 0.5 * jnp.asarray(mm.table_size, dtype=dtype)
+    center = jnp.concatenate([layout.table_center, 0.5 * H[2:3]])
+    half = jnp.concatenate([half_xy, 0.5 * H[2:3]])
+    return center, half
+
+
+# --------------------------------------------------------------------------------------------------
+# Constraints on their own axes.
+
+
+def hand_object_margin(mm: MapModel, i: Int[ArrayLike, ""], theta: Float[ArrayLike, ""], dtype) -> Array:
+    """(1) m: min over part surface samples and hand boxes of (box SDF + contact_tol); > 0 iff clear."""
+    T_of = T_object_flange_at(mm, i, theta, dtype)
+    width = jnp.asarray(mm.widths, dtype=dtype)[i]
+    T = jnp.asarray(mm.T_flange_box, dtype=dtype)
+    sign = jnp.asarray(mm.box_open_sign, dtype=dtype)
+    k = jnp.asarray(mm.hand_k, dtype=dtype)
+    T_closed = T.at[:, :3, 3].add((0.5 * width * sign)[:, None] * k[None, :])
+    T_object_box = T_of[None] @ T_closed  # (n_box, 4, 4)
+    pts = jnp.asarray(mm.object_points, dtype=dtype)
+    half = jnp.asarray(mm.box_half, dtype=dtype)
+
+    def per_box(T_ob, h):
+        local = (pts - T_ob[:3, 3]) @ T_ob[:3, :3]
+        return jnp.min(jax.vmap(sdf_box, in_axes=(0, None))(local, h))
+
+    return jnp.min(jax.vmap(per_box)(T_object_box, half)) + mm.contact_tol
+
+
+def contact_area_margin(mm: MapModel, theta: np.ndarray) -> np.ndarray:
+    """(2) (n_grasp, n_theta) m²: pad area on the contact region minus the minimum (numpy, exact)."""
+    gc = mm.model.grasps
+    out = np.empty((mm.n_grasp, len(theta)))
+    for i in range(mm.n_grasp):
+        out[i] = gc.contact_area(i, theta) - gc.min_contact_area
+    return out
+
+
+def cell_margins(
+    mm: MapModel,
+    layout: Layout,
+    i: Int[ArrayLike, ""],
+    j: Int[ArrayLike, ""],
+    theta: Float[ArrayLike, ""],
+    phi: Float[ArrayLike, ""],
+) -> dict[str, Array]:
+    """Margins of ONE cell at the regrasp place: hand-table (m), per-branch IK (rad) and arm-table (m).
+
+    Returns ``hand_table`` (), ``ik`` (8,), ``arm_table`` (8,), ``q`` (8, 6); each > 0 iff satisfied.
+    """
+    dtype = layout.table_point.dtype
+    T_world_object = T_world_object_at(mm, j, phi, layout.table_point)
+    T_world_flange = T_world_object @ T_object_flange_at(mm, i, theta, dtype)
+    center, half = table_box(layout, mm)
+    # (3) hand vs table: the table box, inflated by the clearance, against every hand box and state
+    T_boxes, halves = hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
+    T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
+    sep = jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_table, half))(
+        T_boxes, halves
+    )
+    hand_table = jnp.min(sep) - mm.clearance
+    q, valid, ik_margin, arm_table = _arm(mm, layout.T_world_root, T_world_flange, center, half)
+    del valid
+    return {"hand_table": hand_table, "ik": ik_margin, "arm_table": arm_table, "q": q}
+
+
+def _arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array, half: Array):
+    """IK at the flange pose and, per branch, the arm's clearance from one axis-aligned box."""
+    robot = mm.model.robot
+    assert robot is not None
+    R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
+    R_rf = R_wr.T @ T_world_flange[:3, :3]
+    p_rf = R_wr.T @ (T_world_flange[:3, 3] - p_wr)
+    q, valid, ik_margin = ik_kernel(robot.ik_params, R_rf, p_rf)
+    a_root, b_root = robot.link_capsules(q)  # (8, n_capsule, 3)
+    a_world = a_root @ R_wr.T + p_wr
+    b_world = b_root @ R_wr.T + p_wr
+    radii = jnp.asarray(robot.capsule_radii, dtype=T_world_flange.dtype)
+    seg = jax.vmap(jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None))
+    gaps = seg(a_world, b_world, center, half) - radii[None, :]  # (8, n_capsule)
+    arm_margin = jnp.min(gaps, axis=1) - mm.clearance
+    return q, valid, ik_margin, arm_margin
+
+
+def cell_codes(mm: MapModel, layout: Layout, i, j, theta, phi) -> tuple[Array, Array]:
+    """Verdict of ONE cell (hand-object and contact area excluded): code uint8 and the branch used (int8)."""
+    m = cell_margins(mm, layout, i, j, theta, phi)
+    ik_ok = m["ik"] > 0
+    arm_ok = ik_ok & (m["arm_table"] > 0)
+    branch = jnp.where(jnp.any(arm_ok), jnp.argmax(arm_ok), -1).astype(jnp.int8)
+    code = jnp.where(
+        m["hand_table"] <= 0,
+        HAND_TABLE,
+        jnp.where(~jnp.any(ik_ok), IK, jnp.where(~jnp.any(arm_ok), ARM_TABLE, 0)),
+    ).astype(jnp.uint8)
+    return code, branch
+
+
+# --------------------------------------------------------------------------------------------------
+# Situations: the pick (start) and destination (goal) poses with their obstacle boxes.
+
+
+def situation_codes(
+    mm: MapModel,
+    T_world_root: Array,
+    T_world_object: Array,
+    obstacle_T: Array,
+    obstacle_half: Array,
+    i: Int[ArrayLike, ""],
+    theta: Float[ArrayLike, ""],
+) -> tuple[Array, Array]:
+    """Verdict of ONE (class, ϑ) at a situation (hand-object/contact excluded): code, branch."""
+    dtype = T_world_object.dtype
+    T_world_flange = T_world_object @ T_object_flange_at(mm, i, theta, dtype)
+    T_boxes, halves = hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
+    n_obs = obstacle_T.shape[0]
+    if n_obs:
+        sep = jax.vmap(
+            lambda T_o, h_o: jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_o, h_o))(
+                T_boxes, halves
+            )
+        )(obstacle_T, obstacle_half)
+        hand_ok = jnp.min(sep) - mm.clearance > 0
+    else:
+        hand_ok = jnp.array(True)
+    robot = mm.model.robot
+    assert robot is not None
+    R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
+    q, valid, ik_margin = ik_kernel(
+        robot.ik_params, R_wr.T @ T_world_flange[:3, :3], R_wr.T @ (T_world_flange[:3, 3] - p_wr)
+    )
+    ik_ok = ik_margin > 0
+    if n_obs:
+        a_root, b_root = robot.link_capsules(q)
+        a_w, b_w = a_root @ R_wr.T + p_wr, b_root @ R_wr.T + p_wr
+        radii = jnp.asarray(robot.capsule_radii, dtype=dtype)
+
+        def gap_to(T_o, h_o):
+            # the segment in the obstacle's frame, against its axis-aligned box
+            a_l = (a_w - T_o[:3, 3]) @ T_o[:3, :3]
+            b_l = (b_w - T_o[:3, 3]) @ T_o[:3, :3]
+            f = jax.vmap(
+                jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None)
+            )
+            return jnp.min(f(a_l, b_l, jnp.zeros(3, dtype=dtype), h_o) - radii[None, :], axis=1)
+
+        arm_gap = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (8,)
+        arm_ok = ik_ok & (arm_gap > 0)
+    else:
+        arm_ok = ik_ok
+    branch = jnp.where(jnp.any(arm_ok), jnp.argmax(arm_ok), -1).astype(jnp.int8)
+    code = jnp.where(
+        ~hand_ok, HAND_OBSTACLE, jnp.where(~jnp.any(ik_ok), IK, jnp.where(~jnp.any(arm_ok), ARM_OBSTACLE, 0))
+    ).astype(jnp.uint8)
+    return code, branch
+
+
+def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:
+    """(n_obs, 4, 4) poses and (n_obs, 3) half extents of situation boxes."""
+    T = np.array([b.T_world_box for b in obstacles], dtype=np.float64).reshape(-1, 4, 4)
+    half = np.array([0.5 * np.asarray(b.size) for b in obstacles], dtype=np.float64).reshape(-1, 3)
+    return jnp.asarray(T, dtype=dtype), jnp.asarray(half, dtype=dtype)
+
+
+__all__ = [
+    "CLEARANCE",
+    "CONTACT_TOL",
+    "REJECTED_BY_NAMES",
+    "RETREAT",
+    "Layout",
+    "MapModel",
+    "cell_codes",
+    "cell_margins",
+    "contact_area_margin",
+    "hand_boxes",
+    "hand_object_margin",
+    "layout_of",
+    "map_model",
+    "segment_aabb_separation",
+    "situation_codes",
+    "table_box",
+]
