@@ -333,7 +333,7 @@ def situation_codes(
     robot = mm.model.robot
     assert robot is not None
     R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
-    q, valid, ik_margin = ik_kernel(
+    q, _valid, ik_margin = ik_kernel(
         robot.ik_params, R_wr.T @ T_world_flange[:3, :3], R_wr.T @ (T_world_flange[:3, 3] - p_wr)
     )
     ik_ok = ik_margin > 0

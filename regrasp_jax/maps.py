@@ -154,7 +154,7 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
             hand_ok = jnp.min(sep) > 0
         else:
             hand_ok = jnp.array(True)
-        q, valid, ik_margin, arm_margin = F._arm(mm, layout.T_world_root, T_world_flange, center, half)
+        _q, _valid, ik_margin, arm_margin = F._arm(mm, layout.T_world_root, T_world_flange, center, half)
         ik_ok = ik_margin > 0
         arm_ok = ik_ok & (arm_margin > 0)
         branch = jnp.where(jnp.any(arm_ok), jnp.argmax(arm_ok), -1).astype(jnp.int8)
