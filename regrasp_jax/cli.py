@@ -52,8 +52,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         out = Path(args.pictures)
         viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
         viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
-    if model.grasps.diagnosis:
-        print(f"warning: {model.grasps.diagnosis}", file=sys.stderr)
     if args.json:
         _print_json(report)
     else:
@@ -138,10 +136,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["REGRASP_NO_CACHE"] = "1"
     handler = COMMANDS[args.command][0]
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("default")
-            warnings.formatwarning = _one_line_warning  # type: ignore[assignment]
-            return handler(args)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                return handler(args)
+            finally:
+                _print_warnings(caught)
     except RegraspInputError as e:
         print(f"regrasp {args.command}: error: {e}", file=sys.stderr)
         return EXIT_INPUT
@@ -159,8 +159,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
-def _one_line_warning(message, category, filename, lineno, line=None) -> str:
-    return f"warning: {message}\n"
+def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    """Each distinct warning once, as one line (library deprecation noise left out)."""
+    seen: set[str] = set()
+    for w in caught:
+        text = str(w.message).strip()
+        if issubclass(w.category, DeprecationWarning) or text in seen:
+            continue
+        seen.add(text)
+        print(f"warning: {text}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -403,3 +403,50 @@ def load_map_npz(path: Path) -> FeasibilityMap:
     """Read a ``map.npz`` written by ``regrasp map`` (no pickles)."""
     with np.load(path, allow_pickle=False) as data:
         return _from_arrays({k: data[k] for k in data.files})
+
+
+# --------------------------------------------------------------------------------------------------
+# Situations: which (class, ϑ) the arm can hold at the pick pose and at the destination.
+
+
+@dataclass(frozen=True)
+class SituationMap:
+    """Feasibility of every (i, ϑ_a) at one fixed object pose with its obstacle boxes."""
+
+    codes: np.ndarray  # (n_grasp, n_theta) uint8
+    branch: np.ndarray  # (n_grasp, n_theta) int8
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(n_grasp, n_theta) bool."""
+        return self.codes == 0
+
+
+def situation_map(
+    mm: MapModel, layout: Layout, situation: Any, theta: np.ndarray, classes: np.ndarray | None = None
+) -> SituationMap:
+    """Codes of (class, ϑ) pairs at a situation (``task.Situation``): for every class, or for ``classes``."""
+    dtype = layout.table_point.dtype
+    classes = np.arange(mm.n_grasp) if classes is None else np.asarray(classes)
+    ii, tt = np.meshgrid(classes, np.asarray(theta, dtype=np.float64), indexing="ij")
+    i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
+    T_obs, half_obs = F.obstacle_arrays(situation.obstacles, dtype)
+    T_wo = jnp.asarray(situation.T_world_object, dtype=dtype)
+    fn = jax.jit(
+        jax.vmap(
+            lambda a, t, T_root: F.situation_codes(mm, T_root, T_wo, T_obs, half_obs, a, t), (0, 0, None)
+        )
+    )
+    ho = _jitted(mm, "hand_object", jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)))
+    hand_object = np.asarray(ho(jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype))) > 0
+    area_ok = np.empty(len(i_flat), dtype=bool)
+    for cls in np.unique(i_flat):
+        sel = i_flat == cls
+        gc = mm.model.grasps
+        area_ok[sel] = gc.contact_area(int(cls), t_flat[sel]) >= gc.min_contact_area
+    codes, branch = (
+        np.asarray(x) for x in fn(jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype), layout.T_world_root)
+    )
+    codes = np.where(~hand_object, F.HAND_OBJECT, np.where(~area_ok, F.CONTACT_AREA, codes)).astype(np.uint8)
+    branch = np.where(codes == 0, branch, -1).astype(np.int8)
+    return SituationMap(codes.reshape(ii.shape), branch.reshape(ii.shape))

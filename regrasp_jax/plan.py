@@ -1,0 +1,255 @@
+"""``Plan``: the concrete regrasp sequence — angles, poses, joint vectors — its JSON and ``verify``.
+
+The JSON is the ``regrasp-plan/1`` contract of DESIGN.md. ``verify`` re-checks every step from scratch
+(``verify.PlanChecker``: pytorch-kinematics FK, numpy/trimesh collision geometry), independent of the
+map that produced the plan; nothing is written that does not verify.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regrasp_jax.verify import CLEARANCE_TOL, CONTACT_TOL, POSE_TOL, Check, PlanChecker, VerificationError
+
+PLAN_SCHEMA = "regrasp-plan/1"
+
+
+@dataclass(frozen=True)
+class GraspStep:
+    """One grasp of the sequence: class, angle ϑ (rad), jaw width (m), ``T_object_flange`` (4, 4)."""
+
+    cls: int
+    kind: str
+    theta: float
+    width: float
+    T_object_flange: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlacementStep:
+    """One put-down: class, φ (rad), ``T_world_object`` (4, 4), arm with grasp s and with grasp s+1 (6,)."""
+
+    cls: int
+    phi: float
+    T_world_object: np.ndarray
+    q_place: np.ndarray
+    q_pick: np.ndarray
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A solved or infeasible answer to a task (see the plan-JSON contract)."""
+
+    status: str
+    regrasps: int | None
+    task: dict[str, Any]
+    gripper: dict[str, Any]
+    grasps: tuple[GraspStep, ...] = ()
+    placements: tuple[PlacementStep, ...] = ()
+    q_start: np.ndarray | None = None
+    q_goal: np.ndarray | None = None
+    diagnosis: str = ""
+    info: dict[str, Any] = field(default_factory=dict)  # extra facts (reachable classes, timings)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``regrasp-plan/1`` object (lists, floats; 4x4 matrices row-major)."""
+        out: dict[str, Any] = {
+            "schema": PLAN_SCHEMA,
+            "status": self.status,
+            "regrasps": self.regrasps,
+            "task": self.task,
+            "tolerances": {"pose": POSE_TOL, "contact": CONTACT_TOL, "clearance": CLEARANCE_TOL},
+            "gripper": self.gripper,
+            "grasps": [
+                {
+                    "class": g.cls,
+                    "kind": g.kind,
+                    "theta": float(g.theta),
+                    "width": float(g.width),
+                    "T_object_flange": _mat(g.T_object_flange),
+                }
+                for g in self.grasps
+            ],
+            "placements": [
+                {
+                    "class": p.cls,
+                    "phi": float(p.phi),
+                    "T_world_object": _mat(p.T_world_object),
+                    "q_place": _vec(p.q_place),
+                    "q_pick": _vec(p.q_pick),
+                }
+                for p in self.placements
+            ],
+            "q_start": None if self.q_start is None else _vec(self.q_start),
+            "q_goal": None if self.q_goal is None else _vec(self.q_goal),
+        }
+        if self.status != "solved" or self.diagnosis:
+            out["diagnosis"] = self.diagnosis
+        if self.info:
+            out["info"] = self.info
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Plan:
+        """Read a ``regrasp-plan/1`` object back."""
+        if data.get("schema") != PLAN_SCHEMA:
+            from regrasp_jax.errors import RegraspInputError
+
+            raise RegraspInputError(
+                f"not a {PLAN_SCHEMA} plan (schema {data.get('schema')!r})",
+                fix="pass a file written by `regrasp plan`",
+            )
+        return cls(
+            status=data["status"],
+            regrasps=data["regrasps"],
+            task=data["task"],
+            gripper=data["gripper"],
+            grasps=tuple(
+                GraspStep(g["class"], g["kind"], g["theta"], g["width"], np.asarray(g["T_object_flange"]))
+                for g in data["grasps"]
+            ),
+            placements=tuple(
+                PlacementStep(
+                    p["class"],
+                    p["phi"],
+                    np.asarray(p["T_world_object"]),
+                    np.asarray(p["q_place"]),
+                    np.asarray(p["q_pick"]),
+                )
+                for p in data["placements"]
+            ),
+            q_start=None if data.get("q_start") is None else np.asarray(data["q_start"]),
+            q_goal=None if data.get("q_goal") is None else np.asarray(data["q_goal"]),
+            diagnosis=data.get("diagnosis", ""),
+            info=data.get("info", {}),
+        )
+
+    def dumps(self) -> str:
+        """JSON text of the plan."""
+        return json.dumps(self.to_json(), indent=2) + "\n"
+
+    def verify(self, model: Any) -> list[Check]:
+        """Every check of the plan, recomputed from scratch for ``model`` (the plan's own task)."""
+        return verify_plan(self, model)
+
+
+def _mat(T: np.ndarray) -> list[list[float]]:
+    return (np.asarray(T, dtype=np.float64) + 0.0).tolist()
+
+
+def _vec(q: np.ndarray) -> list[float]:
+    return (np.asarray(q, dtype=np.float64) + 0.0).tolist()
+
+
+def verify_plan(plan: Plan, model: Any) -> list[Check]:
+    """Re-check a plan: poses by FK, limits, hand/part, pads, hand and arm vs table and obstacles,
+    stable placements, start and goal. An infeasible plan has nothing to check but its status.
+    """
+    checks: list[Check] = []
+    if plan.status != "solved":
+        return [
+            Check(
+                "status", plan.status == "infeasible" and bool(plan.diagnosis), "infeasible, with a diagnosis"
+            )
+        ]
+    pc = PlanChecker(model)
+    task = model.task
+    gc = model.grasps
+    add = lambda name, result: checks.append(Check(name, bool(result[0]), result[1]))  # noqa: E731
+    n_g, n_p = len(plan.grasps), len(plan.placements)
+    add(
+        "counts",
+        (
+            n_g == n_p + 1 and plan.regrasps == n_p,
+            f"{n_g} grasps, {n_p} placements, {plan.regrasps} regrasps",
+        ),
+    )
+    for s, g in enumerate(plan.grasps):
+        from regrasp_jax.grasps import T_object_flange as class_flange
+
+        expected = np.asarray(class_flange(gc, g.cls, g.theta), dtype=np.float64)
+        add(
+            f"grasp {s}: class pose",
+            (
+                np.max(np.abs(expected - g.T_object_flange)) < POSE_TOL * 10,
+                "T_object_flange is class frame at ϑ",
+            ),
+        )
+        add(f"grasp {s}: width", (abs(g.width - gc.widths[g.cls]) < 1e-9, f"width {g.width * 1000:.2f} mm"))
+        add(f"grasp {s}: hand vs part", pc.hand_object_clear(g.T_object_flange, g.width))
+        area = float(gc.contact_area(g.cls, np.array([g.theta]))[0])
+        add(
+            f"grasp {s}: pad area",
+            (area >= gc.min_contact_area, f"{area * 1e4:.2f} cm² ≥ {gc.min_contact_area * 1e4:.2f} cm²"),
+        )
+    table = [pc.table_box()]
+    for s, p in enumerate(plan.placements):
+        add(f"placement {s}: stable", pc.stable_on_table(p.cls, p.T_world_object))
+        for label, q, g in (("place", p.q_place, plan.grasps[s]), ("pick", p.q_pick, plan.grasps[s + 1])):
+            T_world_flange = p.T_world_object @ g.T_object_flange
+            add(f"placement {s} {label}: FK and limits", pc.pose_matches(q, T_world_flange))
+            add(f"placement {s} {label}: hand vs table", pc.hand_clear_of(T_world_flange, g.width, table))
+            add(f"placement {s} {label}: arm vs table", pc.arm_clear_of(q, table))
+    # start and goal
+    first, last = plan.grasps[0], plan.grasps[-1]
+    if task.start.pick is not None:
+        checks.extend(_situation_checks(pc, "start", task.start.pick, first, plan.q_start))
+    else:
+        ok = first.cls == task.start.grasp_class and abs(first.theta - task.start.theta) < 1e-9
+        checks.append(
+            Check(
+                "start", ok, f"first grasp G{first.cls} at {np.degrees(first.theta):.3f}° is the held grasp"
+            )
+        )
+    if task.goal.place is not None:
+        checks.extend(_situation_checks(pc, "goal", task.goal.place, last, plan.q_goal))
+    else:
+        lo, hi = task.goal.theta_range
+        d = (last.theta - lo) % (2 * np.pi)
+        ok = last.cls == task.goal.grasp_class and (d <= (hi - lo) + 1e-9 or abs(d - 2 * np.pi) < 1e-9)
+        checks.append(
+            Check("goal", ok, f"last grasp G{last.cls} at {np.degrees(last.theta):.3f}° in the goal range")
+        )
+    return checks
+
+
+def _situation_checks(
+    pc: PlanChecker, name: str, situation: Any, grasp: GraspStep, q: np.ndarray | None
+) -> list[Check]:
+    if q is None:
+        return [Check(f"{name}: joint vector", False, "the plan has no joint vector for the situation")]
+    boxes = [(b.T_world_box, 0.5 * np.asarray(b.size)) for b in situation.obstacles]
+    T_world_flange = situation.T_world_object @ grasp.T_object_flange
+    out = []
+    for label, result in (
+        ("FK and limits", pc.pose_matches(q, T_world_flange)),
+        ("hand vs obstacles", pc.hand_clear_of(T_world_flange, grasp.width, boxes)),
+        ("arm vs obstacles", pc.arm_clear_of(q, boxes)),
+    ):
+        out.append(Check(f"{name}: {label}", bool(result[0]), result[1]))
+    return out
+
+
+def require_verified(plan: Plan, model: Any) -> list[Check]:
+    """``verify`` and raise ``VerificationError`` listing the failed checks, if any."""
+    checks = plan.verify(model)
+    failed = [c for c in checks if not c.ok]
+    if failed:
+        raise VerificationError(
+            "plan failed verification: " + "; ".join(f"{c.name} ({c.detail})" for c in failed)
+        )
+    return checks
+
+
+def write_plan(plan: Plan, model: Any, path: Path) -> list[Check]:
+    """Verify, then write the plan JSON atomically; returns the checks."""
+    from regrasp_jax.cache import atomic_write_text
+
+    checks = require_verified(plan, model)
+    atomic_write_text(Path(path), plan.dumps())
+    return checks
