@@ -5,8 +5,11 @@ Only the CLI and notebooks import this module (matplotlib stays out of the compu
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
@@ -15,12 +18,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch, Rectangle
+from mpl_toolkits.mplot3d import Axes3D
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from regrasp_jax.feasibility import REJECTED_BY_NAMES
 from regrasp_jax.geometry import ObjectGeometry
 from regrasp_jax.grasps import GraspClasses
+from regrasp_jax.maps import FeasibilityMap
+from regrasp_jax.model import Model
 from regrasp_jax.placements import PlacementClasses
 
 PART_COLOUR = "#b8c4d6"
@@ -140,6 +148,626 @@ def placements_figure(geometry: ObjectGeometry, placements: PlacementClasses) ->
     return fig
 
 
+# --------------------------------------------------------------------------------------------------
+# Feasibility maps: one fixed colour per `rejected_by` code, so every picture reads the same way.
+
+# Feasible is the one saturated colour; the reasons are muted so that the eye goes to what works.
+REJECTED_BY_COLOURS = (
+    "#1a9641",  # feasible
+    "#9db7d5",  # hand-object
+    "#cbb5dc",  # contact-area
+    "#e8d6a6",  # hand-table
+    "#e2a2a2",  # ik
+    "#b8a082",  # arm-table
+    "#a3d3ca",  # hand-obstacle
+    "#8e8e8e",  # arm-obstacle
+)
+_UNKNOWN_CODE_COLOUR = "#4d4d4d"  # a code this module does not know (a newer map file)
+_NO_FEASIBLE_EDGE = "#7a7a7a"
+_FEASIBLE_EDGE = "#0b4d22"
+_CELL_PIXELS = 90  # display resolution of one table cell; finer maps are block-reduced to this
+
+
+def code_colours(n_codes: int | None = None) -> np.ndarray:
+    """RGBA (n_codes, 4) of the `rejected_by` codes 0..n_codes−1 (code 0 = feasible, strong green)."""
+    n = len(REJECTED_BY_COLOURS) if n_codes is None else int(n_codes)
+    names = [
+        REJECTED_BY_COLOURS[c] if c < len(REJECTED_BY_COLOURS) else _UNKNOWN_CODE_COLOUR for c in range(n)
+    ]
+    return np.array([matplotlib.colors.to_rgba(c) for c in names])
+
+
+def _code_name(c: int) -> str:
+    return REJECTED_BY_NAMES[c] if c < len(REJECTED_BY_NAMES) else f"code {c}"
+
+
+def _reduce_codes(codes: np.ndarray, max_pixels: int) -> np.ndarray:
+    """Block-reduce a (n_theta, n_phi) code grid to at most ``max_pixels`` per axis.
+
+    A block is shown feasible when any of its cells is (a narrow feasible band is what the planner
+    uses, so it must not vanish at display size), else by its most frequent rejection code.
+    """
+    fa = max(1, math.ceil(codes.shape[0] / max_pixels))
+    fb = max(1, math.ceil(codes.shape[1] / max_pixels))
+    if fa == 1 and fb == 1:
+        return codes
+    na, nb = math.ceil(codes.shape[0] / fa), math.ceil(codes.shape[1] / fb)
+    # Pad by repeating the edge so that partial blocks vote with their own cells only.
+    padded = np.pad(codes, ((0, na * fa - codes.shape[0]), (0, nb * fb - codes.shape[1])), mode="edge")
+    blocks = padded.reshape(na, fa, nb, fb).transpose(0, 2, 1, 3).reshape(na, nb, fa * fb)
+    n_codes = int(codes.max()) + 1
+    counts = np.stack([(blocks == c).sum(axis=-1) for c in range(n_codes)], axis=-1)
+    out = np.argmax(counts[..., 1:], axis=-1).astype(codes.dtype) + 1 if n_codes > 1 else np.zeros((na, nb))
+    return np.where(counts[..., 0] > 0, 0, out).astype(codes.dtype)
+
+
+def _code_image(codes: np.ndarray, colours: np.ndarray, max_pixels: int | None = None) -> np.ndarray:
+    """RGBA image (n_phi, n_theta, 4) of a (n_theta, n_phi) code grid: ϑ to the right, φ upwards."""
+    c = codes if max_pixels is None else _reduce_codes(codes, max_pixels)
+    c = np.minimum(c.astype(np.int64), len(colours) - 1)
+    return colours[c.T]
+
+
+def _map_colours(fmap: FeasibilityMap) -> np.ndarray:
+    top = int(fmap.rejected_by.max()) + 1 if fmap.rejected_by.size else 1
+    return code_colours(max(len(REJECTED_BY_COLOURS), top))
+
+
+def _legend_handles(rejected_by: np.ndarray, colours: np.ndarray) -> list[Patch]:
+    """One legend entry per code, labelled with its share of ``rejected_by``; every known code is listed."""
+    total = max(rejected_by.size, 1)
+    counts = np.bincount(rejected_by.ravel().astype(np.int64), minlength=len(colours))
+    handles = []
+    for c in range(len(colours)):
+        label = f"{_code_name(c)}  {_percent(counts[c] / total)}"
+        handles.append(Patch(facecolor=colours[c], edgecolor="#333333", linewidth=0.5, label=label))
+    return handles
+
+
+def _percent(f: float) -> str:
+    if f <= 0:
+        return "0%"
+    if f < 0.01:
+        return f"{100 * f:.1f}%"
+    return f"{100 * f:.0f}%"
+
+
+def _grasp_label(fmap: FeasibilityMap, grasps: GraspClasses | None, i: int) -> str:
+    width = f"w = {1000 * float(fmap.widths[i]):.0f} mm"
+    kind = grasps.kinds[i] if grasps is not None and i < len(grasps.kinds) else ""
+    return f"G{i} {kind}\n{width}" if kind else f"G{i}\n{width}"
+
+
+def _place_label(placements: PlacementClasses | None, j: int) -> str:
+    if placements is None or j >= placements.n_place:
+        return f"P{j}"
+    return f"P{j}\nmargin {1000 * float(placements.stability_margin[j]):.0f} mm"
+
+
+def map_table_figure(
+    fmap: FeasibilityMap,
+    grasps: GraspClasses | None = None,
+    placements: PlacementClasses | None = None,
+    max_rows: int = 30,
+    max_cols: int = 12,
+) -> Figure:
+    """The grasp-placement table (the paper's Figure 5): a (ϑ, φ) picture per pair (G_i, P_j).
+
+    Rows are grasp classes, columns placement classes; each cell shows ``fmap.rejected_by[i, j]``
+    (n_theta, n_phi) with ϑ to the right and φ upwards (both 0..360°), coloured by the reason a cell
+    fails, with the pair's feasible fraction under it. Pairs with no feasible cell are greyed and
+    hatched. At most ``max_rows`` × ``max_cols`` pairs are drawn (the first classes).
+    """
+    n_grasp, n_place = fmap.shape[0], fmap.shape[1]
+    rows, cols = min(n_grasp, max_rows), min(n_place, max_cols)
+    colours = _map_colours(fmap)
+    cell, gap_x, gap_y = 0.8, 0.12, 0.32  # inches: cell side, gap between columns / rows (fraction text)
+    label_w, header_h, legend_h = 1.45, 0.75, 1.0
+    grid_w = max(cols, 1) * (cell + gap_x)
+    grid_h = max(rows, 1) * (cell + gap_y)
+    fig_w, fig_h = label_w + grid_w + 0.3, header_h + grid_h + legend_h
+    fig = plt.figure(figsize=(max(fig_w, 7.5), fig_h))
+    ax = fig.add_axes(
+        (label_w / fig.get_figwidth(), legend_h / fig_h, grid_w / fig.get_figwidth(), grid_h / fig_h)
+    )
+    # Axis units are inches, y downwards, so cell (i, j) sits at row i, column j like a printed table.
+    ax.set_xlim(0, grid_w)
+    ax.set_ylim(grid_h, 0)
+    ax.set_axis_off()
+    fractions = fmap.grid.mean(axis=(2, 3)) if fmap.rejected_by.size else np.zeros((n_grasp, n_place))
+    for i in range(rows):
+        y0 = i * (cell + gap_y)
+        ax.text(-0.1, y0 + 0.5 * cell, _grasp_label(fmap, grasps, i), ha="right", va="center", fontsize=8)
+        for j in range(cols):
+            x0 = j * (cell + gap_x)
+            img = _code_image(fmap.rejected_by[i, j], colours, _CELL_PIXELS)
+            ax.imshow(img, extent=(x0, x0 + cell, y0 + cell, y0), origin="lower", interpolation="nearest")
+            f = float(fractions[i, j])
+            if f > 0:
+                ax.add_patch(
+                    Rectangle((x0, y0), cell, cell, fill=False, edgecolor=_FEASIBLE_EDGE, linewidth=1.2)
+                )
+                style: dict[str, Any] = {"color": _FEASIBLE_EDGE, "fontweight": "bold"}
+            else:
+                ax.add_patch(Rectangle((x0, y0), cell, cell, facecolor="white", alpha=0.45, edgecolor="none"))
+                ax.add_patch(
+                    Rectangle(
+                        (x0, y0),
+                        cell,
+                        cell,
+                        fill=False,
+                        hatch="////",
+                        edgecolor=_NO_FEASIBLE_EDGE,
+                        linewidth=0.6,
+                    )
+                )
+                style = {"color": "#777777"}
+            ax.text(
+                x0 + 0.5 * cell, y0 + cell + 0.04, _percent(f), ha="center", va="top", fontsize=7, **style
+            )
+    for j in range(cols):
+        x0 = j * (cell + gap_x)
+        ax.text(x0 + 0.5 * cell, -0.08, _place_label(placements, j), ha="center", va="bottom", fontsize=8)
+    shown = (
+        ""
+        if (rows, cols) == (n_grasp, n_place)
+        else f" (first {rows} × {cols} of {n_grasp} × {n_place} shown)"
+    )
+    total = float(fmap.grid.mean()) if fmap.rejected_by.size else 0.0
+    fig.suptitle(
+        f"Grasp-placement table: {n_grasp} grasp classes × {n_place} placements{shown}, "
+        f"{_percent(total)} of all (ϑ, φ) feasible",
+        fontsize=11,
+        y=1 - 0.12 / fig_h,
+        va="top",
+    )
+    fig.text(
+        0.5,
+        1 - 0.42 / fig_h,
+        "each cell: grasp angle ϑ 0→360° left to right, table rotation φ 0→360° bottom to top;"
+        " number = feasible fraction; hatched = no feasible (ϑ, φ)",
+        ha="center",
+        va="top",
+        fontsize=8,
+        color="#444444",
+    )
+    fig.legend(
+        handles=_legend_handles(fmap.rejected_by, colours),
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.05 / fig_h),
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+        title="colour = first constraint that rejects the cell (share of the whole map)",
+        title_fontsize=8,
+    )
+    return fig
+
+
+def pair_heatmap_figure(fmap: FeasibilityMap, i: int, j: int) -> Figure:
+    """One large (ϑ, φ) heatmap of the pair (G_i, P_j) in degrees, coloured by ``rejected_by``."""
+    codes = fmap.rejected_by[i, j]  # (n_theta, n_phi)
+    colours = _map_colours(fmap)
+    theta, phi = np.degrees(fmap.theta), np.degrees(fmap.phi)
+    dt = 360.0 / max(len(theta), 1)
+    dp = 360.0 / max(len(phi), 1)
+    # Sample a is the angle 360·a/n; its pixel is centred there.
+    extent = (
+        (theta[0] - dt / 2, theta[-1] + dt / 2, phi[0] - dp / 2, phi[-1] + dp / 2) if codes.size else None
+    )
+    fig, ax = plt.subplots(figsize=(8.8, 6.2))
+    if codes.size:
+        ax.imshow(
+            _code_image(codes, colours), extent=extent, origin="lower", interpolation="nearest", aspect="auto"
+        )
+    ax.set_xlabel("ϑ (deg), grasp angle about w_i")
+    ax.set_ylabel("φ (deg), rotation about the vertical")
+    ticks = np.arange(0, 361, 45)
+    ax.set_xticks(ticks)
+    ax.set_yticks(ticks)
+    ax.set_xlim(0 - dt / 2, 360 - dt / 2)
+    ax.set_ylim(0 - dp / 2, 360 - dp / 2)
+    ax.set_aspect("equal")
+    frac = float((codes == 0).mean()) if codes.size else 0.0
+    ax.set_title(
+        f"G{i} × P{j}: {_percent(frac)} of (ϑ, φ) feasible  ({codes.shape[0]} × {codes.shape[1]} samples)",
+        fontsize=11,
+    )
+    ax.legend(
+        handles=_legend_handles(codes, colours),
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        fontsize=9,
+        title="first failing constraint\n(share of this pair)",
+        title_fontsize=9,
+        frameon=False,
+    )
+    return fig
+
+
+def map_summary_figure(fmap: FeasibilityMap) -> Figure:
+    """Bar chart: the share of all map cells (n_grasp·n_place·n_theta·n_phi) per ``rejected_by`` code."""
+    colours = _map_colours(fmap)
+    total = max(fmap.rejected_by.size, 1)
+    counts = np.bincount(fmap.rejected_by.ravel().astype(np.int64), minlength=len(colours))
+    shares = counts / total
+    names = [_code_name(c) for c in range(len(colours))]
+    fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(names) + 1.2))
+    y = np.arange(len(names))
+    ax.barh(y, 100 * shares, color=colours, edgecolor="#333333", linewidth=0.5)
+    ax.set_yticks(y, names)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 105)
+    ax.set_xlabel("share of all (G_i, P_j, ϑ, φ) cells (%)")
+    for k, s in enumerate(shares):
+        ax.text(100 * s + 1, k, f"{_percent(float(s))}  ({counts[k]:,})", va="center", fontsize=8)
+    g, p, t, f = fmap.shape
+    ax.set_title(f"Why cells fail: {g} grasps × {p} placements × {t} ϑ × {f} φ", fontsize=10)
+    ax.spines[["top", "right"]].set_visible(False)
+    fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------------------------------
+# Plans in 3D: table, part, hand and arm at each put-down and pick-up.
+
+ARM_COLOUR = "#f28e2b"
+PALM_COLOUR = "#4e5a65"
+FINGER_COLOUR = "#2b6fb3"
+TABLE_COLOUR = "#d9c4a0"
+OBSTACLE_COLOUR = "#e15759"
+PLAN_PART_COLOUR = "#a05195"
+VIEW_ELEV, VIEW_AZIM = 25.0, -65.0  # from the robot's right (−y) side: arm, table and hand all in sight
+CLOSE_ELEV = 12.0  # close-ups look in from low, so the hand above does not hide the part
+CLOSE_HALF = 0.13  # m: half side of the close-up cube around the part
+CLOSE_LIFT = 0.05  # m: the cube's centre sits this far above the part's, where the hand is
+_CYL_SIDES = 12
+_BOX_QUADS = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
+_BOX_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+
+class _Scene:
+    """Polygons of one 3D picture with their colours, drawn as ONE collection.
+
+    One collection lets matplotlib depth-sort every face against every other (separate collections
+    are sorted as wholes, which puts the hand behind the table or the part inside the arm).
+    """
+
+    def __init__(self) -> None:
+        self.polys: list[np.ndarray] = []
+        self.faces: list[tuple[float, float, float, float]] = []
+        self.edges: list[tuple[float, float, float, float]] = []
+        self.points: list[np.ndarray] = []  # what the close-up and whole views must contain
+        self.clip: tuple[np.ndarray, np.ndarray] | None = None
+
+    def add(
+        self, polys: Sequence[np.ndarray], colour: str, alpha: float, edge: str | None = None, lw_alpha=0.6
+    ):
+        fc = matplotlib.colors.to_rgba(colour, alpha)
+        ec = matplotlib.colors.to_rgba(edge if edge is not None else colour, lw_alpha)
+        for p in polys:
+            if self.clip is not None:
+                lo, hi = self.clip
+                c = p.mean(axis=0)
+                if np.any(c < lo) or np.any(c > hi):
+                    continue
+            self.polys.append(p)
+            self.faces.append(fc)
+            self.edges.append(ec)
+            self.points.append(p)
+
+    def box(self, half: np.ndarray, T: np.ndarray, colour: str, alpha: float, edge: str = "#333333") -> None:
+        half = np.asarray(half, dtype=float)
+        if self.clip is not None and _axis_aligned(T):
+            # Cut world-aligned boxes (table, fixtures) to the view so a close-up shows their near part.
+            lo, hi = self.clip
+            c = T[:3, 3]
+            a, b = np.maximum(c - half, lo), np.minimum(c + half, hi)
+            if np.any(b <= a):
+                return
+            T = np.eye(4)
+            T[:3, 3] = 0.5 * (a + b)
+            half = 0.5 * (b - a)
+            clip, self.clip = self.clip, None
+            self.box(half, T, colour, alpha, edge)
+            self.clip = clip
+            return
+        corners = _transform(T, _BOX_SIGNS * half)
+        self.add([corners[list(q)] for q in _BOX_QUADS], colour, alpha, edge)
+
+    def capsule(self, a: np.ndarray, b: np.ndarray, r: float, colour: str, alpha: float = 0.95) -> None:
+        """A link capsule: a cylinder from a to b (m) of radius r with a sphere at each end."""
+        d = b - a
+        length = float(np.linalg.norm(d))
+        axis = d / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
+        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        ring = np.linspace(0, 2 * np.pi, _CYL_SIDES, endpoint=False)
+        circle = np.cos(ring)[:, None] * e1 + np.sin(ring)[:, None] * e2  # (sides, 3) unit
+        polys = []
+        if length > 1e-9:
+            # Short pieces along the axis, so a close-up drops only the part of a link outside its view.
+            n_seg = max(1, min(12, math.ceil(length / max(r, 1e-3))))
+            for t0, t1 in itertools.pairwise(np.linspace(0.0, 1.0, n_seg + 1)):
+                p0, p1 = a + t0 * d, a + t1 * d
+                for k in range(_CYL_SIDES):
+                    k1 = (k + 1) % _CYL_SIDES
+                    polys.append(
+                        np.array(
+                            [p0 + r * circle[k], p0 + r * circle[k1], p1 + r * circle[k1], p1 + r * circle[k]]
+                        )
+                    )
+        # Hemispheres on the ends (latitude bands); a zero-length capsule is a sphere.
+        lats = np.linspace(0.0, 0.5 * np.pi, 4)
+        for end, sgn in ((a, -1.0), (b, 1.0)):
+            for l0, l1 in itertools.pairwise(lats):
+                c0, c1 = end + sgn * r * np.sin(l0) * axis, end + sgn * r * np.sin(l1) * axis
+                r0, r1 = r * np.cos(l0), r * np.cos(l1)
+                for k in range(_CYL_SIDES):
+                    k1 = (k + 1) % _CYL_SIDES
+                    polys.append(
+                        np.array(
+                            [
+                                c0 + r0 * circle[k],
+                                c0 + r0 * circle[k1],
+                                c1 + r1 * circle[k1],
+                                c1 + r1 * circle[k],
+                            ]
+                        )
+                    )
+        self.add(polys, colour, alpha, edge="#7a4a1a", lw_alpha=0.12)
+
+    def draw(self, ax: Axes3D) -> None:
+        if self.polys:
+            ax.add_collection3d(
+                Poly3DCollection(self.polys, facecolors=self.faces, edgecolors=self.edges, linewidths=0.3)
+            )
+
+
+def _axes3d(fig: Figure, rows: int, cols: int, k: int) -> Axes3D:
+    return cast(Axes3D, fig.add_subplot(rows, cols, k, projection="3d"))
+
+
+def _axis_aligned(T: np.ndarray) -> bool:
+    return bool(np.allclose(np.abs(T[:3, :3]), np.eye(3), atol=1e-9))
+
+
+def _np(x: Any) -> np.ndarray:
+    return np.asarray(x, dtype=float)
+
+
+def _plan_table(plan: Mapping[str, Any], model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Table point H (3,), footprint size (2,) and centre (2,) m: the plan's own, else the task's."""
+    t = dict(plan.get("task", {}) or {}).get("table") or {}
+    tab = model.task.table
+    point = _np(t.get("point", tab.point))
+    size = _np(t.get("size", tab.size))
+    center = _np(t.get("center", tab.center))
+    return point, size, center
+
+
+def _hand_boxes(
+    plan: Mapping[str, Any], model: Model, width: float
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, half extents (3,), T_flange_box (4, 4)) with the jaw open to ``width`` m."""
+    g = plan.get("gripper") or {}
+    boxes = g.get("boxes")
+    hand_k = _np(g.get("hand_k", model.gripper.hand_k))
+    if not boxes:
+        boxes = model.gripper.to_dict()["boxes"]
+    out = []
+    for b in boxes:
+        T = _np(b["T_flange_box"]).copy()
+        sign = {"finger+": 1.0, "finger-": -1.0}.get(b["name"], 0.0)
+        T[:3, 3] += sign * 0.5 * width * hand_k
+        out.append((str(b["name"]), _np(b["half_extents"]), T))
+    return out
+
+
+def _add_arm_and_hand(
+    scene: _Scene,
+    plan: Mapping[str, Any],
+    model: Model,
+    q: Sequence[float] | None,
+    width: float,
+    T_world_flange,
+) -> None:
+    """Arm capsules at q (when there is an arm and a q) and the hand at FK(q) (else at ``T_world_flange``)."""
+    T_world_root = _np(model.task.T_world_root)
+    robot = model.robot
+    if q is not None and robot is not None:
+        qa = _np(q)
+        a, b = (_transform(T_world_root, _np(x)) for x in robot.link_capsules(qa))
+        for c in range(len(a)):
+            # In a close-up the arm is context, not subject: let the hand and part show through it.
+            alpha = 0.4 if scene.clip is not None else 0.95
+            scene.capsule(a[c], b[c], float(robot.capsule_radii[c]), ARM_COLOUR, alpha)
+        T_world_flange = T_world_root @ _np(robot.fk(qa))
+    if T_world_flange is None:
+        return
+    for name, half, T_fb in _hand_boxes(plan, model, width):
+        # See-through hand: the part it holds is what the picture is about.
+        finger = name.startswith("finger")
+        colour = FINGER_COLOUR if finger else PALM_COLOUR
+        scene.box(half, T_world_flange @ T_fb, colour, 0.8 if finger else 0.5, edge="#1c1c1c")
+
+
+def _situation_scene(
+    plan: Mapping[str, Any],
+    model: Model,
+    T_world_object: np.ndarray,
+    grasp: Mapping[str, Any] | None,
+    q: Sequence[float] | None,
+    obstacles: Sequence[Any] = (),
+    with_table: bool = True,
+    close: bool = False,
+) -> _Scene:
+    """Table (optional), obstacle boxes, the part at ``T_world_object`` and the arm/hand holding it."""
+    scene = _Scene()
+    if close:
+        c = _transform(T_world_object, _np(model.geometry.mesh.vertices)).mean(axis=0)
+        c = c + np.array([0.0, 0.0, CLOSE_LIFT])
+        scene.clip = (c - CLOSE_HALF, c + CLOSE_HALF)
+    if with_table:
+        H, size, center = _plan_table(plan, model)
+        T = np.eye(4)
+        T[:3, 3] = [center[0], center[1], 0.5 * H[2]]
+        scene.box(np.array([0.5 * size[0], 0.5 * size[1], 0.5 * H[2]]), T, TABLE_COLOUR, 0.35, edge="#8a7350")
+    for box in obstacles:
+        scene.box(0.5 * _np(box.size), _np(box.T_world_box), OBSTACLE_COLOUR, 0.3, edge="#8c2d2f")
+    v, f = _np(model.geometry.mesh.vertices), np.asarray(model.geometry.mesh.faces)
+    part = _transform(T_world_object, v)
+    clip, scene.clip = scene.clip, None  # the part is the subject: never cut it
+    scene.add(list(part[f]), PLAN_PART_COLOUR, 1.0, edge="#3d1a38", lw_alpha=0.5)
+    scene.clip = clip
+    if grasp is not None:
+        T_world_flange = T_world_object @ _np(grasp["T_object_flange"])
+        _add_arm_and_hand(scene, plan, model, q, float(grasp.get("width", 0.0)), T_world_flange)
+    return scene
+
+
+def _finish_axes(ax: Axes3D, scene: _Scene, title: str) -> None:
+    scene.draw(ax)
+    if scene.clip is not None:
+        lo, hi = scene.clip
+        pts = np.stack([lo, hi])
+    elif scene.points:
+        pts = np.concatenate(scene.points)
+    else:
+        pts = np.zeros((1, 3))
+    pts = np.concatenate([pts, np.zeros((1, 3))]) if scene.clip is None else pts  # the floor under the base
+    set_equal_3d(ax, pts, pad=0.02)
+    ax.view_init(elev=VIEW_ELEV if scene.clip is None else CLOSE_ELEV, azim=VIEW_AZIM)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x (m)", fontsize=7, labelpad=-8)
+    ax.set_ylabel("y (m)", fontsize=7, labelpad=-8)
+    ax.set_zlabel("z (m)", fontsize=7, labelpad=-8)
+    ax.tick_params(labelsize=6, pad=-3)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        cast(Any, axis).set_pane_color((0.97, 0.97, 0.97, 1.0))
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(float(x)) % 360:.0f}°"
+
+
+def _grasp_text(grasp: Mapping[str, Any]) -> str:
+    return f"grasp G{grasp['class']} at ϑ = {_deg(grasp['theta'])}"
+
+
+def _step_panels(plan: Mapping[str, Any], model: Model, s: int, close: bool) -> list[tuple[_Scene, str]]:
+    """The put-down (grasp s) and pick-up (grasp s+1) scenes of placement s, with their titles."""
+    p = plan["placements"][s]
+    T = _np(p["T_world_object"])
+    g0, g1 = plan["grasps"][s], plan["grasps"][s + 1]
+    where = f"P{p['class']} at φ = {_deg(p['phi'])}"
+    put = _situation_scene(plan, model, T, g0, p.get("q_place"), close=close)
+    pick = _situation_scene(plan, model, T, g1, p.get("q_pick"), close=close)
+    return [
+        (put, f"step {s}: put down in {where},\n{_grasp_text(g0)}"),
+        (pick, f"step {s}: pick up from {where},\n{_grasp_text(g1)}"),
+    ]
+
+
+def plan_step_figure(plan: Mapping[str, Any], model: Model, step: int) -> Figure:
+    """Put-down ``step`` of a plan (its ``placements[step]``) in 3D: a row for place, one for pick.
+
+    Each row has a close-up of part and hand (left) and the whole cell (right). ``plan`` is the
+    plan-JSON contract's dict; poses in m, angles in rad.
+    """
+    n = len(plan.get("placements", []))
+    if not 0 <= step < n:
+        raise IndexError(f"step {step} out of range: the plan has {n} put-down(s)")
+    fig = plt.figure(figsize=(11.0, 10.5))
+    close = _step_panels(plan, model, step, close=True)
+    whole = _step_panels(plan, model, step, close=False)
+    for r in range(2):
+        for c, (scene, title) in enumerate((close[r], whole[r])):
+            ax = _axes3d(fig, 2, 2, 2 * r + c + 1)
+            _finish_axes(ax, scene, title + ("  (close-up)" if c == 0 else "  (whole cell)"))
+    fig.suptitle(_legend_line(plan), fontsize=9, y=0.995)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.93, wspace=0.05, hspace=0.12)
+    return fig
+
+
+def _legend_line(plan: Mapping[str, Any]) -> str:
+    k = plan.get("regrasps", len(plan.get("placements", [])))
+    return (
+        f"plan with {k} regrasp(s) — purple: part; orange: arm links; dark grey: palm; blue: fingers;"
+        " tan: table; red: obstacles"
+    )
+
+
+def _situation_rows(plan: Mapping[str, Any], model: Model) -> tuple[list, list]:
+    """(title, T_world_object, grasp, q, obstacles) for the start pick and goal place, where the task has them."""
+    start, goal = [], []
+    grasps = plan.get("grasps", [])
+    pick, place = model.task.start.pick, model.task.goal.place
+    if pick is not None:
+        g = grasps[0] if grasps else None
+        txt = f"start: pick at the start situation, {_grasp_text(g)}" if g else "start: the pick situation"
+        start.append((txt, _np(pick.T_world_object), g, plan.get("q_start"), pick.obstacles))
+    if place is not None:
+        g = grasps[-1] if grasps else None
+        txt = f"goal: place at the destination, {_grasp_text(g)}" if g else "goal: the destination"
+        goal.append((txt, _np(place.T_world_object), g, plan.get("q_goal"), place.obstacles))
+    return start, goal
+
+
+def plan_overview_figure(plan: Mapping[str, Any], model: Model) -> Figure:
+    """Every step of a plan on one page: a row per put-down (place with grasp s, pick with grasp s+1).
+
+    Rows for the task's start pick and goal place situations (close-up and whole cell, with their
+    obstacles) come first and last when the task has them.
+    """
+    start, goal = _situation_rows(plan, model)
+    n_steps = len(plan.get("placements", []))
+    rows: list[list[tuple[_Scene, str]]] = []
+    for title, T, g, q, obstacles in start:
+        rows.append(_situation_pair(plan, model, title, T, g, q, obstacles))
+    for s in range(n_steps):
+        rows.append(_step_panels(plan, model, s, close=True))
+    for title, T, g, q, obstacles in goal:
+        rows.append(_situation_pair(plan, model, title, T, g, q, obstacles))
+    status = plan.get("status", "solved")
+    if not rows:
+        fig = plt.figure(figsize=(6.0, 5.5))
+        ax = fig.add_subplot(1, 1, 1, projection="3d")
+        msg = "0 regrasps: the start grasp already satisfies the goal" if status == "solved" else str(status)
+        H, _, _ = _plan_table(plan, model)
+        _finish_axes(ax, _table_only(plan, model), f"{msg}\n(table point H = {np.round(H, 3).tolist()} m)")
+        return fig
+    fig = plt.figure(figsize=(10.5, 5.0 * len(rows) + 0.5))
+    for r, row in enumerate(rows):
+        for c, (scene, title) in enumerate(row):
+            ax = _axes3d(fig, len(rows), 2, 2 * r + c + 1)
+            _finish_axes(ax, scene, title)
+    fig.suptitle(_legend_line(plan), fontsize=9, y=1 - 0.05 / fig.get_figheight())
+    fig.subplots_adjust(
+        left=0.02, right=0.98, bottom=0.01, top=1 - 0.5 / fig.get_figheight(), wspace=0.05, hspace=0.12
+    )
+    return fig
+
+
+def _situation_pair(
+    plan: Mapping[str, Any], model: Model, title: str, T: np.ndarray, grasp, q, obstacles
+) -> list[tuple[_Scene, str]]:
+    close = _situation_scene(plan, model, T, grasp, q, obstacles, with_table=False, close=True)
+    whole = _situation_scene(plan, model, T, grasp, q, obstacles, with_table=True)
+    note = "" if grasp is None or q is not None else "  (no joint vector in the plan)"
+    return [(close, f"{title}{note}\n(close-up)"), (whole, f"{title}\n(whole cell)")]
+
+
+def _table_only(plan: Mapping[str, Any], model: Model) -> _Scene:
+    scene = _Scene()
+    H, size, center = _plan_table(plan, model)
+    T = np.eye(4)
+    T[:3, 3] = [center[0], center[1], 0.5 * H[2]]
+    scene.box(np.array([0.5 * size[0], 0.5 * size[1], 0.5 * H[2]]), T, TABLE_COLOUR, 0.35, edge="#8a7350")
+    return scene
+
+
 def save(fig: Figure, path: Path) -> Path:
     """Write a figure as PNG (atomically: a reader never sees half a file) and close it."""
     path = Path(path)
@@ -151,4 +779,18 @@ def save(fig: Figure, path: Path) -> Path:
     return path
 
 
-__all__ = ["draw_box", "draw_mesh", "grasp_classes_figure", "placements_figure", "save", "set_equal_3d"]
+__all__ = [
+    "REJECTED_BY_COLOURS",
+    "code_colours",
+    "draw_box",
+    "draw_mesh",
+    "grasp_classes_figure",
+    "map_summary_figure",
+    "map_table_figure",
+    "pair_heatmap_figure",
+    "placements_figure",
+    "plan_overview_figure",
+    "plan_step_figure",
+    "save",
+    "set_equal_3d",
+]
