@@ -76,19 +76,26 @@ def atomic_write_text(path: Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def save_npz(path: Path, arrays: Mapping[str, np.ndarray], *, key: str) -> Path:
-    """Write arrays as a compressed npz with its cache key and a checksum of the payload, atomically."""
-    payload = {name: np.asarray(a) for name, a in arrays.items()}
-    checksum = content_hash(*[payload[k] for k in sorted(payload)], sorted(payload))
-    fd, tmp = tempfile.mkstemp(prefix=f".{Path(path).name}.", suffix=".npz", dir=Path(path).parent)
+def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> Path:
+    """Write arrays as a compressed npz (no object arrays, so it loads with allow_pickle=False), atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
     os.close(fd)
     try:
-        np.savez_compressed(tmp, **payload, __key__=np.array(key), __checksum__=np.array(checksum))
+        np.savez_compressed(tmp, **{name: np.asarray(a) for name, a in arrays.items()})
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return Path(path)
+    return path
+
+
+def save_npz(path: Path, arrays: Mapping[str, np.ndarray], *, key: str) -> Path:
+    """Write arrays as a compressed npz with its cache key and a checksum of the payload, atomically."""
+    payload = {name: np.asarray(a) for name, a in arrays.items()}
+    checksum = content_hash(*[payload[k] for k in sorted(payload)], sorted(payload))
+    return atomic_save_npz(path, {**payload, "__key__": np.array(key), "__checksum__": np.array(checksum)})
 
 
 def load_npz(path: Path, *, key: str) -> dict[str, np.ndarray] | None:

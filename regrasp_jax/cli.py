@@ -78,6 +78,52 @@ def _print_inspect_text(report: dict[str, Any]) -> None:
         print(f"  P{p['class']:<3} normal {n}  margin {p['stability_margin'] * 1000:.1f} mm")
 
 
+def cmd_map(args: argparse.Namespace) -> int:
+    """``regrasp map TASK --out DIR [--json] [--pair I,J]``."""
+    from regrasp_jax import viz
+    from regrasp_jax.cache import atomic_save_npz
+    from regrasp_jax.pipeline import map_report, prepare
+
+    task = _load_task(args)
+    out = Path(args.out).resolve()
+    prep = prepare(task, use_cache=not args.no_cache, progress=not args.json, object_dir=out)
+    files = {"map": str(atomic_save_npz(out / "map.npz", prep.map_arrays()))}
+    fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
+    files["table"] = str(viz.save(fig, out / "map_table.png"))
+    for pair in args.pair or []:
+        i, j = _parse_pair(pair, prep.mm.n_grasp, prep.mm.n_place)
+        files[f"pair_{i}_{j}"] = str(
+            viz.save(viz.pair_heatmap_figure(prep.fmap, i, j), out / f"pair_G{i}_P{j}.png")
+        )
+    report = map_report(prep, files)
+    if args.json:
+        _print_json(report)
+    else:
+        print(
+            f"map {report['n_grasp']} grasp x {report['n_place']} placement classes at "
+            f"{report['n_theta']} x {report['n_phi']}: {100 * report['feasible_fraction']:.1f} % feasible "
+            f"({report['seconds']:.1f} s{', from the cache' if prep.from_cache else ''})"
+        )
+        for name, path in files.items():
+            print(f"  {name}: {path}")
+    return EXIT_OK
+
+
+def _parse_pair(text: str, n_grasp: int, n_place: int) -> tuple[int, int]:
+    try:
+        i, j = (int(x) for x in text.split(","))
+    except ValueError:
+        raise RegraspInputError(
+            f"--pair {text!r}: expected two integers I,J", fix="e.g. --pair 3,1"
+        ) from None
+    if not (0 <= i < n_grasp and 0 <= j < n_place):
+        raise RegraspInputError(
+            f"--pair {text}: there are {n_grasp} grasp classes and {n_place} placement classes",
+            fix="`regrasp inspect TASK` lists them",
+        )
+    return i, j
+
+
 REPO = Path(__file__).resolve().parent.parent
 DEMO_TASK = REPO / "scripts" / "tasks" / "l_bracket_fig1.yaml"
 
@@ -107,6 +153,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "demo": (cmd_demo, "run the paper's Figure 1 scene (L-bracket, PUMA 560, parallel jaw) end to end"),
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
+    "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
 }
 
 
@@ -124,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_task_options(p)
     p.add_argument("--json", action="store_true", help="print the regrasp-inspect/1 JSON")
     p.add_argument("--pictures", metavar="DIR", help="draw the classes into DIR")
+    p = sub.add_parser("map", help=COMMANDS["map"][1])
+    _add_task_options(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for map.npz and the pictures")
+    p.add_argument("--json", action="store_true", help="print the regrasp-map/1 JSON")
+    p.add_argument(
+        "--pair", action="append", metavar="I,J", help="also draw the large heatmap of pair (G_I, P_J)"
+    )
     return parser
 
 
