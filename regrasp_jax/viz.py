@@ -262,17 +262,16 @@ def map_table_figure(
     rows, cols = min(n_grasp, max_rows), min(n_place, max_cols)
     colours = _map_colours(fmap)
     cell, gap_x, gap_y = 0.8, 0.12, 0.32  # inches: cell side, gap between columns / rows (fraction text)
-    label_w, header_h, legend_h = 1.45, 0.75, 1.0
+    label_w, header_h, legend_h = 1.45, 1.1, 1.0
     grid_w = max(cols, 1) * (cell + gap_x)
     grid_h = max(rows, 1) * (cell + gap_y)
     fig_w, fig_h = label_w + grid_w + 0.3, header_h + grid_h + legend_h
     fig = plt.figure(figsize=(max(fig_w, 7.5), fig_h))
+    left = label_w + 0.5 * (fig.get_figwidth() - fig_w)  # centred when the title makes the page wider
     ax = fig.add_axes(
-        (label_w / fig.get_figwidth(), legend_h / fig_h, grid_w / fig.get_figwidth(), grid_h / fig_h)
+        (left / fig.get_figwidth(), legend_h / fig_h, grid_w / fig.get_figwidth(), grid_h / fig_h)
     )
     # Axis units are inches, y downwards, so cell (i, j) sits at row i, column j like a printed table.
-    ax.set_xlim(0, grid_w)
-    ax.set_ylim(grid_h, 0)
     ax.set_axis_off()
     fractions = fmap.grid.mean(axis=(2, 3)) if fmap.rejected_by.size else np.zeros((n_grasp, n_place))
     for i in range(rows):
@@ -305,6 +304,9 @@ def map_table_figure(
             ax.text(
                 x0 + 0.5 * cell, y0 + cell + 0.04, _percent(f), ha="center", va="top", fontsize=7, **style
             )
+    # imshow rescales the view to each image; put the whole table back in view.
+    ax.set_xlim(0, grid_w)
+    ax.set_ylim(grid_h, 0)
     for j in range(cols):
         x0 = j * (cell + gap_x)
         ax.text(x0 + 0.5 * cell, -0.08, _place_label(placements, j), ha="center", va="bottom", fontsize=8)
@@ -318,14 +320,14 @@ def map_table_figure(
         f"Grasp-placement table: {n_grasp} grasp classes × {n_place} placements{shown}, "
         f"{_percent(total)} of all (ϑ, φ) feasible",
         fontsize=11,
-        y=1 - 0.12 / fig_h,
+        y=1 - 0.08 / fig_h,
         va="top",
     )
     fig.text(
         0.5,
-        1 - 0.42 / fig_h,
-        "each cell: grasp angle ϑ 0→360° left to right, table rotation φ 0→360° bottom to top;"
-        " number = feasible fraction; hatched = no feasible (ϑ, φ)",
+        1 - 0.36 / fig_h,
+        "each cell: grasp angle ϑ 0→360° left to right, table rotation φ 0→360° bottom to top\n"
+        "number under a cell = its feasible fraction; hatched = the pair has no feasible (ϑ, φ)",
         ha="center",
         va="top",
         fontsize=8,
@@ -686,16 +688,16 @@ def plan_step_figure(plan: Mapping[str, Any], model: Model, step: int) -> Figure
         for c, (scene, title) in enumerate((close[r], whole[r])):
             ax = _axes3d(fig, 2, 2, 2 * r + c + 1)
             _finish_axes(ax, scene, title + ("  (close-up)" if c == 0 else "  (whole cell)"))
-    fig.suptitle(_legend_line(plan), fontsize=9, y=0.995)
-    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.93, wspace=0.05, hspace=0.12)
+    fig.suptitle(_legend_line(plan), fontsize=10, y=0.995, va="top")
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.91, wspace=0.05, hspace=0.15)
     return fig
 
 
 def _legend_line(plan: Mapping[str, Any]) -> str:
     k = plan.get("regrasps", len(plan.get("placements", [])))
     return (
-        f"plan with {k} regrasp(s) — purple: part; orange: arm links; dark grey: palm; blue: fingers;"
-        " tan: table; red: obstacles"
+        f"Plan with {k} regrasp(s)\n"
+        "purple: part; orange: arm links; dark grey: palm; blue: fingers; tan: table; red: obstacles"
     )
 
 
@@ -730,23 +732,16 @@ def plan_overview_figure(plan: Mapping[str, Any], model: Model) -> Figure:
         rows.append(_step_panels(plan, model, s, close=True))
     for title, T, g, q, obstacles in goal:
         rows.append(_situation_pair(plan, model, title, T, g, q, obstacles))
-    status = plan.get("status", "solved")
-    if not rows:
-        fig = plt.figure(figsize=(6.0, 5.5))
-        ax = fig.add_subplot(1, 1, 1, projection="3d")
-        msg = "0 regrasps: the start grasp already satisfies the goal" if status == "solved" else str(status)
-        H, _, _ = _plan_table(plan, model)
-        _finish_axes(ax, _table_only(plan, model), f"{msg}\n(table point H = {np.round(H, 3).tolist()} m)")
-        return fig
+    if not rows or plan.get("status", "solved") != "solved":
+        return _no_step_figure(plan, model)
     fig = plt.figure(figsize=(10.5, 5.0 * len(rows) + 0.5))
     for r, row in enumerate(rows):
         for c, (scene, title) in enumerate(row):
             ax = _axes3d(fig, len(rows), 2, 2 * r + c + 1)
             _finish_axes(ax, scene, title)
-    fig.suptitle(_legend_line(plan), fontsize=9, y=1 - 0.05 / fig.get_figheight())
-    fig.subplots_adjust(
-        left=0.02, right=0.98, bottom=0.01, top=1 - 0.5 / fig.get_figheight(), wspace=0.05, hspace=0.12
-    )
+    h = fig.get_figheight()
+    fig.suptitle(_legend_line(plan), fontsize=9, y=1 - 0.08 / h, va="top")
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.01, top=1 - 0.95 / h, wspace=0.05, hspace=0.2)
     return fig
 
 
@@ -759,13 +754,24 @@ def _situation_pair(
     return [(close, f"{title}{note}\n(close-up)"), (whole, f"{title}\n(whole cell)")]
 
 
-def _table_only(plan: Mapping[str, Any], model: Model) -> _Scene:
-    scene = _Scene()
-    H, size, center = _plan_table(plan, model)
-    T = np.eye(4)
-    T[:3, 3] = [center[0], center[1], 0.5 * H[2]]
-    scene.box(np.array([0.5 * size[0], 0.5 * size[1], 0.5 * H[2]]), T, TABLE_COLOUR, 0.35, edge="#8a7350")
-    return scene
+def _no_step_figure(plan: Mapping[str, Any], model: Model) -> Figure:
+    """A plan without put-downs or situations: the held grasp on the part, or the diagnosis."""
+    fig = plt.figure(figsize=(6.5, 6.0))
+    grasps = plan.get("grasps") or []
+    if plan.get("status", "solved") != "solved" or not grasps:
+        ax = fig.add_subplot(1, 1, 1)
+        ax.set_axis_off()
+        text = str(plan.get("diagnosis") or plan.get("status", "no steps"))
+        ax.text(0.5, 0.5, f"status: {plan.get('status', '?')}\n\n{text}", ha="center", va="center", wrap=True)
+        return fig
+    ax = _axes3d(fig, 1, 1, 1)
+    # The arm's pose is not known without a situation: show the hand on the part in the object frame.
+    scene = _situation_scene(plan, model, np.eye(4), grasps[0], None, with_table=False, close=True)
+    _finish_axes(ax, scene, f"0 regrasps: the start {_grasp_text(grasps[0])}\nalready satisfies the goal")
+    ax.set_xlabel("object x (m)", fontsize=7, labelpad=-8)
+    ax.set_ylabel("object y (m)", fontsize=7, labelpad=-8)
+    ax.set_zlabel("object z (m)", fontsize=7, labelpad=-8)
+    return fig
 
 
 def save(fig: Figure, path: Path) -> Path:
