@@ -6,6 +6,7 @@ from regrasp_jax.intervals import IntervalSet, RowIntervals, grid_to_intervals
 from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
 from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
 from regrasp_jax.robot import Robot, load_robot
+from regrasp_jax.search import Endpoint, GraspRows, SearchResult
 from regrasp_jax.task import (
     Task,
     load_task,
@@ -17,13 +18,16 @@ from regrasp_jax.task import (
 
 __all__ = [
     "BUILTIN_PARTS",
+    "Endpoint",
     "Facet",
+    "GraspRows",
     "IntervalSet",
     "ObjectGeometry",
     "PlacementClasses",
     "RegraspInputError",
     "Robot",
     "RowIntervals",
+    "SearchResult",
     "T_world_object",
     "Task",
     "builtin_part",
