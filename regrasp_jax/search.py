@@ -357,13 +357,21 @@ def _chain(
         ia, aa = np.nonzero(new_rows)
         xk = np.flatnonzero(new_x)
         for j in range(n_place):
-            k_row = ix.row.gather(ix.row_ids(ia, j, aa))
             k_ext = ix.ext.gather(ix.ext_ids(xk, j))
-            if k_row.size or k_ext.size:
-                phi[j] = IntervalSet.from_arrays(
-                    np.concatenate([phi[j].lo, ix.row.ri.lo[k_row], ix.ext.ri.lo[k_ext]]),
-                    np.concatenate([phi[j].hi, ix.row.ri.hi[k_row], ix.ext.ri.hi[k_ext]]),
-                )
+            if not (ia.size or k_ext.size):
+                continue
+            if rows.refine is None:
+                # Half-step rows unite to the half-step intervals of their OR: one row to convert
+                # instead of sorting every row's intervals.
+                g = grid_to_intervals(rows.grid[ia, j, aa].any(axis=0)).row(())
+                lo_r, hi_r = g.lo, g.hi
+            else:
+                k_row = ix.row.gather(ix.row_ids(ia, j, aa))
+                lo_r, hi_r = ix.row.ri.lo[k_row], ix.row.ri.hi[k_row]
+            phi[j] = IntervalSet.from_arrays(
+                np.concatenate([phi[j].lo, lo_r, ix.ext.ri.lo[k_ext]]),
+                np.concatenate([phi[j].hi, hi_r, ix.ext.ri.hi[k_ext]]),
+            )
         levels.append(
             Level(level, tuple(theta), tuple(phi), tuple(int(k) for k in np.flatnonzero(x_lev >= 0)))
         )
@@ -376,7 +384,12 @@ def _chain(
         col_lev[new_cols] = level
         cj, cb = np.nonzero(new_cols)
         for i in range(n_grasp):
-            if cj.size:
+            if not cj.size:
+                continue
+            if rows.refine is None:
+                g = grid_to_intervals(rows.grid[i][cj, :, cb].any(axis=0)).row(())
+                theta[i] = theta[i].union(g)
+            else:
                 theta[i] = ix.col.union(_col_ids(ix, i, cj, cb), theta[i])
         on_t = np.stack([s.contains(th) if not s.is_empty() else np.zeros(n_theta, bool) for s in theta])
         new_rows = on_t & (row_lev < 0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -141,10 +142,14 @@ def test_exact_rows_equal_brute_force_on_the_fine_grid(case):
     )
     s = Endpoint({i: IntervalSet.from_grid_row(start[i]) for i in range(n_grasp)})
     g = Endpoint({i: IntervalSet.from_grid_row(goal[i]) for i in range(n_grasp)})
-    res = search(rows, s, g, max_regrasps=64)
-    assert res.regrasps == brute_force_bfs(fine, start, goal)
-    if res.status == "solved":
-        check_path(rows, res, s, g)
+    best = brute_force_bfs(fine, start, goal)
+    # Refining on the map's own nearest-cell predicate moves the ends by less than half a step: the
+    # same answer, reached through the interval unions instead of the boolean ones.
+    for r in (rows, dataclasses.replace(rows, refine=hidden_predicate(fine))):
+        res = search(r, s, g, max_regrasps=64)
+        assert res.regrasps == best
+        if res.status == "solved":
+            check_path(r, res, s, g)
 
 
 def hidden_predicate(hidden: np.ndarray):
