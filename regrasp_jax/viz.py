@@ -346,8 +346,17 @@ def map_table_figure(
     return fig
 
 
-def pair_heatmap_figure(fmap: FeasibilityMap, i: int, j: int) -> Figure:
-    """One large (ϑ, φ) heatmap of the pair (G_i, P_j) in degrees, coloured by ``rejected_by``."""
+def pair_heatmap_figure(
+    fmap: FeasibilityMap,
+    i: int,
+    j: int,
+    grasps: GraspClasses | None = None,
+    placements: PlacementClasses | None = None,
+) -> Figure:
+    """One large (ϑ, φ) heatmap of the pair (G_i, P_j) in degrees, coloured by ``rejected_by``.
+
+    ``fmap.rejected_by[i, j]`` is (n_theta, n_phi); ``grasps``/``placements`` only add labels.
+    """
     codes = fmap.rejected_by[i, j]  # (n_theta, n_phi)
     colours = _map_colours(fmap)
     theta, phi = np.degrees(fmap.theta), np.degrees(fmap.phi)
@@ -371,8 +380,11 @@ def pair_heatmap_figure(fmap: FeasibilityMap, i: int, j: int) -> Figure:
     ax.set_ylim(0 - dp / 2, 360 - dp / 2)
     ax.set_aspect("equal")
     frac = float((codes == 0).mean()) if codes.size else 0.0
+    g_label = _grasp_label(fmap, grasps, i).replace("\n", ", ")
+    p_label = _place_label(placements, j).replace("\n", ", ")
     ax.set_title(
-        f"G{i} × P{j}: {_percent(frac)} of (ϑ, φ) feasible  ({codes.shape[0]} × {codes.shape[1]} samples)",
+        f"G{i} × P{j}: {_percent(frac)} of (ϑ, φ) feasible  ({codes.shape[0]} × {codes.shape[1]} samples)\n"
+        f"{g_label};  {p_label}",
         fontsize=11,
     )
     ax.legend(
@@ -422,6 +434,7 @@ PLAN_PART_COLOUR = "#a05195"
 VIEW_ELEV, VIEW_AZIM = 25.0, -65.0  # from the robot's right (−y) side: arm, table and hand all in sight
 CLOSE_ELEV = 12.0  # close-ups look in from low, so the hand above does not hide the part
 CLOSE_HALF = 0.13  # m: half side of the close-up cube around the part
+MISMATCH_WARN = 1e-3  # m: flange from FK(q) this far from the grasp's flange is flagged in the title
 CLOSE_LIFT = 0.05  # m: the cube's centre sits this far above the part's, where the hand is
 _CYL_SIDES = 12
 _BOX_QUADS = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
@@ -441,6 +454,7 @@ class _Scene:
         self.edges: list[tuple[float, float, float, float]] = []
         self.points: list[np.ndarray] = []  # what the close-up and whole views must contain
         self.clip: tuple[np.ndarray, np.ndarray] | None = None
+        self.note = ""  # appended to the panel title
 
     def add(
         self, polys: Sequence[np.ndarray], colour: str, alpha: float, edge: str | None = None, lw_alpha=0.6
@@ -585,7 +599,13 @@ def _add_arm_and_hand(
             # In a close-up the arm is context, not subject: let the hand and part show through it.
             alpha = 0.4 if scene.clip is not None else 0.95
             scene.capsule(a[c], b[c], float(robot.capsule_radii[c]), ARM_COLOUR, alpha)
-        T_world_flange = T_world_root @ _np(robot.fk(qa))
+        T_fk = T_world_root @ _np(robot.fk(qa))
+        if T_world_flange is not None:
+            # A joint vector that does not hold the grasp is a bug upstream; say so on the picture.
+            off = float(np.linalg.norm(T_fk[:3, 3] - _np(T_world_flange)[:3, 3]))
+            if off > MISMATCH_WARN:
+                scene.note = f"  [FK(q) is {1000 * off:.0f} mm off this grasp]"
+        T_world_flange = T_fk
     if T_world_flange is None:
         return
     for name, half, T_fb in _hand_boxes(plan, model, width):
@@ -641,7 +661,7 @@ def _finish_axes(ax: Axes3D, scene: _Scene, title: str) -> None:
     pts = np.concatenate([pts, np.zeros((1, 3))]) if scene.clip is None else pts  # the floor under the base
     set_equal_3d(ax, pts, pad=0.02)
     ax.view_init(elev=VIEW_ELEV if scene.clip is None else CLOSE_ELEV, azim=VIEW_AZIM)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title + scene.note, fontsize=9, color="#b00000" if scene.note else "black")
     ax.set_xlabel("x (m)", fontsize=7, labelpad=-8)
     ax.set_ylabel("y (m)", fontsize=7, labelpad=-8)
     ax.set_zlabel("z (m)", fontsize=7, labelpad=-8)

@@ -126,9 +126,9 @@ def test_map_table_figure_truncates(fmap, tmp_path):
     _saved(fig, tmp_path, "table_small.png")
 
 
-def test_pair_heatmap_figure(fmap, tmp_path):
+def test_pair_heatmap_figure(fmap, model, tmp_path):
     i, j = np.unravel_index(np.argmax(fmap.grid.mean(axis=(2, 3))), fmap.shape[:2])
-    fig = viz.pair_heatmap_figure(fmap, int(i), int(j))
+    fig = viz.pair_heatmap_figure(fmap, int(i), int(j), model.grasps, model.placements)
     assert _n_axes(fig) == 1
     ax = fig.axes[0]
     assert ax.get_xlabel().startswith("ϑ (deg)") and ax.get_ylabel().startswith("φ (deg)")
@@ -158,7 +158,13 @@ def test_plan_step_figure(plan, model, tmp_path):
     assert sum(f"put down in P{j}" in t for t in titles) == 2
     assert sum(f"pick up from P{j}" in t for t in titles) == 2
     assert any(f"G{plan['grasps'][1]['class']}" in t for t in titles)
+    assert all("off this grasp" not in t for t in titles)
     _saved(fig, tmp_path, "step0.png")
+    # A joint vector that does not hold its grasp is flagged on the picture.
+    wrong = dict(plan, placements=[dict(plan["placements"][0], q_pick=plan["placements"][0]["q_place"])])
+    titles = [ax.get_title() for ax in viz.plan_step_figure(wrong, model, 0).axes]
+    assert sum("off this grasp" in t for t in titles) == 2
+    plt.close("all")
     with pytest.raises(IndexError):
         viz.plan_step_figure(plan, model, 1)
 
