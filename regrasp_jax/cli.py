@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import traceback
@@ -128,31 +129,152 @@ REPO = Path(__file__).resolve().parent.parent
 DEMO_TASK = REPO / "scripts" / "tasks" / "l_bracket_fig1.yaml"
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
-    """``regrasp demo [--out DIR]``: the paper's Figure 1 scene end to end."""
+def _draw_plan(plan, model, out: Path) -> dict[str, str]:
+    """The plan's pictures: one page with every step, and one picture per put-down."""
     from regrasp_jax import viz
+
+    data = plan.to_json()
+    files = {"overview": str(viz.save(viz.plan_overview_figure(data, model), out / "plan_overview.png"))}
+    for s in range(len(plan.placements)):
+        files[f"step_{s}"] = str(viz.save(viz.plan_step_figure(data, model, s), out / f"plan_step_{s}.png"))
+    return files
+
+
+def _print_plan(plan, checks, files: dict[str, str]) -> None:
+    if plan.status != "solved":
+        print(f"infeasible: {plan.diagnosis}")
+    else:
+        print(f"solved with {plan.regrasps} regrasp(s); every step verified ({len(checks)} checks)")
+        for s, g in enumerate(plan.grasps):
+            print(
+                f"  grasp {s}: G{g.cls} ({g.kind}, {g.width * 1000:.1f} mm) at ϑ = {math.degrees(g.theta):.1f}°"
+            )
+            if s < len(plan.placements):
+                p = plan.placements[s]
+                print(f"  put down in P{p.cls} at φ = {math.degrees(p.phi):.1f}°, pick up again")
+    for name, path in files.items():
+        print(f"  {name}: {path}")
+
+
+def _plan_and_write(
+    task,
+    out_json: Path | None,
+    pictures: Path | None,
+    *,
+    use_cache: bool,
+    progress: bool,
+    object_dir: Path | None,
+):
+    from regrasp_jax.cache import atomic_write_text
+    from regrasp_jax.pipeline import solve
+
+    prep, _result, plan, checks = solve(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
+    files: dict[str, str] = {}
+    if out_json is not None:
+        atomic_write_text(out_json, plan.dumps())  # verified inside solve(): nothing unverified is written
+        files["plan"] = str(out_json)
+    if pictures is not None and plan.status == "solved":
+        files.update(_draw_plan(plan, prep.model, pictures))
+    return prep, plan, checks, files
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """``regrasp plan TASK [--out plan.json] [--pictures DIR] [--json]``."""
+    task = _load_task(args)
+    out = Path(args.out).resolve() if args.out else None
+    pictures = Path(args.pictures).resolve() if args.pictures else None
+    object_dir = (out.parent if out else pictures) if (out or pictures) else None
+    _prep, plan, checks, files = _plan_and_write(
+        task, out, pictures, use_cache=not args.no_cache, progress=not args.json, object_dir=object_dir
+    )
+    if args.json:
+        _print_json(plan.to_json())
+    else:
+        _print_plan(plan, checks, files)
+    return EXIT_OK
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    """``regrasp show plan.json [--out DIR]``: the pictures of a written plan."""
     from regrasp_jax.model import load_model
+    from regrasp_jax.plan import Plan
+    from regrasp_jax.task import task_from_resolved
+
+    path = Path(args.plan)
+    if not path.is_file():
+        raise RegraspInputError(
+            "plan file not found", file=path, fix="write one with `regrasp plan TASK --out plan.json`"
+        )
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RegraspInputError(f"not valid JSON: {e}", file=path) from None
+    try:
+        plan = Plan.from_json(data)
+    except RegraspInputError as e:
+        raise RegraspInputError(e.problem, file=path, fix=e.fix) from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise RegraspInputError(f"not a complete regrasp-plan/1 object ({e})", file=path) from None
+    if plan.status != "solved":
+        print(f"infeasible plan: {plan.diagnosis}")
+        return EXIT_OK
+    task = task_from_resolved(plan.task, file=path)
+    model = load_model(task)
+    out = Path(args.out).resolve() if args.out else path.resolve().parent
+    files = _draw_plan(plan, model, out)
+    for name, p in files.items():
+        print(f"{name}: {p}")
+    return EXIT_OK
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``regrasp demo [--out DIR]``: the paper's Figure 1 scene end to end (map, plan, pictures)."""
+    import time
+
+    from regrasp_jax import viz
+    from regrasp_jax.cache import atomic_save_npz, atomic_write_text
     from regrasp_jax.report import inspect_report
     from regrasp_jax.task import load_task
 
+    t0 = time.perf_counter()
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    print(f"regrasp demo: the L-bracket of the paper's Figure 1 ({DEMO_TASK.name}) -> {out}")
+    print(
+        f"regrasp demo: the L-bracket of the paper's Figure 1 ({DEMO_TASK.name}), PUMA 560, parallel jaw -> {out}"
+    )
     task = load_task(DEMO_TASK)
-    model = load_model(task, with_robot=True, object_dir=out)
-    report = inspect_report(model)
-    (out / "inspect.json").write_text(json.dumps(report, indent=2) + "\n")
-    viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
-    viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
-    print(f"  {model.grasps.n_grasp} grasp classes, {model.placements.n_place} placements")
-    for name in ("inspect.json", "grasps.png", "placements.png"):
-        print(f"  wrote {out / name}")
+    if args.resolution:
+        task = task.with_overrides(resolution=args.resolution)
+    prep, plan, checks, files = _plan_and_write(
+        task, out / "plan.json", out, use_cache=not args.no_cache, progress=True, object_dir=out
+    )
+    model = prep.model
+    atomic_write_text(out / "inspect.json", json.dumps(inspect_report(model), indent=2) + "\n")
+    files["inspect"] = str(out / "inspect.json")
+    files["grasps"] = str(
+        viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
+    )
+    files["placements"] = str(
+        viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
+    )
+    files["map"] = str(atomic_save_npz(out / "map.npz", prep.map_arrays()))
+    files["map_table"] = str(
+        viz.save(viz.map_table_figure(prep.fmap, model.grasps, model.placements), out / "map_table.png")
+    )
+    print(
+        f"  {model.grasps.n_grasp} grasp classes, {model.placements.n_place} placements, map "
+        f"{task.n_theta} x {task.n_phi}: {100 * prep.fmap.grid.mean():.1f} % feasible"
+    )
+    _print_plan(plan, checks, files)
+    print(f"  done in {time.perf_counter() - t0:.0f} s")
     return EXIT_OK
 
 
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "demo": (cmd_demo, "run the paper's Figure 1 scene (L-bracket, PUMA 560, parallel jaw) end to end"),
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
+    "plan": (cmd_plan, "find the fewest regrasps from the start grasp to the goal grasp, verified"),
+    "show": (cmd_show, "draw the steps of a written plan"),
     "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
 }
 
@@ -167,6 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help=COMMANDS["demo"][1])
     p.add_argument("--out", default="regrasp_demo", help="output folder (default: ./regrasp_demo)")
+    p.add_argument("--resolution", metavar="NTHETA,NPHI", help="override the demo's map resolution")
+    p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
     p = sub.add_parser("inspect", help=COMMANDS["inspect"][1])
     _add_task_options(p)
     p.add_argument("--json", action="store_true", help="print the regrasp-inspect/1 JSON")
@@ -178,6 +302,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--pair", action="append", metavar="I,J", help="also draw the large heatmap of pair (G_I, P_J)"
     )
+    p = sub.add_parser("plan", help=COMMANDS["plan"][1])
+    _add_task_options(p)
+    p.add_argument("--out", metavar="PLAN.json", help="write the regrasp-plan/1 JSON here")
+    p.add_argument("--pictures", metavar="DIR", help="draw every step into DIR")
+    p.add_argument("--json", action="store_true", help="print the plan JSON")
+    p = sub.add_parser("show", help=COMMANDS["show"][1])
+    p.add_argument("plan", help="a plan written by `regrasp plan --out`")
+    p.add_argument("--out", metavar="DIR", help="folder for the pictures (default: beside the plan)")
     return parser
 
 

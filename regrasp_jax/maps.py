@@ -216,7 +216,11 @@ def compute_rows(
     pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
-    ho = _jitted(mm, "hand_object", jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)))
+    ho = _jitted(
+        mm,
+        f"hand_object_{jnp.dtype(dtype).name}",
+        jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
+    )
     hand_object = np.asarray(ho(jnp.asarray(pi), jnp.asarray(pt, dtype=dtype)))[inverse] > 0
     area = np.empty(len(pairs))
     for cls in np.unique(pi):
@@ -432,12 +436,20 @@ def situation_map(
     i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
     T_obs, half_obs = F.obstacle_arrays(situation.obstacles, dtype)
     T_wo = jnp.asarray(situation.T_world_object, dtype=dtype)
-    fn = jax.jit(
+    # Obstacles are arguments, not constants: one compile serves every situation with as many boxes.
+    fn = _jitted(
+        mm,
+        f"situation_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
         jax.vmap(
-            lambda a, t, T_root: F.situation_codes(mm, T_root, T_wo, T_obs, half_obs, a, t), (0, 0, None)
-        )
+            lambda a, t, T_root, T_o, T_ob, h_ob: F.situation_codes(mm, T_root, T_o, T_ob, h_ob, a, t),
+            (0, 0, None, None, None, None),
+        ),
     )
-    ho = _jitted(mm, "hand_object", jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)))
+    ho = _jitted(
+        mm,
+        f"hand_object_{jnp.dtype(dtype).name}",
+        jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
+    )
     hand_object = np.asarray(ho(jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype))) > 0
     area_ok = np.empty(len(i_flat), dtype=bool)
     for cls in np.unique(i_flat):
@@ -445,7 +457,10 @@ def situation_map(
         gc = mm.model.grasps
         area_ok[sel] = gc.contact_area(int(cls), t_flat[sel]) >= gc.min_contact_area
     codes, branch = (
-        np.asarray(x) for x in fn(jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype), layout.T_world_root)
+        np.asarray(x)
+        for x in fn(
+            jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype), layout.T_world_root, T_wo, T_obs, half_obs
+        )
     )
     codes = np.where(~hand_object, F.HAND_OBJECT, np.where(~area_ok, F.CONTACT_AREA, codes)).astype(np.uint8)
     branch = np.where(codes == 0, branch, -1).astype(np.int8)

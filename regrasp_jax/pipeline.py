@@ -111,3 +111,216 @@ def map_report(prep: Prepared, files: dict[str, str]) -> dict[str, Any]:
         "from_cache": prep.from_cache,
         "files": files,
     }
+
+
+# --------------------------------------------------------------------------------------------------
+# Search and plan.
+
+
+def grasp_rows(prep: Prepared) -> Any:
+    """The search's ``GraspRows``: the grid plus the exact-angle rows."""
+    from regrasp_jax.search import GraspRows
+
+    wanted = exact_rows_wanted(prep.model.task)
+    n_phi = len(prep.fmap.phi)
+    extra = (prep.extra.codes == 0).reshape(len(wanted), prep.mm.n_place, n_phi)
+    return GraspRows(
+        grid=prep.fmap.grid,
+        extra_class=np.array([c for c, _ in wanted], dtype=np.int64),
+        extra_theta=np.array([a for _, a in wanted], dtype=np.float64),
+        extra=extra,
+    )
+
+
+def endpoints(prep: Prepared, rows: Any) -> tuple[Any, Any]:
+    """The task's start and goal as search ``Endpoint``s."""
+    from regrasp_jax.intervals import IntervalSet
+    from regrasp_jax.search import Endpoint
+
+    task = prep.model.task
+    if task.start.pick is not None:
+        assert prep.start_situation is not None
+        start = Endpoint.from_grid(prep.start_situation.ok)
+    else:
+        start = Endpoint.held(0, rows)
+    if task.goal.place is not None:
+        assert prep.goal_situation is not None
+        goal = Endpoint.from_grid(prep.goal_situation.ok)
+    else:
+        g = task.goal.grasp_class
+        assert g is not None and task.goal.theta_range is not None
+        lo, hi = task.goal.theta_range
+        first = 1 if task.start.pick is None else 0
+        rows_g = list(range(first, rows.n_extra))
+        if hi - lo >= 2 * np.pi - 1e-12:
+            angles = IntervalSet.full()
+        elif hi > lo:
+            angles = IntervalSet.from_arrays(
+                np.array([lo % (2 * np.pi)]), np.array([lo % (2 * np.pi) + (hi - lo)])
+            )
+        else:
+            angles = IntervalSet.empty()
+        goal = Endpoint({g: angles}, {g: rows_g})
+    return start, goal
+
+
+def map_diagnosis(prep: Prepared) -> str:
+    """Which constraint blocks the regrasp place, the pick and the destination, in words."""
+    names = F.REJECTED_BY_NAMES
+    H = np.round(prep.fmap.table_point, 3).tolist()
+    parts = []
+    if prep.model.grasps.n_grasp == 0:
+        return prep.model.grasps.diagnosis
+    codes = prep.fmap.rejected_by
+    if not np.any(codes == 0):
+        counts = np.bincount(codes.ravel(), minlength=len(names))
+        if (
+            counts[F.IK]
+            and counts[F.IK] + counts[F.ARM_TABLE] == counts[F.IK :].sum()
+            and counts[F.ARM_TABLE] == 0
+        ):
+            parts.append(f"H = {H} is out of reach for every grasp: IK fails for all φ")
+        elif counts[F.ARM_TABLE]:
+            parts.append(f"at H = {H} the arm hits the table wherever IK reaches the part")
+        elif counts[F.HAND_TABLE]:
+            parts.append(f"at H = {H} every grasp's hand hits the table")
+        else:
+            parts.append("no grasp class is clear of the part")
+    for label, sit in (("pick", prep.start_situation), ("destination", prep.goal_situation)):
+        if sit is not None and not sit.ok.any():
+            blocking = names[int(np.argmax(np.bincount(sit.codes.ravel(), minlength=len(names))[1:]) + 1)]
+            parts.append(f"no grasp is feasible at the {label} situation: {blocking} blocks every class")
+    return "; ".join(parts)
+
+
+def _pick_branches(ok_a: np.ndarray, ok_b: np.ndarray, q_a: np.ndarray, q_b: np.ndarray) -> tuple[int, int]:
+    """Branches for q_place and q_pick: the same one when both allow it, else the closest pair."""
+    both = np.flatnonzero(ok_a & ok_b)
+    if both.size:
+        return int(both[0]), int(both[0])
+    ia, ib = np.flatnonzero(ok_a), np.flatnonzero(ok_b)
+    d = np.abs(q_a[ia][:, None, :] - q_b[ib][None, :, :]).sum(axis=-1)
+    k = np.unravel_index(int(np.argmin(d)), d.shape)
+    return int(ia[k[0]]), int(ib[k[1]])
+
+
+def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
+    """A verified ``Plan`` for a search result (or the infeasible answer), and its checks."""
+    import jax
+
+    from regrasp_jax.plan import Plan, choose_angles, verify_plan
+    from regrasp_jax.verify import VerificationError
+
+    model = prep.model
+    base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
+    info = {"reachable_from_start": result.reachable_from_start, "seconds": prep.seconds}
+    if result.status != "solved":
+        diagnosis = "; ".join(p for p in (map_diagnosis(prep), result.diagnosis) if p)
+        plan = Plan("infeasible", None, **base, diagnosis=diagnosis, info=info)
+        return plan, verify_plan(plan, model)
+    fmap = prep.fmap
+    failures = []
+    with jax.enable_x64(True):
+        layout = F.layout_of(model, jnp.float64)
+        for cands, phis in choose_angles(result.path, fmap.grid, rows, fmap.theta):
+            try:
+                plan = _concrete_plan(prep, layout, result.path, cands, phis, base, info)
+            except _NoBranch as e:
+                failures.append(str(e))
+                continue
+            checks = verify_plan(plan, model)
+            if all(c.ok for c in checks):
+                return plan, checks
+            failures.append("; ".join(f"{c.name}: {c.detail}" for c in checks if not c.ok))
+    raise VerificationError("no candidate plan verified: " + " | ".join(failures[:3]))
+
+
+class _NoBranch(RuntimeError):
+    pass
+
+
+def _concrete_plan(prep, layout, path, cands, phis, base, info):
+    """Poses and joint vectors for chosen angles (float64); _NoBranch when no clear IK branch exists."""
+    from regrasp_jax.plan import GraspStep, PlacementStep, Plan
+
+    mm, fmap, model = prep.mm, prep.fmap, prep.model
+    gc = model.grasps
+    grasps = []
+    for c in cands:
+        T_of = np.asarray(F.T_object_flange_at(mm, c.cls, c.theta, jnp.float64))
+        grasps.append(GraspStep(c.cls, gc.kinds[c.cls], float(c.theta), float(gc.widths[c.cls]), T_of))
+    placements = []
+    for s, b in enumerate(phis):
+        j = int(path[2 * s + 1].cls)
+        phi = float(fmap.phi[b])
+        m_a = F.cell_margins_jit(mm, layout, cands[s].cls, j, cands[s].theta, phi)
+        m_b = F.cell_margins_jit(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
+        ok_a = (
+            (np.asarray(m_a["ik"]) > 0) & (np.asarray(m_a["arm_table"]) > 0) & (float(m_a["hand_table"]) > 0)
+        )
+        ok_b = (
+            (np.asarray(m_b["ik"]) > 0) & (np.asarray(m_b["arm_table"]) > 0) & (float(m_b["hand_table"]) > 0)
+        )
+        if not ok_a.any() or not ok_b.any():
+            raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
+        qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
+        ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
+        T_wo = np.asarray(F.T_world_object_at(mm, j, phi, layout.table_point))
+        placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb]))
+    task = model.task
+    q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
+    q_goal = _situation_q(prep, layout, task.goal.place, cands[-1]) if task.goal.place is not None else None
+    return Plan(
+        "solved",
+        len(placements),
+        **base,
+        grasps=tuple(grasps),
+        placements=tuple(placements),
+        q_start=q_start,
+        q_goal=q_goal,
+        info=info,
+    )
+
+
+def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> np.ndarray:
+    mm = prep.mm
+    T_obs, half_obs = F.obstacle_arrays(situation.obstacles, jnp.float64)
+    T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
+    code, branch = F.situation_codes(mm, layout.T_world_root, T_wo, T_obs, half_obs, cand.cls, cand.theta)
+    if int(code) != 0:
+        raise _NoBranch(
+            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({F.REJECTED_BY_NAMES[int(code)]})"
+        )
+    T_world_flange = np.asarray(T_wo) @ np.asarray(
+        F.T_object_flange_at(mm, cand.cls, cand.theta, jnp.float64)
+    )
+    T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
+    q, _ = prep.model.robot.ik(jnp.asarray(T_root_flange))
+    return np.asarray(q)[int(branch)]
+
+
+def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_dir: Path | None = None):
+    """Map, search and plan a task: (prepared, search result, verified plan, checks)."""
+    from regrasp_jax.search import search
+
+    prep = prepare(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
+    rows = grasp_rows(prep)
+    t0 = time.perf_counter()
+    if prep.model.grasps.n_grasp == 0:
+        from regrasp_jax.plan import Plan, verify_plan
+
+        plan = Plan(
+            "infeasible",
+            None,
+            prep.model.resolved_task(),
+            prep.model.gripper.to_dict(),
+            diagnosis=prep.model.grasps.diagnosis,
+        )
+        return prep, None, plan, verify_plan(plan, prep.model)
+    start, goal = endpoints(prep, rows)
+    result = search(rows, start, goal)
+    prep.seconds["search"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    plan, checks = build_plan(prep, rows, result)
+    prep.seconds["plan"] = time.perf_counter() - t1
+    return prep, result, plan, checks

@@ -253,3 +253,99 @@ def write_plan(plan: Plan, model: Any, path: Path) -> list[Check]:
     checks = require_verified(plan, model)
     atomic_write_text(Path(path), plan.dumps())
     return checks
+
+
+# --------------------------------------------------------------------------------------------------
+# From a search path to concrete angles and joint vectors.
+
+
+@dataclass(frozen=True)
+class _Cand:
+    """A grasp angle candidate: a grid row (index a) or an exact-angle row (index k of the extras)."""
+
+    cls: int
+    theta: float
+    grid_index: int | None
+    extra_index: int | None
+
+
+def _centrality(mask: np.ndarray) -> np.ndarray:
+    """Per sample, the circular distance (in samples) to the nearest False one (n if none is False)."""
+    n = len(mask)
+    if mask.all():
+        return np.full(n, n)
+    idx = np.flatnonzero(~mask)
+    pos = np.arange(n)
+    d = np.abs(pos[:, None] - idx[None, :])
+    return np.where(mask, np.minimum(d, n - d).min(axis=1), 0)
+
+
+def _ranked(mask: np.ndarray, limit: int) -> list[int]:
+    """Indices of True samples, most central (middle of the widest run) first."""
+    score = _centrality(mask)
+    order = np.lexsort((np.arange(len(mask)), -score))
+    return [int(k) for k in order if mask[k]][:limit]
+
+
+def choose_angles(
+    path: list[Any], grid: np.ndarray, extra: Any, theta: np.ndarray, *, breadth: int = 4
+) -> list[tuple[list[_Cand], list[int]]]:
+    """Concrete (grasp candidates, φ indices) along a search path, largest margins first.
+
+    path: the search's steps (grasp, placement, ..., grasp); grid bool (n_grasp, n_place, n_theta,
+    n_phi); extra: the search's ``GraspRows`` (exact-angle rows); theta (n_theta,) rad. Returns up to
+    ``breadth`` alternatives, each a grasp candidate per grasp step and the φ grid index of each
+    placement, such that consecutive grasps share a feasible cell; exact rows come first, then grid
+    angles in the middle of the widest feasible run.
+    """
+    grasps = path[0::2]
+    places = path[1::2]
+    n = len(places)
+
+    def row(c: _Cand, j: int) -> np.ndarray:
+        if c.grid_index is not None:
+            return grid[c.cls, j, c.grid_index]
+        return extra.extra[c.extra_index, j]
+
+    def cands(s: int) -> list[_Cand]:
+        step = grasps[s]
+        out = [_Cand(step.cls, float(theta[a]), int(a), None) for a in step.samples]
+        out += [_Cand(step.cls, float(extra.extra_theta[k]), None, int(k)) for k in step.exact_rows]
+        return out
+
+    all_cands = [cands(s) for s in range(n + 1)]
+    solutions: list[tuple[list[_Cand], list[int]]] = []
+
+    def rank(cs: list[_Cand]) -> list[_Cand]:
+        grid_cs = [c for c in cs if c.grid_index is not None]
+        mask = np.zeros(len(theta), dtype=bool)
+        mask[[c.grid_index for c in grid_cs]] = True
+        order = {a: r for r, a in enumerate(_ranked(mask, len(theta)))}
+        exact = [c for c in cs if c.extra_index is not None]
+        return exact + sorted(grid_cs, key=lambda c: order.get(c.grid_index, 10**9))
+
+    def extend(s: int, prev_b: int | None, chosen: list[_Cand], phis: list[int]) -> None:
+        if len(solutions) >= breadth:
+            return
+        cs = all_cands[s]
+        if prev_b is not None:
+            cs = [c for c in cs if row(c, places[s - 1].cls)[prev_b]]
+        for c in rank(cs)[:breadth]:
+            if s == n:
+                solutions.append(([*chosen, c], list(phis)))
+                if len(solutions) >= breadth:
+                    return
+                continue
+            j = places[s].cls
+            allowed = np.zeros(grid.shape[3], dtype=bool)
+            allowed[list(places[s].samples)] = True
+            nxt = np.zeros_like(allowed)
+            for c2 in all_cands[s + 1]:
+                nxt |= row(c2, j)
+            for b in _ranked(row(c, j) & allowed & nxt, breadth):
+                extend(s + 1, b, [*chosen, c], [*phis, b])
+                if len(solutions) >= breadth:
+                    return
+
+    extend(0, None, [], [])
+    return solutions

@@ -108,9 +108,7 @@ class PlanChecker:
     # -- kinematics -------------------------------------------------------------------------------
     def link_poses_world(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """World poses (4, 4) of every link of the chain at q (6,) rad, pytorch-kinematics in float64."""
-        out = self.chain.forward_kinematics(
-            torch.as_tensor(np.asarray(q, dtype=np.float64))[None], end_only=False
-        )
+        out = self.chain.forward_kinematics(torch.tensor(np.array(q, dtype=np.float64))[None], end_only=False)
         T_world_root = self.model.task.T_world_root
         return {name: T_world_root @ tf.get_matrix()[0].numpy() for name, tf in out.items()}
 

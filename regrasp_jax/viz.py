@@ -612,7 +612,7 @@ def _add_arm_and_hand(
         # See-through hand: the part it holds is what the picture is about.
         finger = name.startswith("finger")
         colour = FINGER_COLOUR if finger else PALM_COLOUR
-        scene.box(half, T_world_flange @ T_fb, colour, 0.8 if finger else 0.5, edge="#1c1c1c")
+        scene.box(half, T_world_flange @ T_fb, colour, 0.75 if finger else 0.35, edge="#1c1c1c")
 
 
 def _situation_scene(
