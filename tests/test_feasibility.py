@@ -377,16 +377,19 @@ def test_hand_table_verdicts_match_numpy_sat_and_sampling(model, mm, fmap):
 def test_arm_table_verdicts_match_sampled_capsules(model, mm, fmap, allow):
     """Feasible cells: the reported branch's capsules are all farther than the clearance from the table.
 
-    arm-table cells: every valid branch has a capsule within √3·(radius + clearance) of it (the module's
-    separating-axis gap is a lower bound on the distance, tight to a factor √3); the sampled distance
-    errs by at most the segment sampling step/2, below a micrometre here.
+    arm-table cells (all of them): every valid branch has a capsule within the clearance of it, up to
+    the sampling error of the capsule axis (the distance along a segment is 1-Lipschitz: half a step).
+    The module's separating-axis gap is only a lower bound on the distance (tight to a factor √3), so
+    this also shows that it rejects no cell that is in fact clear.
     """
     rng = np.random.default_rng(SEED + 2)
     robot = model.robot
     center, half = table_aabb(model)
     T_root = np.asarray(model.task.T_world_root, dtype=np.float64)
     c = mm.clearance
-    for codes, n in (([0], 150), ([F.ARM_TABLE], 150)):
+    length = np.linalg.norm(robot.capsule_b_local - robot.capsule_a_local, axis=1).max()
+    step = 0.5 * length / (SEGMENT_SAMPLES - 1) + 1e-12  # + round-off: some links sit exactly at c
+    for codes, n in (([0], 150), ([F.ARM_TABLE], 200)):
         cells = _cells(fmap, codes, n, rng)
         assert len(cells) >= 50
         targets = np.stack([root_flange(model, fmap, *cell) for cell in cells])
@@ -400,8 +403,7 @@ def test_arm_table_verdicts_match_sampled_capsules(model, mm, fmap, allow):
                 assert valid[n_].any()
                 for br in np.flatnonzero(valid[n_]):
                     d = capsule_table_distances(robot, q[n_, br], T_root, center, half)
-                    slack = (math.sqrt(3) - 1) * (robot.capsule_radii + c)
-                    assert np.any(d <= c + slack), ((i, j, a, b), br, d)
+                    assert np.any(d <= c + step), ((i, j, a, b), br, d - c)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -37,6 +37,7 @@ REPO = Path(__file__).resolve().parent.parent
 TASK = REPO / "scripts/tasks/l_bracket_grasp.yaml"
 FIG1_TASK = REPO / "scripts/tasks/l_bracket_fig1.yaml"  # same part, robot and gripper, with situations
 N = 24  # θ and φ samples of every map here
+N_F32 = 36  # but the float32 / float64 comparison (more cells near a boundary)
 
 WIDEN = 0.25  # rad added to both ends of every joint range for the wider robot
 RAISED_CLEARANCE = 0.02  # m, against the default CLEARANCE of 1 mm
@@ -344,8 +345,12 @@ def _on_boundary(grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, fmap, allow):
-    f32 = maps.compute_map(mm, F.layout_of(model, jnp.float32), N, N, progress=False)
+def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, layout, allow):
+    """36 × 36: a differing cell has a neighbour of the other verdict, or a float64 margin within
+    F32_MARGIN_TOL of zero (at 36 × 36 some link capsules sit exactly at the clearance, whole rows)."""
+    n = N_F32
+    fmap = maps.compute_map(mm, layout, n, n, progress=False)
+    f32 = maps.compute_map(mm, F.layout_of(model, jnp.float32), n, n, progress=False)
     differ = f32.grid != fmap.grid
     code_differ = f32.rejected_by != fmap.rejected_by
     boundary = _on_boundary(fmap.grid) | _on_boundary(f32.grid)
@@ -360,7 +365,7 @@ def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, fmap
         smallest = min(abs(float(m["hand_table"])), np.min(np.abs(ik)), abs(float(ho)), *np.abs(arm))
         near.append(smallest)
     print(
-        f"\nfloat32 vs float64 ({N}x{N}, {fmap.grid.size} cells): {int(differ.sum())} verdicts differ "
+        f"\nfloat32 vs float64 ({n}x{n}, {fmap.grid.size} cells): {int(differ.sum())} verdicts differ "
         f"({int(code_differ.sum())} codes), {int((differ & boundary).sum())} next to a boundary, "
         f"{len(odd)} inside a run with a margin within {max(near, default=0):.1e} of zero"
     )
