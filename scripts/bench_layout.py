@@ -1,0 +1,95 @@
+"""Layout optimiser vs grid search: exact metric at the initial, optimised and grid-best H, evaluations.
+
+    python scripts/bench_layout.py [TASK ...] [--resolution 36,36] [--grid 15] [--json OUT]
+
+Per task, in one run: the exact one-regrasp connectivity (``regrasp_jax.layout.METRIC``) at the task's
+H, at the optimiser's H, and at the best H of a grid search over the table, with the number of map
+evaluations each used, and the ratios the targets are stated in (optimised ≥ initial, ≥ 95 % of the grid
+best, ≤ 1/10 of its evaluations). Tasks whose cell is the same (part, robot, gripper, table, base; the
+metric ignores start, goal and situations) are computed once: ``l_bracket_fig1`` shares the L-bracket
+task's cell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+from regrasp_jax.layout import layout_report  # noqa: E402
+from regrasp_jax.model import load_model  # noqa: E402
+from regrasp_jax.task import load_task  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_TASKS = ["l_bracket_grasp.yaml", "l_bracket_fig1.yaml", "t_part.yaml"]
+
+
+def _cell_key(task) -> str:
+    t = task.resolved()
+    return json.dumps(
+        [
+            task.object_source,
+            task.object_scale,
+            task.robot_source,
+            task.gripper_source,
+            t["robot_base"],
+            t["table"],
+        ],
+        sort_keys=True,
+        default=str,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tasks", nargs="*", default=[str(HERE / "tasks" / t) for t in DEFAULT_TASKS])
+    ap.add_argument("--resolution", default="36,36")
+    ap.add_argument("--grid", type=int, default=15)
+    ap.add_argument("--params", default="x,y")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    res = tuple(int(v) for v in args.resolution.split(","))
+    names = tuple(args.params.split(","))
+    print(
+        f"resolution {res[0]}x{res[1]}, grid {args.grid}^{len(names)}, parameters {names}, {jax.devices()[0]}"
+    )
+    done: dict[str, tuple[str, dict]] = {}
+    rows = []
+    for path in args.tasks:
+        task = load_task(path)
+        name = Path(path).stem
+        key = _cell_key(task)
+        if key in done:
+            print(f"{name}: same cell as {done[key][0]} (the metric ignores start, goal and situations)")
+            rep, seconds = done[key][1], 0.0
+        else:
+            t0 = time.perf_counter()
+            rep = layout_report(task, names, res, model=load_model(task), grid=args.grid)
+            seconds = time.perf_counter() - t0
+            done[key] = (name, rep)
+        ini, opt, grd = rep["initial"], rep["optimised"], rep["grid_search"]
+        ratio = opt["metric"] / grd["metric"] if grd["metric"] > 0 else float("nan")
+        ev_ratio = opt["evaluations"] / grd["evaluations"]
+        ok = opt["metric"] >= ini["metric"] and ratio >= 0.95 and ev_ratio <= 0.1
+        print(
+            f"{name}: initial {ini['metric']:.4f} at {np.round(ini['table_point'], 3).tolist()} | "
+            f"optimised {opt['metric']:.4f} at {np.round(opt['table_point'], 3).tolist()} "
+            f"({opt['evaluations']} evals) | grid best {grd['metric']:.4f} at "
+            f"{np.round(grd['table_point'], 3).tolist()} ({grd['evaluations']} evals) | "
+            f"optimised/grid {ratio:.3f}, evals optimised/grid {ev_ratio:.3f} | "
+            f"{'PASS' if ok else 'MISS'} | {seconds:.0f} s"
+        )
+        rows.append({"task": name, "report": rep, "ratio": ratio, "evaluation_ratio": ev_ratio, "pass": ok})
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
