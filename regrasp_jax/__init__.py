@@ -3,6 +3,7 @@
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.geometry import Facet, ObjectGeometry, load_object, object_from_mesh
 from regrasp_jax.intervals import IntervalSet, RowIntervals, grid_to_intervals
+from regrasp_jax.layout import layout_figures, layout_report
 from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
 from regrasp_jax.placements import PlacementClasses, T_world_object, placement_classes
 from regrasp_jax.robot import Robot, load_robot
@@ -32,6 +33,8 @@ __all__ = [
     "Task",
     "builtin_part",
     "grid_to_intervals",
+    "layout_figures",
+    "layout_report",
     "load_object",
     "load_robot",
     "load_task",
