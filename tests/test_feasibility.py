@@ -6,9 +6,7 @@ of it are re-derived here without the module's kernels: the poses from DESIGN.md
 arm against the table by a numpy SAT and dense point sampling written in this file, and IK-infeasible
 cells by a bounded multi-start least-squares IK.
 
-The module's kernels are written with implicit rank promotion (``(n, 3) - (3,)``), which the test
-configuration refuses; every call into them here runs under ``jax.numpy_rank_promotion("allow")`` and
-`test_kernels_run_under_strict_rank_promotion` records the defect.
+Everything runs under the suite's strict JAX configuration (x64, rank promotion raises: tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -46,13 +44,6 @@ IK_RESIDUAL_TOL = 1e-5  # |12-vector pose error| below this = "a solution": 10×
 
 
 @pytest.fixture(scope="module")
-def allow():
-    """The module's kernels need implicit rank promotion (see the module docstring)."""
-    with jax.numpy_rank_promotion("allow"):
-        yield
-
-
-@pytest.fixture(scope="module")
 def model():
     return load_model(load_task(TASK))
 
@@ -68,7 +59,7 @@ def layout(model):
 
 
 @pytest.fixture(scope="module")
-def fmap(mm, layout, allow):
+def fmap(mm, layout):
     return maps.compute_map(mm, layout, N_THETA, N_PHI, progress=False)
 
 
@@ -211,31 +202,6 @@ def _cells(fmap, codes, n, rng):
 
 
 # --------------------------------------------------------------------------------------------------
-# The defect every other test works around.
-
-
-def _entry_points(model):
-    mm = F.map_model(model)  # a fresh one: no kernel traced under "allow" is cached on it
-    lay = F.layout_of(model, jnp.float64)
-    return {
-        "hand_object_margin": lambda: F.hand_object_margin(mm, 0, 0.3, jnp.float64),
-        "compute_map": lambda: maps.compute_map(mm, lay, 8, 8, progress=False),
-    }
-
-
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="feasibility.py relies on implicit rank promotion, e.g. hand_object_margin's "
-    "`(pts - T_ob[:3, 3])` ((3000, 3) - (3,), feasibility.py:231) and _arm's `a_root @ R_wr.T + p_wr`; "
-    "under jax_numpy_rank_promotion='raise' (tests/conftest.py) no map can be computed",
-)
-@pytest.mark.parametrize("entry", ["hand_object_margin", "compute_map"])
-def test_kernels_run_under_strict_rank_promotion(model, entry):
-    _entry_points(model)[entry]()
-
-
-# --------------------------------------------------------------------------------------------------
 # Poses.
 
 
@@ -255,7 +221,7 @@ def test_map_pose_arrays_follow_design_formulas(model, fmap):
     np.testing.assert_array_equal(fmap.phi, 2 * np.pi * np.arange(N_PHI) / N_PHI)
 
 
-def test_feasible_cells_reported_branch_reaches_target_within_limits(model, fmap, allow):
+def test_feasible_cells_reported_branch_reaches_target_within_limits(model, fmap):
     """200 random feasible cells: numpy FK of q[branch] = the target pose; q within the joint limits."""
     rng = np.random.default_rng(SEED)
     cells = _cells(fmap, [0], 200, rng)
@@ -374,7 +340,7 @@ def test_hand_table_verdicts_match_numpy_sat_and_sampling(model, mm, fmap):
     assert not bad, bad[:5]
 
 
-def test_arm_table_verdicts_match_sampled_capsules(model, mm, fmap, allow):
+def test_arm_table_verdicts_match_sampled_capsules(model, mm, fmap):
     """Feasible cells: the reported branch's capsules are all farther than the clearance from the table.
 
     arm-table cells (all of them): every valid branch has a capsule within the clearance of it, up to
@@ -456,7 +422,7 @@ def test_multi_start_ik_finds_feasible_cells(model, fmap):
 # Single-cell API vs the map.
 
 
-def test_cell_codes_agree_with_map(mm, layout, fmap, allow):
+def test_cell_codes_agree_with_map(mm, layout, fmap):
     """`cell_codes` of ONE cell (hand-table, ik, arm-table) = the map's code where the part checks passed."""
     rng = np.random.default_rng(SEED + 5)
     cells = _cells(fmap, [F.HAND_TABLE, F.IK, F.ARM_TABLE, 0], 300, rng)
@@ -478,7 +444,7 @@ def test_cell_codes_agree_with_map(mm, layout, fmap, allow):
 # Pieces.
 
 
-def test_segment_aabb_separation_sign_matches_dense_sampling(allow):
+def test_segment_aabb_separation_sign_matches_dense_sampling():
     """Random segments vs a box: margin > 0 ⇔ no sampled point of the segment is in the box (exact verdict)."""
     rng = np.random.default_rng(SEED + 6)
     center, half = np.array([0.1, -0.2, 0.3]), np.array([0.3, 0.2, 0.1])
@@ -499,14 +465,14 @@ def test_segment_aabb_separation_sign_matches_dense_sampling(allow):
     assert clear.sum() >= 20 and hit.sum() >= 20, (clear.sum(), hit.sum())
 
 
-def test_table_box_matches_design(model, mm, layout, allow):
+def test_table_box_matches_design(model, mm, layout):
     center, half = (np.asarray(x) for x in F.table_box(layout, mm))
     c_ref, h_ref = table_aabb(model)
     np.testing.assert_allclose(center, c_ref, atol=1e-15)
     np.testing.assert_allclose(half, h_ref, atol=1e-15)
 
 
-def test_hand_boxes_match_gripper_states(model, mm, allow):
+def test_hand_boxes_match_gripper_states(model, mm):
     for i in (0, 1):
         w = float(model.grasps.widths[i])
         T, h = (np.asarray(x) for x in F.hand_boxes(mm, jnp.asarray(w), jnp.float64))

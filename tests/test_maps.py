@@ -1,8 +1,7 @@
 """Whole maps: monotonicity, exact row shortcuts, intervals, sharding, float32 vs float64, the cache.
 
-Maps are 24 × 24 (float64, the L-bracket demo task) computed once for the module. The module's kernels
-need implicit rank promotion (see tests/test_feasibility.py, which records that defect): calls into
-them run under ``jax.numpy_rank_promotion("allow")``.
+Maps are 24 × 24 (float64, the L-bracket demo task) computed once for the module, under the suite's
+strict JAX configuration (tests/conftest.py); the sharded map runs in a subprocess with the same.
 """
 
 from __future__ import annotations
@@ -49,12 +48,6 @@ F32_MARGIN_TOL = 1e-5
 
 
 @pytest.fixture(scope="module")
-def allow():
-    with jax.numpy_rank_promotion("allow"):
-        yield
-
-
-@pytest.fixture(scope="module")
 def model():
     return load_model(load_task(TASK))
 
@@ -70,7 +63,7 @@ def layout(model):
 
 
 @pytest.fixture(scope="module")
-def fmap(mm, layout, allow):
+def fmap(mm, layout):
     assert len(jax.devices()) == 1
     return maps.compute_map(mm, layout, N, N, progress=False)
 
@@ -104,7 +97,7 @@ def _widened_urdf(src: Path, dst: Path, widen: float) -> Path:
     return dst
 
 
-def test_wider_joint_limits_never_remove_a_feasible_cell(model, fmap, layout, allow, tmp_path):
+def test_wider_joint_limits_never_remove_a_feasible_cell(model, fmap, layout, tmp_path):
     wide = load_robot(_widened_urdf(Path(model.robot.source), tmp_path / "wide.urdf", WIDEN))
     np.testing.assert_allclose(wide.lower, model.robot.lower - WIDEN)
     np.testing.assert_allclose(wide.upper, model.robot.upper + WIDEN)
@@ -118,7 +111,7 @@ def test_wider_joint_limits_never_remove_a_feasible_cell(model, fmap, layout, al
         np.testing.assert_array_equal(wider.rejected_by == code, fmap.rejected_by == code)
 
 
-def test_raising_the_clearance_never_adds_a_feasible_cell(model, fmap, layout, allow):
+def test_raising_the_clearance_never_adds_a_feasible_cell(model, fmap, layout):
     mm_clear = F.map_model(model, clearance=RAISED_CLEARANCE)
     strict = maps.compute_map(mm_clear, layout, N, N, progress=False)
     added = strict.grid & ~fmap.grid
@@ -133,7 +126,7 @@ def _moved(box: Box, dz: float) -> Box:
     return Box(np.asarray(box.size), T)
 
 
-def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout, allow):
+def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout):
     """Pick and destination of the paper's Figure 1: each obstacle in turn moved FAR up.
 
     `situation_map` gives the base verdicts; the moved variants run through one jitted
@@ -187,7 +180,7 @@ def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout, allo
 
 
 @pytest.mark.parametrize("where", ["task", "shifted"])
-def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layout, allow, where):
+def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layout, where):
     lay = layout if where == "task" else shifted_layout
     i, j, t = _rows(mm)
     phi = maps.grid_angles(N)
@@ -221,7 +214,7 @@ def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layo
     assert np.all(margin[blocked] <= 0) and np.all(sep[blocked] <= 0)
 
 
-def test_map_codes_agree_with_cell_codes_where_the_table_is_off_centre(mm, shifted_layout, allow):
+def test_map_codes_agree_with_cell_codes_where_the_table_is_off_centre(mm, shifted_layout):
     """Undecided rows go through the per-cell hand-table test: map codes = `cell_codes` cell by cell."""
     fm = maps.compute_map(mm, shifted_layout, N, N, progress=False)
     i, j, t = _rows(mm)
@@ -289,7 +282,7 @@ import os, sys
 os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
 import jax
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_numpy_rank_promotion", "allow")
+jax.config.update("jax_numpy_rank_promotion", "raise")
 import jax.numpy as jnp, numpy as np
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
@@ -345,7 +338,7 @@ def _on_boundary(grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, layout, allow):
+def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, layout):
     """36 × 36: a differing cell has a neighbour of the other verdict, or a float64 margin within
     F32_MARGIN_TOL of zero (at 36 × 36 some link capsules sit exactly at the clearance, whole rows)."""
     n = N_F32
@@ -395,7 +388,7 @@ def _entry(cache_root: Path) -> Path:
     return files[0]
 
 
-def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env, allow):
+def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env):
     first, hit1 = maps.cached_map(mm, layout, N, N, progress=False)
     second, hit2 = maps.cached_map(mm, layout, N, N, progress=False)
     assert (hit1, hit2) == (False, True)
@@ -423,7 +416,7 @@ def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env, allow):
     assert maps.map_key(mm, layout, N, N, "float32") != key
 
 
-def test_cached_map_recomputes_a_truncated_entry(mm, layout, fmap, cache_env, allow):
+def test_cached_map_recomputes_a_truncated_entry(mm, layout, fmap, cache_env):
     maps.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
     data = path.read_bytes()
@@ -451,7 +444,7 @@ def _member_data_offset(path: Path, name: str) -> tuple[int, int]:
     return info.header_offset + 30 + n_name + n_extra, info.compress_size
 
 
-def test_cached_map_recomputes_a_tampered_array(mm, layout, fmap, cache_env, allow):
+def test_cached_map_recomputes_a_tampered_array(mm, layout, fmap, cache_env):
     """One bit of `rejected_by` flipped in an otherwise valid npz: the checksum refuses it."""
     maps.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
@@ -486,7 +479,7 @@ def _zlib_breaking_position(path: Path, name: str) -> int:
     "flipped byte inside a deflated member raises zlib.error (also tokenize.TokenError, "
     "NotImplementedError from a damaged .npy header), so cached_map crashes instead of recomputing",
 )
-def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, fmap, cache_env, allow):
+def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, fmap, cache_env):
     maps.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
     _flip(path, _zlib_breaking_position(path, "rejected_by.npy"))
@@ -500,7 +493,7 @@ def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, 
     reason="cache.load_npz raises (zlib.error, tokenize.TokenError, NotImplementedError) on many "
     "single-byte flips instead of returning None (cache.py:99 except clause too narrow)",
 )
-def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env, allow):
+def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env):
     """Every 1/200 of the file flipped: load_npz returns None or exactly the stored arrays."""
     maps.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
