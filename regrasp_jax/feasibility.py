@@ -228,7 +228,7 @@ def hand_object_margin(mm: MapModel, i: Int[ArrayLike, ""], theta: Float[ArrayLi
     half = jnp.asarray(mm.box_half, dtype=dtype)
 
     def per_box(T_ob, h):
-        local = (pts - T_ob[:3, 3]) @ T_ob[:3, :3]
+        local = (pts - T_ob[None, :3, 3]) @ T_ob[:3, :3]
         return jnp.min(jax.vmap(sdf_box, in_axes=(0, None))(local, h))
 
     return jnp.min(jax.vmap(per_box)(T_object_box, half)) + mm.contact_tol
@@ -283,8 +283,8 @@ def _arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array
     p_rf = R_wr.T @ (T_world_flange[:3, 3] - p_wr)
     q, valid, ik_margin = ik_kernel(robot.ik_params, R_rf, p_rf)
     a_root, b_root = robot.link_capsules(q)  # (8, n_capsule, 3)
-    a_world = a_root @ R_wr.T + p_wr
-    b_world = b_root @ R_wr.T + p_wr
+    a_world = a_root @ R_wr.T + p_wr[None, None, :]
+    b_world = b_root @ R_wr.T + p_wr[None, None, :]
     radii = jnp.asarray(robot.capsule_radii, dtype=T_world_flange.dtype)
     seg = jax.vmap(jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None))
     gaps = seg(a_world, b_world, center, half) - radii[None, :]  # (8, n_capsule)
@@ -342,13 +342,13 @@ def situation_codes(
     ik_ok = ik_margin > 0
     if n_obs:
         a_root, b_root = robot.link_capsules(q)
-        a_w, b_w = a_root @ R_wr.T + p_wr, b_root @ R_wr.T + p_wr
+        a_w, b_w = a_root @ R_wr.T + p_wr[None, None, :], b_root @ R_wr.T + p_wr[None, None, :]
         radii = jnp.asarray(robot.capsule_radii, dtype=dtype)
 
         def gap_to(T_o, h_o):
             # the segment in the obstacle's frame, against its axis-aligned box
-            a_l = (a_w - T_o[:3, 3]) @ T_o[:3, :3]
-            b_l = (b_w - T_o[:3, 3]) @ T_o[:3, :3]
+            a_l = (a_w - T_o[None, None, :3, 3]) @ T_o[:3, :3]
+            b_l = (b_w - T_o[None, None, :3, 3]) @ T_o[:3, :3]
             f = jax.vmap(
                 jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None)
             )

@@ -116,7 +116,7 @@ def _row_hand_table(mm: MapModel, layout: Layout, i, j, theta):
 
     def corners(T_fb, h):
         T = T_rest_flange @ T_fb
-        return (signs * h) @ T[:3, :3].T + T[:3, 3]
+        return (signs * h[None, :]) @ T[:3, :3].T + T[None, :3, 3]
 
     pts = jax.vmap(corners)(T_boxes, halves).reshape(-1, 3)
     lowest = jnp.min(pts[:, 2])
@@ -291,6 +291,18 @@ def compute_map(
     """The dense map of every (i, j, ϑ_a, φ_b) at this layout."""
     t0 = time.perf_counter()
     theta, phi = grid_angles(n_theta), grid_angles(n_phi)
+    if mm.n_grasp == 0 or mm.n_place == 0:  # a part the gripper cannot hold, or that rests nowhere: no cells
+        shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
+        return FeasibilityMap(
+            theta=theta,
+            phi=phi,
+            rejected_by=np.zeros(shape, dtype=np.uint8),
+            branch=np.full(shape, -1, dtype=np.int8),
+            widths=mm.widths.copy(),
+            T_object_flange=np.zeros((mm.n_grasp, n_theta, 4, 4)),
+            T_world_object=np.zeros((mm.n_place, n_phi, 4, 4)),
+            table_point=np.asarray(layout.table_point, dtype=np.float64),
+        )
     ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n_theta), indexing="ij")
     rows = compute_rows(
         mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
@@ -432,6 +444,9 @@ def situation_map(
     """Codes of (class, ϑ) pairs at a situation (``task.Situation``): for every class, or for ``classes``."""
     dtype = layout.table_point.dtype
     classes = np.arange(mm.n_grasp) if classes is None else np.asarray(classes)
+    if classes.size == 0:
+        empty = (0, len(theta))
+        return SituationMap(np.zeros(empty, dtype=np.uint8), np.full(empty, -1, dtype=np.int8))
     ii, tt = np.meshgrid(classes, np.asarray(theta, dtype=np.float64), indexing="ij")
     i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
     T_obs, half_obs = F.obstacle_arrays(situation.obstacles, dtype)

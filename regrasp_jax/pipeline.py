@@ -304,19 +304,16 @@ def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_d
     from regrasp_jax.search import search
 
     prep = prepare(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
-    rows = grasp_rows(prep)
     t0 = time.perf_counter()
-    if prep.model.grasps.n_grasp == 0:
+    if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.plan import Plan, verify_plan
 
+        diagnosis = prep.model.grasps.diagnosis or "the part has no stable placement on a table"
         plan = Plan(
-            "infeasible",
-            None,
-            prep.model.resolved_task(),
-            prep.model.gripper.to_dict(),
-            diagnosis=prep.model.grasps.diagnosis,
+            "infeasible", None, prep.model.resolved_task(), prep.model.gripper.to_dict(), diagnosis=diagnosis
         )
         return prep, None, plan, verify_plan(plan, prep.model)
+    rows = grasp_rows(prep)
     start, goal = endpoints(prep, rows)
     result = search(rows, start, goal)
     prep.seconds["search"] = time.perf_counter() - t0

@@ -1,0 +1,72 @@
+"""End to end answers: the Figure 1 scene, zero regrasps, and infeasible tasks with their diagnosis."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from regrasp_jax.pipeline import solve
+from regrasp_jax.task import load_task
+
+TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def test_figure_1_scene_needs_exactly_one_regrasp(tmp_path) -> None:
+    task = load_task(TASKS / "l_bracket_fig1.yaml").with_overrides(resolution=(36, 36))
+    prep, _result, plan, checks = solve(task, progress=False, object_dir=tmp_path)
+    assert plan.status == "solved" and plan.regrasps == 1
+    assert all(c.ok for c in checks)
+    # why one: the grasps the pick allows are not the ones the destination allows
+    start_classes = set(np.flatnonzero(prep.start_situation.ok.any(axis=1)))
+    goal_classes = set(np.flatnonzero(prep.goal_situation.ok.any(axis=1)))
+    assert start_classes and goal_classes and not (start_classes & goal_classes)
+
+
+def _task_file(tmp_path: Path, **changes) -> Path:
+    data = yaml.safe_load((TASKS / "l_bracket_grasp.yaml").read_text())
+    data.update(changes)
+    path = tmp_path / "task.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_start_that_satisfies_the_goal_needs_no_regrasp(tmp_path) -> None:
+    path = _task_file(
+        tmp_path,
+        start={"grasp": {"class": 3, "theta_deg": 90.0}},
+        goal={"grasp": {"class": 3, "theta_deg": [80, 100]}},
+    )
+    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    assert plan.status == "solved" and plan.regrasps == 0
+    assert len(plan.grasps) == 1 and plan.grasps[0].cls == 3
+    assert plan.grasps[0].theta == pytest.approx(np.pi / 2, abs=1e-12)  # the held angle, exactly
+
+
+def test_table_point_out_of_reach_is_infeasible_with_that_diagnosis(tmp_path) -> None:
+    path = _task_file(tmp_path, table={"point": [1.6, 0.0, 0.35]})
+    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    assert plan.status == "infeasible" and plan.regrasps is None
+    assert "out of reach for every grasp: IK fails for all φ" in plan.diagnosis
+
+
+def test_part_no_grasp_class_fits_is_infeasible_with_that_diagnosis(tmp_path) -> None:
+    big = tmp_path / "crate.stl"
+    trimesh.creation.box(extents=(0.3, 0.25, 0.21)).export(big)
+    path = _task_file(
+        tmp_path,
+        object=str(big),
+        start={"pick": {"T_world_object": {"xyz": [0.4, -0.4, 0.105]}, "obstacles": []}},
+        goal={"place": {"T_world_object": {"xyz": [0.4, 0.4, 0.105]}, "obstacles": []}},
+    )
+    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    assert plan.status == "infeasible"
+    assert "smallest width 0.21 m > max opening 0.08 m" in plan.diagnosis
