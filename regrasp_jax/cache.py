@@ -11,7 +11,6 @@ import hashlib
 import json
 import os
 import tempfile
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -106,7 +105,7 @@ def load_npz(path: Path, *, key: str) -> dict[str, np.ndarray] | None:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError):
+    except Exception:  # any damage (zlib, npy header, zip directory, truncation) means: recompute
         return None
     stored_key = arrays.pop("__key__", None)
     stored_sum = arrays.pop("__checksum__", None)

@@ -472,13 +472,6 @@ def _zlib_breaking_position(path: Path, name: str) -> int:
     raise AssertionError("no flip breaks the deflate stream")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=zlib.error,
-    reason="cache.load_npz (its `except (OSError, ValueError, ...)` clause) catches only OSError/ValueError/BadZipFile/EOFError/KeyError; a "
-    "flipped byte inside a deflated member raises zlib.error (also tokenize.TokenError, "
-    "NotImplementedError from a damaged .npy header), so cached_map crashes instead of recomputing",
-)
 def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, fmap, cache_env):
     maps.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
@@ -488,11 +481,6 @@ def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, 
     _same(fmap, again)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="cache.load_npz raises (zlib.error, tokenize.TokenError, NotImplementedError) on many "
-    "single-byte flips instead of returning None (the except clause of load_npz in cache.py is too narrow)",
-)
 def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env):
     """Every 1/200 of the file flipped: load_npz returns None or exactly the stored arrays."""
     maps.cached_map(mm, layout, N, N, progress=False)

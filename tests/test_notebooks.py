@@ -23,7 +23,7 @@ def test_notebook_runs(path: Path, tmp_path: Path) -> None:
     os.environ["REGRASP_CACHE_DIR"] = env_cache or str(tmp_path / "cache")
     try:
         client = nbclient.NotebookClient(
-            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
         )
         client.execute()
     finally:

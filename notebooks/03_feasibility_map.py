@@ -1,0 +1,75 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 03 — The grasp–placement feasibility map
+#
+# For every pair (grasp class G_i, placement class P_j) the set q_ij of compatible (ϑ, φ): the hand
+# angle about the closing axis, and the part's rotation about the vertical through the table point H.
+# A cell is feasible when the hand clears the part and the table, the pad covers enough of its face,
+# an IK branch within the joint limits holds the flange there and the arm clears the table.
+# This notebook computes the map for the L-bracket on a coarse grid (fast), looks at the table of all
+# pairs (the paper's Figure 5), explores one pair, and moves H to see the map change.
+
+# %%
+import matplotlib.pyplot as plt
+import numpy as np
+
+from regrasp_jax import feasibility as F
+from regrasp_jax import maps, viz
+from regrasp_jax.intervals import grid_to_intervals
+from regrasp_jax.model import load_model
+from regrasp_jax.task import load_task
+
+RESOLUTION = 72  # samples of ϑ and of φ (5°); the demo uses 360
+task = load_task("../scripts/tasks/l_bracket_grasp.yaml").with_overrides(resolution=(RESOLUTION, RESOLUTION))
+model = load_model(task)
+mm = F.map_model(model)
+fmap = maps.compute_map(mm, F.layout_of(model), RESOLUTION, RESOLUTION, progress=False)
+print(f"{fmap.shape} cells, {100 * fmap.grid.mean():.1f} % feasible, {fmap.seconds:.1f} s")
+
+# %% [markdown]
+# ## The grasp–placement table
+# Rows are grasp classes, columns placements; each small image is one q_ij, coloured by the first
+# constraint that rejects the cell.
+
+# %%
+fig = viz.map_table_figure(fmap, model.grasps, model.placements)
+plt.show()
+
+# %% [markdown]
+# ## One pair, and its interval sets
+# The search works on interval sets: for each ϑ row the circular φ-intervals of feasible cells.
+
+# %%
+pair_fraction = fmap.grid.mean(axis=(2, 3))
+i, j = np.unravel_index(np.argmax(pair_fraction), pair_fraction.shape)
+fig = viz.pair_heatmap_figure(fmap, int(i), int(j))
+plt.show()
+rows = grid_to_intervals(fmap.grid)
+a = int(np.argmax(fmap.grid[i, j].sum(axis=1)))
+print(
+    f"G{i} x P{j}, ϑ = {np.degrees(fmap.theta[a]):.0f}°: φ-intervals (deg)",
+    np.round(np.degrees(rows.row((int(i), int(j), a)).to_json()["intervals"]), 1).tolist(),
+)
+
+# %% [markdown]
+# ## Move the table point
+# Moving H changes where the arm must reach; far from the robot IK fails, close to it the arm hits
+# the table.
+
+# %%
+for x in (0.35, 0.55, 0.75, 0.95):
+    moved = task.with_overrides(table_point=[x, 0.0, 0.35])
+    mm_x = F.map_model(load_model(moved))
+    fm = maps.compute_map(mm_x, F.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
+    counts = np.bincount(fm.rejected_by.ravel(), minlength=len(F.REJECTED_BY_NAMES)) / fm.rejected_by.size
+    top = ", ".join(f"{F.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
+    print(f"H = ({x:.2f}, 0, 0.35): {100 * fm.grid.mean():5.1f} % feasible — {top}")
