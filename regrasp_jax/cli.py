@@ -125,6 +125,58 @@ def _parse_pair(text: str, n_grasp: int, n_place: int) -> tuple[int, int]:
     return i, j
 
 
+def cmd_layout(args: argparse.Namespace) -> int:
+    """``regrasp layout TASK [--json] [--pictures DIR] [--params x,y] [--grid N]``."""
+    from regrasp_jax.layout import layout_figures, layout_report
+    from regrasp_jax.task import load_task
+
+    task = load_task(args.task, table_point=args.table_point)
+    resolution = (36, 36)  # coarse maps by default: the optimiser evaluates many of them
+    if args.resolution:
+        resolution = (
+            task.with_overrides(resolution=args.resolution).n_theta,
+            task.with_overrides(resolution=args.resolution).n_phi,
+        )
+    params = tuple(p.strip() for p in args.params.split(",") if p.strip())
+    allowed = {"x", "y", "z", "yaw"}
+    if not params or not set(params) <= allowed:
+        raise RegraspInputError(
+            f"--params {args.params!r}: choose from {sorted(allowed)}", fix="e.g. --params x,y"
+        )
+    report = layout_report(task, params, resolution, grid=args.grid)
+    if args.pictures:
+        from regrasp_jax import feasibility as F
+        from regrasp_jax import maps, viz
+        from regrasp_jax.model import load_model
+
+        out = Path(args.pictures).resolve()
+        files = {
+            name: str(viz.save(fig, out / f"layout_{name}.png"))
+            for name, fig in layout_figures(report).items()
+        }
+        for label in ("initial", "optimised"):
+            moved = task.with_overrides(table_point=report[label]["table_point"])
+            mm = F.map_model(load_model(moved, object_dir=out))
+            fmap = maps.compute_map(mm, F.layout_of(mm.model), *resolution, progress=False)
+            fig = viz.map_table_figure(fmap, mm.model.grasps, mm.model.placements)
+            files[f"table_{label}"] = str(viz.save(fig, out / f"layout_table_{label}.png"))
+        report["files"] = files
+    public = {k: v for k, v in report.items() if k not in ("grid", "path", "resolution")}
+    if args.json:
+        _print_json({**public, "resolution": report["resolution"]})
+    else:
+        print(f"metric: {report['metric']}")
+        for label in ("initial", "optimised", "grid_search"):
+            entry = report.get(label)
+            if entry:
+                evals = f", {entry['evaluations']} map evaluations" if entry.get("evaluations") else ""
+                point = [round(v, 3) for v in entry["table_point"]]
+                print(f"  {label:10s} H = {point}: metric {entry['metric']:.3f}{evals}")
+        for name, path in report.get("files", {}).items():
+            print(f"  {name}: {path}")
+    return EXIT_OK
+
+
 REPO = Path(__file__).resolve().parent.parent
 DEMO_TASK = REPO / "scripts" / "tasks" / "l_bracket_fig1.yaml"
 
@@ -275,6 +327,7 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
     "plan": (cmd_plan, "find the fewest regrasps from the start grasp to the goal grasp, verified"),
     "show": (cmd_show, "draw the steps of a written plan"),
+    "layout": (cmd_layout, "optimise the table point H by gradients on smooth maps, against a grid search"),
     "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
 }
 
@@ -307,6 +360,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="PLAN.json", help="write the regrasp-plan/1 JSON here")
     p.add_argument("--pictures", metavar="DIR", help="draw every step into DIR")
     p.add_argument("--json", action="store_true", help="print the plan JSON")
+    p = sub.add_parser("layout", help=COMMANDS["layout"][1])
+    _add_task_options(p)
+    p.add_argument("--json", action="store_true", help="print the regrasp-layout/1 JSON")
+    p.add_argument(
+        "--pictures", metavar="DIR", help="draw the metric over the table and the maps before/after"
+    )
+    p.add_argument(
+        "--params",
+        default="x,y",
+        help="layout parameters to optimise: x, y, z (table height), yaw (robot base)",
+    )
+    p.add_argument("--grid", type=int, default=15, help="grid-search samples per parameter (baseline)")
     p = sub.add_parser("show", help=COMMANDS["show"][1])
     p.add_argument("plan", help="a plan written by `regrasp plan --out`")
     p.add_argument("--out", metavar="DIR", help="folder for the pictures (default: beside the plan)")
