@@ -133,10 +133,8 @@ def cmd_layout(args: argparse.Namespace) -> int:
     task = load_task(args.task, table_point=args.table_point)
     resolution = (36, 36)  # coarse maps by default: the optimiser evaluates many of them
     if args.resolution:
-        resolution = (
-            task.with_overrides(resolution=args.resolution).n_theta,
-            task.with_overrides(resolution=args.resolution).n_phi,
-        )
+        coarse = task.with_overrides(resolution=args.resolution)
+        resolution = (coarse.n_theta, coarse.n_phi)
     params = tuple(p.strip() for p in args.params.split(",") if p.strip())
     allowed = {"x", "y", "z", "yaw"}
     if not params or not set(params) <= allowed:
