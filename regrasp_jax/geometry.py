@@ -34,6 +34,11 @@ DEFAULT_ANGLE_TOL_DEG = 1.0
 #: otherwise give one facet per triangle.
 DEFAULT_MIN_FACET_AREA = 1e-6
 
+#: Triangle limit. The planner works on a part's planar facets, which a few thousand triangles
+#: describe; facet extraction is linear but runs in Python (about 4 s per 10⁵ triangles), so a
+#: 10⁶-triangle scan would take minutes and is refused up front, naming this limit.
+MAX_MESH_FACES = 250_000
+
 #: Size limits (largest extent, m) outside which the unit is probably wrong.
 MAX_PLAUSIBLE_SIZE = 2.0
 MIN_PLAUSIBLE_SIZE = 5e-3
@@ -317,6 +322,13 @@ def _validated_mesh(loaded: object, *, source: str, scale: float) -> trimesh.Tri
             file=source,
             fix="repair or re-export the mesh",
         )
+    if len(loaded.faces) > MAX_MESH_FACES:
+        raise RegraspInputError(
+            f"the mesh has {len(loaded.faces)} triangles, over the limit of {MAX_MESH_FACES}",
+            file=source,
+            fix="simplify it (its planar faces need only a few thousand triangles), "
+            "e.g. mesh.simplify_quadric_decimation(face_count=20000), and re-export",
+        )
     if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
         raise RegraspInputError(
             f"object_scale must be a positive number, got {scale!r}", file=source, fix="e.g. 0.001 for mm"
@@ -335,6 +347,14 @@ def _validated_mesh(loaded: object, *, source: str, scale: float) -> trimesh.Tri
             fix="export the part's solid body",
         )
     if not mesh.is_watertight:
+        edge_counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)[1]
+        n_multi = int((edge_counts > 2).sum())
+        if n_multi:
+            raise RegraspInputError(
+                f"the mesh is non-manifold: {n_multi} edge(s) shared by more than two triangles",
+                file=source,
+                fix="split touching bodies apart or merge them into one solid in CAD, and re-export",
+            )
         n_open = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
         raise RegraspInputError(
             f"the mesh is open, not watertight ({n_open} boundary edges)",

@@ -180,7 +180,9 @@ def gripper_from_dict(data: Any, *, file: str | None = None, name: str = "grippe
         half = finite_vector(b["half_extents"], 3, file=file, field=f"boxes[{n}].half_extents")
         if np.any(half <= 0):
             raise RegraspInputError(
-                f"boxes[{n}] ({b['name']}): half_extents must be > 0, got {half.tolist()}", file=file
+                f"boxes[{n}] ({b['name']}): half_extents must be > 0, got {half.tolist()}",
+                file=file,
+                fix="give half the box's edge lengths in metres, all positive",
             )
         T = pose_from_spec(b["T_flange_box"], file=file, field=f"boxes[{n}].T_flange_box")
         boxes.append(GripperBox(str(b["name"]), half, T))

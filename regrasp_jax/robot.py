@@ -406,9 +406,16 @@ def _capsules_of(link_el: Any, file: Path) -> list[tuple[np.ndarray, np.ndarray,
             a_loc, b_loc = np.zeros(3), np.zeros(3)
             a_loc[k], b_loc[k] = -size[k] / 2, size[k] / 2
         else:
+            # Mesh files are never opened (collisions are primitives); a missing one is only reported.
+            filename = g.get("filename") if g.tag == "mesh" else None
+            missing = ""
+            if filename and "://" not in filename:
+                mesh_path = Path(filename) if Path(filename).is_absolute() else file.parent / filename
+                if not mesh_path.is_file():
+                    missing = f"; its file {filename!r} does not exist either"
             warnings.warn(
                 f"{file}: link {name!r} has <{g.tag}> collision geometry, which is not turned into a capsule "
-                "(use cylinder, sphere or box)",
+                f"(use cylinder, sphere or box){missing}",
                 stacklevel=3,
             )
             continue
