@@ -36,6 +36,8 @@ REPO = Path(__file__).resolve().parent.parent
 TASK = REPO / "scripts/tasks/l_bracket_grasp.yaml"
 FIG1_TASK = REPO / "scripts/tasks/l_bracket_fig1.yaml"  # same part, robot and gripper, with situations
 N = 24  # θ and φ samples of every map here
+ROUNDING_TIE = 1e-9  # m: a margin this close to zero is decided by the last bits of the arithmetic
+TIE_CELLS_MAX = 100  # of 28 800 cells: ties come in short runs along φ (a capsule exactly at the clearance)
 N_F32 = 36  # but the float32 / float64 comparison (more cells near a boundary)
 
 WIDEN = 0.25  # rad added to both ends of every joint range for the wider robot
@@ -296,7 +298,7 @@ np.savez(sys.argv[2], rejected_by=m.rejected_by, branch=m.branch, n_devices=len(
 """
 
 
-def test_sharded_map_equals_unsharded(fmap, tmp_path):
+def test_sharded_map_equals_unsharded(fmap, mm, tmp_path):
     out = tmp_path / "sharded.npz"
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     env["REGRASP_CACHE_DIR"] = str(tmp_path / "cache")
@@ -311,8 +313,18 @@ def test_sharded_map_equals_unsharded(fmap, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(out, allow_pickle=False) as d:
         assert int(d["n_devices"]) == 2 and int(d["chunk"]) % 2 == 0
-        np.testing.assert_array_equal(d["rejected_by"], fmap.rejected_by)
-        np.testing.assert_array_equal(d["branch"], fmap.branch)
+        sharded_codes, sharded_branch = d["rejected_by"], d["branch"]
+    # Two devices compile other fusions, so the last bit of a float may differ: only cells whose margin
+    # is a rounding error from zero (some wrist capsules sit exactly at the clearance here) may change.
+    differ = np.argwhere((sharded_codes != fmap.rejected_by) | (sharded_branch != fmap.branch))
+    assert len(differ) <= TIE_CELLS_MAX, len(differ)
+    lay = F.layout_of(mm.model, jnp.float64)
+    for i, j, a, b in differ:
+        m = F.cell_margins_jit(mm, lay, int(i), int(j), float(fmap.theta[a]), float(fmap.phi[b]))
+        reached = np.asarray(m["ik"]) > 0
+        margins = [abs(float(m["hand_table"])), *np.abs(np.asarray(m["arm_table"])[reached]).tolist()]
+        closest = min(margins)
+        assert closest < ROUNDING_TIE, (i, j, a, b, closest)
 
 
 def test_rows_chunk_is_a_multiple_of_the_devices():
