@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -10,3 +11,33 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+
+# One L-bracket model for the map tests: sharing it shares its compiled kernels across test files.
+import pytest  # noqa: E402
+
+from regrasp_jax import feasibility as F  # noqa: E402
+from regrasp_jax.model import load_model  # noqa: E402
+from regrasp_jax.task import load_task  # noqa: E402
+
+L_BRACKET_TASK = Path(__file__).resolve().parent.parent / "scripts" / "tasks" / "l_bracket_grasp.yaml"
+
+
+@pytest.fixture(scope="session")
+def model():
+    """The L-bracket task's model (part, classes, gripper, PUMA 560)."""
+    return load_model(load_task(L_BRACKET_TASK))
+
+
+@pytest.fixture(scope="session")
+def mm(model):
+    """Its static map arrays."""
+    return F.map_model(model)
+
+
+@pytest.fixture(scope="session")
+def layout(model):
+    """Its layout, float64."""
+    import jax.numpy as jnp
+
+    return F.layout_of(model, jnp.float64)

@@ -24,8 +24,6 @@ from scipy.optimize import least_squares
 from regrasp_jax import feasibility as F
 from regrasp_jax import maps
 from regrasp_jax.ik import chain_fk_numpy
-from regrasp_jax.model import load_model
-from regrasp_jax.task import load_task
 
 TASK = "scripts/tasks/l_bracket_grasp.yaml"
 N_THETA = N_PHI = 36
@@ -41,21 +39,6 @@ BOX_SAMPLE_SPACING = 2e-3  # m: spacing of the dense point samples on each hand-
 SEGMENT_SAMPLES = 401  # points per capsule axis for the sampled capsule-table distance
 IK_SEEDS = 20  # seeds of the multi-start numeric IK
 IK_RESIDUAL_TOL = 1e-5  # |12-vector pose error| below this = "a solution": 10× the IK's own POS_TOL
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model(load_task(TASK))
-
-
-@pytest.fixture(scope="module")
-def mm(model):
-    return F.map_model(model)
-
-
-@pytest.fixture(scope="module")
-def layout(model):
-    return F.layout_of(model, jnp.float64)
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,6 @@ from regrasp_jax import feasibility as F
 from regrasp_jax import maps
 from regrasp_jax.cache import load_npz
 from regrasp_jax.intervals import grid_to_intervals
-from regrasp_jax.model import load_model
 from regrasp_jax.robot import load_robot
 from regrasp_jax.task import Box, load_task
 
@@ -47,21 +46,6 @@ SHIFTED_CENTRE = (0.15, 0.10)  # m the table footprint moves from H: some rows b
 ZERO_MARGIN_TOL = 1e-12  # m / rad: a margin this close to 0 is decided by float64 round-off (two code paths)
 # float32: ~1.2e-7 relative rounding through the ~100 operations of a cell, at the 1 m scale of the arm
 F32_MARGIN_TOL = 1e-5
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model(load_task(TASK))
-
-
-@pytest.fixture(scope="module")
-def mm(model):
-    return F.map_model(model)
-
-
-@pytest.fixture(scope="module")
-def layout(model):
-    return F.layout_of(model, jnp.float64)
 
 
 @pytest.fixture(scope="module")
