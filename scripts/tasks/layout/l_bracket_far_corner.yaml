@@ -1,6 +1,7 @@
 # A cell whose table point starts in a poor spot: the L-bracket task, but the 0.8 x 0.8 m table stands
 # fixed in front of the PUMA 560 and H starts near its far corner, at the edge of the arm's reach.
-# `regrasp layout` should move H to where one regrasp joins most pairs of grasp classes.
+# `regrasp layout` should move H to where one regrasp joins most pairs of grasp classes. At the
+# starting H this task is infeasible (the goal grasp reaches no placement): the layout fixes that.
 object: builtin:l_bracket
 robot: builtin:puma560
 gripper: builtin:parallel_jaw
