@@ -507,3 +507,199 @@ def soft_max_margin(
     """Smooth max over branches, rad: temperature·logsumexp(margins / temperature)."""
     m = jnp.asarray(margins)
     return temperature * jax.nn.logsumexp(m / temperature, axis=-1)
+
+
+# --------------------------------------------------------------------------------------------------
+# Fast OPW verdicts: every joint as a (cos, sin) pair, limits tested without atan2.
+
+
+@dataclass(frozen=True)
+class OPWConstants:
+    """Python-float OPW constants of one arm, folded into the fast kernel at trace time.
+
+    ``alpha[k] = offset_k + sign_k·centre_k``: joint k is at the centre of its range exactly when
+    θ_k = alpha[k], so its limit test reads cos(θ_k − alpha[k]) > cos(half range) (``limit_cos``); a
+    joint whose range exceeds 2π has no test (``limited[k]`` False).
+    """
+
+    a1: float
+    a2: float
+    b: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    signs: tuple[float, ...]
+    offsets: tuple[float, ...]
+    alpha: tuple[float, ...]
+    limit_cos: tuple[float, ...]
+    limited: tuple[bool, ...]
+    R_root_base: np.ndarray
+    p_root_base: np.ndarray
+    R_tool_flange: np.ndarray
+    p_tool_flange: np.ndarray
+
+    @staticmethod
+    def of(P: IKParams) -> OPWConstants:
+        """Fold an ``IKParams`` (concrete arrays) into Python floats."""
+        f = lambda x: float(np.asarray(x))  # noqa: E731
+        signs = np.asarray(P.signs, dtype=np.float64)
+        offsets = np.asarray(P.offsets, dtype=np.float64)
+        lo = np.asarray(P.lower, dtype=np.float64)
+        hi = np.asarray(P.upper, dtype=np.float64)
+        half = 0.5 * (hi - lo)
+        alpha = offsets + signs * 0.5 * (lo + hi)
+        return OPWConstants(
+            a1=f(P.a1), a2=f(P.a2), b=f(P.b), c1=f(P.c1), c2=f(P.c2), c3=f(P.c3), c4=f(P.c4),
+            signs=tuple(float(v) for v in signs),
+            offsets=tuple(float(v) for v in offsets),
+            alpha=tuple(float(v) for v in alpha),
+            limit_cos=tuple(float(np.cos(min(h, np.pi))) for h in half),
+            limited=tuple(bool(h <= np.pi) for h in half),
+            R_root_base=np.asarray(P.R_root_base, dtype=np.float64),
+            p_root_base=np.asarray(P.p_root_base, dtype=np.float64),
+            R_tool_flange=np.asarray(P.R_tool_flange, dtype=np.float64),
+            p_tool_flange=np.asarray(P.p_tool_flange, dtype=np.float64),
+        )  # fmt: skip
+
+
+class _Close:
+    """Collects whether any test of a cell came within ``band`` of its threshold (a close call)."""
+
+    def __init__(self, band: float | None):
+        self.band = band
+        self.flag: Any = False
+
+    def slack(self, x):
+        """Record slack x (> 0 passes) and return the test's verdict."""
+        if self.band is not None:
+            near = jnp.abs(x) < self.band
+            self.flag = near if self.flag is False else self.flag | near
+        return x > 0
+
+
+def _limit_ok(K: OPWConstants, k: int, c, s, close: _Close | None = None):
+    """Joint k (OPW angle with cosine c, sine s) strictly inside its limits; True for > 2π ranges."""
+    if not K.limited[k]:
+        return True
+    ca, sa = math.cos(K.alpha[k]), math.sin(K.alpha[k])
+    slack = c * ca + s * sa - K.limit_cos[k]
+    return slack > 0 if close is None else close.slack(slack)
+
+
+def _and(a, b):
+    if a is True:
+        return b
+    if b is True:
+        return a
+    return a & b
+
+
+def opw_trig(K: OPWConstants, R_bt, p_bt, dtype, band: float | None = None) -> dict[str, Any]:
+    """OPW IK verdicts for a batch of tool poses in the OPW base frame, without any atan2.
+
+    ``R_bt`` 3x3 and ``p_bt`` 3 nested lists of equally shaped arrays (the base-frame tool pose,
+    T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange)). Returns ``valid``: 8 bool arrays
+    in the module's branch order (reachable and strictly inside every joint limit: the sign of the
+    ``opw_kernel`` margin, FK check excluded since the closed form is exact), and ``trig``: per branch
+    six (cos, sin) pairs of the OPW angles θ (normalised), for forward kinematics of the links; with a
+    ``band``, ``close``: some test's slack (m for reach, cosine units for limits) is within it of zero.
+    """
+    cl = _Close(band)
+    tiny = jnp.asarray(_TINY, dtype=dtype)
+    _, _, sing_eps = _tolerances(dtype)
+    sq = lambda x: jnp.sqrt(jnp.maximum(x, tiny))  # noqa: E731
+    cx = p_bt[0] - K.c4 * R_bt[0][2]
+    cy = p_bt[1] - K.c4 * R_bt[1][2]
+    cz = p_bt[2] - K.c4 * R_bt[2][2]
+    rho2 = cx * cx + cy * cy
+    b2 = K.b * K.b
+    r = sq(rho2 - b2)
+    ok_rho = cl.slack(rho2 - b2) if K.b != 0.0 else True
+    degenerate = rho2 <= tiny
+    inv_rho2 = 1.0 / jnp.where(degenerate, 1.0, rho2)
+    k2 = K.a2 * K.a2 + K.c3 * K.c3
+    k = math.sqrt(k2)
+    psi = math.atan2(K.a2, K.c3)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    c_lo, c_hi = abs(K.c2 - k), K.c2 + k
+    vz = cz - K.c1
+    a0 = K.alpha[0]
+    t4c = K.alpha[3]
+    c4c, s4c = math.cos(t4c), math.sin(t4c)
+    valid: list[Any] = [None] * 8
+    trig: list[Any] = [None] * 8
+    for sh, sigma in ((0, 1.0), (1, -1.0)):
+        cos1 = (sigma * cx * r + cy * K.b) * inv_rho2
+        sin1 = (sigma * cy * r - cx * K.b) * inv_rho2
+        if K.b == 0.0:  # the shoulder singularity (wrist centre on the joint 1 axis): the range's centre
+            d_c, d_s = (math.cos(a0), math.sin(a0)) if sigma > 0 else (-math.cos(a0), -math.sin(a0))
+            cos1 = jnp.where(degenerate, d_c, cos1)
+            sin1 = jnp.where(degenerate, d_s, sin1)
+        ok1 = _and(ok_rho, _limit_ok(K, 0, cos1, sin1, cl))
+        vx = sigma * r - K.a1
+        s2 = vx * vx + vz * vz
+        s = sq(s2)
+        inv_s = 1.0 / s
+        ok_reach = _and(ok1, cl.slack(c_hi - s) & cl.slack(s - c_lo))
+        g = jnp.clip((s2 - K.c2 * K.c2 - k2) * (1.0 / (2.0 * K.c2 * k)), -1.0, 1.0)
+        d = jnp.clip((s2 + K.c2 * K.c2 - k2) * inv_s * (1.0 / (2.0 * K.c2)), -1.0, 1.0)
+        sin_g, sin_d = sq(1.0 - g * g), sq(1.0 - d * d)
+        cos_b, sin_b = vz * inv_s, vx * inv_s
+        # rows of R_bt turned by -θ1: X (radial), Y (tangential), Z
+        X = [cos1 * R_bt[0][j] + sin1 * R_bt[1][j] for j in range(3)]
+        Y = [cos1 * R_bt[1][j] - sin1 * R_bt[0][j] for j in range(3)]
+        Z = [R_bt[2][j] for j in range(3)]
+        for el, e in ((0, 1.0), (1, -1.0)):
+            cos2 = cos_b * d + e * sin_b * sin_d
+            sin2 = sin_b * d - e * cos_b * sin_d
+            cos3 = g * cpsi + e * sin_g * spsi
+            sin3 = e * sin_g * cpsi - g * spsi
+            ok3 = _and(ok_reach, _and(_limit_ok(K, 1, cos2, sin2, cl), _limit_ok(K, 2, cos3, sin3, cl)))
+            c23 = cos2 * cos3 - sin2 * sin3
+            s23 = sin2 * cos3 + cos2 * sin3
+            w02 = c23 * X[2] - s23 * Z[2]
+            w12 = Y[2]
+            w22 = s23 * X[2] + c23 * Z[2]
+            w20 = s23 * X[0] + c23 * Z[0]
+            w21 = s23 * X[1] + c23 * Z[1]
+            sb = sq(w02 * w02 + w12 * w12)
+            sing = ~cl.slack(sb - sing_eps)
+            n5 = 1.0 / sq(sb * sb + w22 * w22)
+            cos5, sin5 = w22 * n5, sb * n5
+            inv_sb = 1.0 / sb
+            n6 = 1.0 / sq(w20 * w20 + w21 * w21)
+            # singular wrist: θ4 at its range's centre, θ6 takes the rotation about the aligned axes
+            w00 = c23 * X[0] - s23 * Z[0]
+            w10 = Y[0]
+            na = 1.0 / sq(w00 * w00 + w10 * w10)
+            ca, sa = w00 * na, w10 * na
+            up = w22 > 0
+            cos6_s = jnp.where(up, ca * c4c + sa * s4c, -(c4c * ca + s4c * sa))
+            sin6_s = jnp.where(up, sa * c4c - ca * s4c, -(s4c * ca - c4c * sa))
+            cos4 = jnp.where(sing, c4c, w02 * inv_sb)
+            sin4 = jnp.where(sing, s4c, w12 * inv_sb)
+            cos6 = jnp.where(sing, cos6_s, -w20 * n6)
+            sin6 = jnp.where(sing, sin6_s, w21 * n6)
+            for wr, f in ((0, 1.0), (1, -1.0)):
+                b_idx = 4 * wr + 2 * sh + el
+                c4_, s4_ = f * cos4, f * sin4
+                c5_, s5_ = cos5, f * sin5
+                c6_, s6_ = f * cos6, f * sin6
+                ok = _and(ok3, _limit_ok(K, 3, c4_, s4_, cl))
+                ok = _and(ok, _limit_ok(K, 4, c5_, s5_, cl))
+                ok = _and(ok, _limit_ok(K, 5, c6_, s6_, cl))
+                valid[b_idx] = ok
+                trig[b_idx] = ((cos1, sin1), (cos2, sin2), (cos3, sin3), (c4_, s4_), (c5_, s5_), (c6_, s6_))
+    return {"valid": valid, "trig": trig, "close": cl.flag}
+
+
+def joint_trig(K: OPWConstants, k: int, c, s):
+    """(cos, sin) of URDF joint q_k = sign_k (θ_k − offset_k) from those of the OPW angle θ_k."""
+    off, sign = K.offsets[k], K.signs[k]
+    if off == 0.0:
+        cq, sq_ = c, s
+    else:
+        co, so = math.cos(off), math.sin(off)
+        cq, sq_ = c * co + s * so, s * co - c * so
+    return cq, (sq_ if sign > 0 else -sq_)

@@ -9,6 +9,7 @@ sharded over all local devices, and the result is cached on disk.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -30,6 +31,12 @@ from regrasp_jax.sdf import box_box_separation
 MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (the peak is a few of these)
 _BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `_cells` (float32, 8 branches)
 ROW_UNDECIDED, ROW_CLEAR, ROW_BLOCKED = 0, 1, 2
+# A cell some test of the fast kernel decides within this of its threshold (m, or cosine units for joint
+# limits) is a close call: it is recomputed through `feasibility.cell_codes`, the margin path, so the map
+# and the margins agree wherever the two computations' round-off could tell them apart.
+CLOSE_CALL_F64 = 1e-9
+CLOSE_CALL_F32 = 2e-5
+CLOSE_CALL_BATCH = 256  # cells per `cell_codes` call (fixed shape: one compile)
 
 
 @dataclass(frozen=True)
@@ -131,41 +138,314 @@ def _row_hand_table(mm: MapModel, layout: Layout, i, j, theta):
     return jnp.where(clear, ROW_CLEAR, jnp.where(blocked, ROW_BLOCKED, ROW_UNDECIDED)).astype(jnp.uint8)
 
 
+def _hand_object_verdicts(mm: MapModel, i, theta, dtype):
+    """(1) per (class, ϑ): hand clear of the part (bool) and close call (bool), no square roots.
+
+    ``hand_object_margin`` > 0 iff every surface sample lies outside every hand box shrunk by
+    ``contact_tol``: the box SDF + tol is > 0 outside the box, and equals max_k(|x_k| − h_k) + tol inside
+    it, so the L∞ form decides the same sign (a close call: within the band of zero).
+    """
+    band = CLOSE_CALL_F32 if jnp.dtype(dtype) == jnp.float32 else CLOSE_CALL_F64
+    T_of = jax.vmap(lambda a, t: F.T_object_flange_at(mm, a, t, dtype))(i, theta)  # (n, 4, 4)
+    width = jnp.asarray(mm.widths, dtype=dtype)[i]
+    T = jnp.asarray(mm.T_flange_box, dtype=dtype)
+    sign = jnp.asarray(mm.box_open_sign, dtype=dtype)
+    k = jnp.asarray(mm.hand_k, dtype=dtype)
+    pts = jnp.asarray(mm.object_points, dtype=dtype)
+    px, py, pz = pts[None, :, 0], pts[None, :, 1], pts[None, :, 2]
+    worst = None
+    for b in range(len(mm.box_half)):
+        t_fb = T[b, :3, 3][None, :] + (0.5 * width * sign[b])[:, None] * k[None, :]  # (n, 3)
+        R_ob = T_of[:, :3, :3] @ T[b, :3, :3]  # (n, 3, 3)
+        t_ob = jnp.einsum("nij,nj->ni", T_of[:, :3, :3], t_fb) + T_of[:, :3, 3]
+        dx, dy, dz = px - t_ob[:, 0, None], py - t_ob[:, 1, None], pz - t_ob[:, 2, None]
+        q = None
+        for kk in range(3):
+            loc = dx * R_ob[:, 0, kk, None] + dy * R_ob[:, 1, kk, None] + dz * R_ob[:, 2, kk, None]
+            qk = jnp.abs(loc) - float(mm.box_half[b, kk])
+            q = qk if q is None else jnp.maximum(q, qk)
+        m = jnp.min(q, axis=1)
+        worst = m if worst is None else jnp.minimum(worst, m)
+    margin = worst + mm.contact_tol
+    return margin > 0, jnp.abs(margin) < band
+
+
+def _hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np.ndarray:
+    """(n,) bool: ``hand_object_margin(mm, i, ϑ) > 0``, close calls through that function itself."""
+    n = len(i)
+    chunk = 256
+    fn = _jitted(
+        mm, f"hand_object_fast_{jnp.dtype(dtype).name}", lambda a, t: _hand_object_verdicts(mm, a, t, dtype)
+    )
+    ok = np.zeros(n, dtype=bool)
+    close = np.zeros(n, dtype=bool)
+    for start in range(0, n, chunk):
+        a, t = i[start : start + chunk], theta[start : start + chunk]
+        pad = chunk - len(a)
+        ap, tp = np.concatenate([a, np.repeat(a[:1], pad)]), np.concatenate([t, np.repeat(t[:1], pad)])
+        o, c = fn(jnp.asarray(ap, dtype=jnp.int32), jnp.asarray(tp, dtype=dtype))
+        ok[start : start + len(a)] = np.asarray(o)[: len(a)]
+        close[start : start + len(a)] = np.asarray(c)[: len(a)]
+    idx = np.flatnonzero(close)
+    if len(idx):
+        ho = _jitted(
+            mm,
+            f"hand_object_{jnp.dtype(dtype).name}",
+            jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
+        )
+        ok[idx] = (
+            np.asarray(ho(jnp.asarray(i[idx], dtype=jnp.int32), jnp.asarray(theta[idx], dtype=dtype))) > 0
+        )
+    return ok
+
+
+def _rigid_inv(R, p):
+    """Inverse of a rigid transform given as (3, 3), (3,) arrays."""
+    return R.T, -(R.T @ p)
+
+
+def _capsule_plan(robot) -> list[tuple[str, Any, Any]]:
+    """How each link capsule's end points move, decided at trace time (numpy).
+
+    ``("root", a, b)``: fixed in the robot's root frame; ``("arm", k, (a, b))``: on the frame after joint
+    k ≤ 2 (it moves with the shoulder and elbow only, 2 or 4 variants); ``("flange", a, b)``: points on
+    the wrist axes that no wrist joint moves (in the flange frame, the same for every branch);
+    ``("wrist", k, (a, b))``: anything else, per branch.
+    """
+    chain = robot.chain
+    T_last = np.asarray(chain.T_last_flange)
+    out: list[tuple[str, Any, Any]] = []
+    for c in range(robot.n_capsule):
+        k = int(robot.capsule_frame[c])
+        ends = (np.asarray(robot.capsule_a_local[c], float), np.asarray(robot.capsule_b_local[c], float))
+        if k < 0:
+            out.append(("root", ends[0], ends[1]))
+            continue
+        if k <= 2:
+            out.append(("arm", k, ends))
+            continue
+        moved = []
+        for point in ends:
+            p = point.copy()
+            for m in range(k + 1, 6):  # into the frame after joint m, if joint m leaves it in place
+                T = np.asarray(chain.T_prev_joint[m])
+                u = T[:3, :3].T @ (p - T[:3, 3])
+                if np.linalg.norm(np.cross(u, np.asarray(chain.axes[m]))) > 1e-12:
+                    p = None
+                    break
+                p = u
+            if p is None:
+                break
+            moved.append(T_last[:3, :3].T @ (p - T_last[:3, 3]))  # in the flange frame
+        if len(moved) == 2:
+            out.append(("flange", moved[0], moved[1]))
+        else:
+            out.append(("wrist", k, ends))
+    return out
+
+
+def _segment_clear(a, b, center, half, t, close=None):
+    """Segment ab (3 arrays each) farther than t = (radius, clearance) from an axis-aligned box along some SAT axis (bool).
+
+    The verdict of ``segment_aabb_separation(a, b, center, half) > t`` without square roots: a cross
+    axis c = h × e_k separates by more than t iff |c·m| − |c|·half > 0 and its square exceeds t²|c|².
+    """
+    m = [0.5 * (a[k] + b[k]) - center[k] for k in range(3)]
+    h = [0.5 * (b[k] - a[k]) for k in range(3)]
+    ah = [jnp.abs(x) for x in h]
+    clear = None
+    r, clr = t
+    for k in range(3):  # the same operations, in the same order, as the margin path (round-off ties)
+        g = ((jnp.abs(m[k]) - ah[k] - half[k]) - r) - clr
+        f = g > 0 if close is None else close.slack(g)
+        clear = f if clear is None else clear | f
+    tt = r + clr
+    hh = h[0] * h[0] + h[1] * h[1] + h[2] * h[2]
+    floor = (F._AXIS_EPS**2) * jnp.maximum(hh, 1e-30)
+    for k in range(3):
+        i, j = (k + 1) % 3, (k + 2) % 3
+        # c = h × e_k has components c_i = h_j, c_j = −h_i (cyclic), 0 along k
+        sq = h[i] * h[i] + h[j] * h[j]
+        lhs = jnp.abs(h[j] * m[i] - h[i] * m[j]) - (ah[j] * half[i] + ah[i] * half[j])
+        clear = clear | ((sq > floor) & (lhs > 0) & (lhs * lhs > (tt * tt) * sq))
+        if close is not None and close.band is not None:  # |lhs/|c| − tt| < band, squared
+            lo, hi = max(tt - close.band, 0.0), tt + close.band
+            near = (sq > floor) & (lhs > 0) & (lhs * lhs > (lo * lo) * sq) & (lhs * lhs < (hi * hi) * sq)
+            close.flag = near if close.flag is False else close.flag | near
+    return clear
+
+
+def _point_clear(a, center, half, t, close=None):
+    """A point farther than t from an axis-aligned box along one of its axes (a segment of length 0)."""
+    r, clr = t
+    clear = None
+    for k in range(3):
+        g = ((jnp.abs(0.5 * (a[k] + a[k]) - center[k]) - half[k]) - r) - clr
+        f = g > 0 if close is None else close.slack(g)
+        clear = f if clear is None else clear | f
+    return clear
+
+
 def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_hand: bool):
-    """Codes and branches of one row over all φ: IK, arm-table (and hand-table when undecided)."""
+    """Codes (n_row, n_phi) uint8 and branches int8 of rows over all φ: IK, arm-table, hand-table.
+
+    Everything that does not depend on φ is computed once per row: the flange in the placement's rest
+    frame M, and the OPW base-frame tool pose as cos φ·P_c + sin φ·P_s + P_0. IK limits are tested on
+    (cos, sin) pairs (``ik.opw_trig``); link capsules that only the shoulder and elbow move are placed
+    once per (shoulder, elbow) pair, wrist points that no wrist joint moves once per cell.
+    """
+    from regrasp_jax import ik as IK
+    from regrasp_jax import robot as RB
+
     dtype = layout.table_point.dtype
-    M = _row_frames(mm, i, j, theta, dtype)
+    robot = mm.model.robot
+    assert robot is not None
+    K = mm._cache.get("opw_constants")
+    if K is None:
+        K = mm._cache["opw_constants"] = IK.OPWConstants.of(robot.ik_params)
+    plan = mm._cache.get("capsule_plan")
+    if plan is None:
+        plan = mm._cache["capsule_plan"] = _capsule_plan(robot)
     H = layout.table_point
     center, half = F.table_box(layout, mm)
-    T_boxes, halves = F.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
-    T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
+    R_wr, p_wr = layout.T_world_root[:3, :3], layout.T_world_root[:3, 3]
+    M = jax.vmap(lambda a, b, t: _row_frames(mm, a, b, t, dtype))(i, j, theta)[:, :3, :]  # (R, 3, 4)
+    cphi, sphi = phi_cos[None, :], phi_sin[None, :]  # (1, Φ)
 
-    def one(c, s):
-        # T_world_flange = Trans(H) Rz(φ) M, written out: Rz(φ) only mixes the first two rows
-        R = jnp.stack([c * M[0, :3] - s * M[1, :3], s * M[0, :3] + c * M[1, :3], M[2, :3]])
-        p = H + jnp.stack([c * M[0, 3] - s * M[1, 3], s * M[0, 3] + c * M[1, 3], M[2, 3]])
-        T_world_flange = jnp.concatenate(
-            [jnp.concatenate([R, p[:, None]], axis=1), jnp.array([[0, 0, 0, 1]], dtype=dtype)], axis=0
-        )
-        if check_hand:
-            sep = jax.vmap(
-                lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_table, half + mm.clearance)
-            )(T_boxes, halves)
-            hand_ok = jnp.min(sep) > 0
+    # the OPW base-frame tool pose: A' Rz(φ) N with A' = inv(T_world_root T_root_base) Trans(H), N = M inv(T_tf)
+    Rb = jnp.asarray(K.R_root_base, dtype=dtype)
+    pb = jnp.asarray(K.p_root_base, dtype=dtype)
+    R_wb, p_wb = R_wr @ Rb, R_wr @ pb + p_wr
+    R_A, p_A = _rigid_inv(R_wb, p_wb)
+    p_A = p_A + R_A @ H
+    R_tf_inv, p_tf_inv = _rigid_inv(
+        jnp.asarray(K.R_tool_flange, dtype=dtype), jnp.asarray(K.p_tool_flange, dtype=dtype)
+    )
+    N_R = M[:, :, :3] @ R_tf_inv  # (R, 3, 3)
+    N_p = M[:, :, :3] @ p_tf_inv + M[:, :, 3]
+    N = jnp.concatenate([N_R, N_p[:, :, None]], axis=2)  # (R, 3, 4)
+    Pc = R_A[None, :, 0:1] * N[:, None, 0, :] + R_A[None, :, 1:2] * N[:, None, 1, :]
+    Ps = R_A[None, :, 1:2] * N[:, None, 0, :] - R_A[None, :, 0:1] * N[:, None, 1, :]
+    P0 = (R_A[None, :, 2:3] * N[:, None, 2, :]).at[:, :, 3].add(p_A[None, :])
+    T_bt = [
+        [Pc[:, r, c, None] * cphi + Ps[:, r, c, None] * sphi + P0[:, r, c, None] for c in range(4)]
+        for r in range(3)
+    ]
+    band = CLOSE_CALL_F32 if jnp.dtype(dtype) == jnp.float32 else CLOSE_CALL_F64
+    res = IK.opw_trig(K, [row[:3] for row in T_bt], [row[3] for row in T_bt], dtype, band)
+    close = IK._Close(band)
+    close.flag = res["close"]
+    valid, trig = res["valid"], res["trig"]
+    ik_ok = [jnp.broadcast_to(v, T_bt[0][0].shape) for v in valid]
+
+    # arm vs table: per capsule, the verdict of every branch
+    clr = mm.clearance
+    radii = [float(r) for r in robot.capsule_radii]
+    world_R = tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3))
+    world_p = tuple(p_wr[a] for a in range(3))
+    arm_frames: dict[tuple[int, int, int], Any] = {}
+
+    def frames_upto(b_idx: int, upto: int):
+        sh, el = (b_idx >> 1) & 1, b_idx & 1
+        key = (upto, sh, el if upto >= 1 else 0)
+        if key in arm_frames:
+            return arm_frames[key]
+        R, p = world_R, world_p
+        out = []
+        for kk in range(upto + 1):
+            Rc, pc = RB._const_frame(np.asarray(robot.chain.T_prev_joint[kk]))
+            p = RB._vadd(RB._rot_apply(R, pc), p)
+            R = RB._rot_mul(R, Rc)
+            cq, sq_ = IK.joint_trig(K, kk, *trig[b_idx][kk])
+            R = RB._rot_mul(R, RB._axis_rot(robot.chain.axes[kk], cq, sq_))
+            out.append((R, p))
+        arm_frames[key] = out
+        return out
+
+    def place(frame, local):
+        R, p = frame
+        v = tuple(float(x) for x in local)
+        return RB._vadd(RB._rot_apply(R, v), p)
+
+    def clear_of(a, b, t, point: bool):
+        if point:
+            return _point_clear(a, center, half, t, close)
+        return _segment_clear(a, b, center, half, t, close)
+
+    arm_ok = list(ik_ok)
+    for c, entry in enumerate(plan):
+        t = (radii[c], clr)
+        kind = entry[0]
+        if kind == "root":
+            a_l, b_l = entry[1], entry[2]
+            a = [R_wr[r] @ jnp.asarray(a_l, dtype=dtype) + p_wr[r] for r in range(3)]
+            b = [R_wr[r] @ jnp.asarray(b_l, dtype=dtype) + p_wr[r] for r in range(3)]
+            ok = clear_of(a, b, t, bool(np.allclose(a_l, b_l)))
+            arm_ok = [x & ok for x in arm_ok]
+        elif kind == "flange":
+            ends = []
+            for v in (entry[1], entry[2]):
+                vv = jnp.asarray(v, dtype=dtype)
+                m = M[:, :, :3] @ vv + M[:, :, 3]  # (R, 3) in the rest frame
+                x0, x1, x2 = m[:, 0, None], m[:, 1, None], m[:, 2, None]
+                ends.append([cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]])
+            ok = clear_of(ends[0], ends[1], t, bool(np.allclose(entry[1], entry[2])))
+            arm_ok = [x & ok for x in arm_ok]
         else:
-            hand_ok = jnp.array(True)
-        _q, _valid, ik_margin, arm_margin = F._arm(mm, layout.T_world_root, T_world_flange, center, half)
-        ik_ok = ik_margin > 0
-        arm_ok = ik_ok & (arm_margin > 0)
-        branch = jnp.where(jnp.any(arm_ok), jnp.argmax(arm_ok), -1).astype(jnp.int8)
-        code = jnp.where(
-            ~hand_ok,
-            F.HAND_TABLE,
-            jnp.where(~jnp.any(ik_ok), F.IK, jnp.where(~jnp.any(arm_ok), F.ARM_TABLE, 0)),
-        ).astype(jnp.uint8)
-        return code, jnp.where(code == 0, branch, -1).astype(jnp.int8)
+            k_frame, (a_l, b_l) = entry[1], entry[2]
+            point = bool(np.allclose(a_l, b_l))
+            cache: dict[Any, Any] = {}
+            for b_idx in range(8):
+                if kind == "arm":
+                    key = ((b_idx >> 1) & 1, b_idx & 1 if k_frame >= 1 else 0)
+                else:
+                    key = b_idx
+                if key not in cache:
+                    fr = frames_upto(b_idx, k_frame)[k_frame]
+                    cache[key] = clear_of(place(fr, a_l), place(fr, b_l), t, point)
+                arm_ok[b_idx] = arm_ok[b_idx] & cache[key]
 
-    return jax.vmap(one)(phi_cos, phi_sin)
+    any_ik = functools.reduce(jnp.logical_or, ik_ok)
+    any_arm = functools.reduce(jnp.logical_or, arm_ok)
+    branch = jnp.full(any_ik.shape, -1, dtype=jnp.int8)
+    for b_idx in reversed(range(8)):
+        branch = jnp.where(arm_ok[b_idx], jnp.int8(b_idx), branch)
+    code = jnp.where(~any_ik, jnp.uint8(F.IK), jnp.where(~any_arm, jnp.uint8(F.ARM_TABLE), jnp.uint8(0)))
+    if check_hand:
+        sep = _hand_table_cells(mm, layout, M, i, cphi, sphi, center, half)
+        code = jnp.where(close.slack(sep), code, jnp.uint8(F.HAND_TABLE))
+    flag = jnp.broadcast_to(close.flag, code.shape)
+    return code, jnp.where(code == 0, branch, jnp.int8(-1)), flag
+
+
+def _hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, half):
+    """(R, Φ) hand-table SAT margin, m, > 0 iff clear (generic box-box SAT; rows the row test left open)."""
+    dtype = layout.table_point.dtype
+    H = layout.table_point
+    T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
+    n_row, n_phi = M.shape[0], cphi.shape[1]
+    c = jnp.broadcast_to(cphi, (n_row, n_phi))
+    s = jnp.broadcast_to(sphi, (n_row, n_phi))
+    Mb = jnp.broadcast_to(M[:, None], (n_row, n_phi, 3, 4))
+    row0 = c[..., None] * Mb[..., 0, :] - s[..., None] * Mb[..., 1, :]
+    row1 = s[..., None] * Mb[..., 0, :] + c[..., None] * Mb[..., 1, :]
+    row2 = Mb[..., 2, :]
+    top = jnp.stack([row0, row1, row2], axis=-2).at[..., 3].add(H)
+    bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], dtype=dtype), (n_row, n_phi, 1, 4))
+    T_wf = jnp.concatenate([top, bottom], axis=-2)
+
+    def per_row(T_row, a):
+        T_boxes, halves = F.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[a], dtype)
+
+        def per_cell(T):
+            sep = jax.vmap(lambda T_fb, h: box_box_separation(T @ T_fb, h, T_table, half + mm.clearance))(
+                T_boxes, halves
+            )
+            return jnp.min(sep)
+
+        return jax.vmap(per_cell)(T_row)
+
+    return jax.vmap(per_row)(T_wf, i)
 
 
 def _mesh() -> Mesh:
@@ -216,12 +496,7 @@ def compute_rows(
     pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
-    ho = _jitted(
-        mm,
-        f"hand_object_{jnp.dtype(dtype).name}",
-        jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
-    )
-    hand_object = np.asarray(ho(jnp.asarray(pi), jnp.asarray(pt, dtype=dtype)))[inverse] > 0
+    hand_object = _hand_object_ok(mm, pi, pt, dtype)[inverse]
     area = np.empty(len(pairs))
     for cls in np.unique(pi):
         sel = pi == cls
@@ -248,14 +523,13 @@ def compute_rows(
     ]
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
+    close_rows: list[np.ndarray] = []
+    close_phi: list[np.ndarray] = []
     for idx, check_hand in todo:
         fn = _jitted(
             mm,
             f"cells_{check_hand}",
-            jax.vmap(
-                lambda a, b, t, lay, c, s, ch=check_hand: _cells(mm, lay, a, b, t, c, s, ch),
-                (0, 0, 0, None, None, None),
-            ),
+            lambda a, b, t, lay, c, s, ch=check_hand: _cells(mm, lay, a, b, t, c, s, ch),
         )
         for start in range(0, len(idx), chunk):
             sel = idx[start : start + chunk]
@@ -266,12 +540,46 @@ def compute_rows(
                 jax.device_put(jnp.asarray(j[padded]), rows_sharding),
                 jax.device_put(jnp.asarray(theta[padded], dtype=dtype), rows_sharding),
             ]
-            c, br = fn(*args, layout, c_phi, s_phi)
+            c, br, cl = fn(*args, layout, c_phi, s_phi)
             codes[sel] = np.asarray(c)[: len(sel)]
             branch[sel] = np.asarray(br)[: len(sel)]
+            rr, bb = np.nonzero(np.asarray(cl)[: len(sel)])
+            close_rows.append(sel[rr])
+            close_phi.append(bb)
             bar.update(1)
     bar.close()
+    if close_rows:
+        _recompute_close_calls(
+            mm, layout, i, j, theta, phi, np.concatenate(close_rows), np.concatenate(close_phi), codes, branch
+        )
     return Rows(i, j, theta, codes, branch)
+
+
+def _recompute_close_calls(mm, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
+    """Codes of close-call cells through ``feasibility.cell_codes`` (the margin path), in place."""
+    if len(rows) == 0:
+        return
+    dtype = layout.table_point.dtype
+    fn = _jitted(
+        mm,
+        "cell_codes",
+        jax.vmap(lambda a, b, t, p, lay: F.cell_codes(mm, lay, a, b, t, p), (0, 0, 0, 0, None)),
+    )
+    n = CLOSE_CALL_BATCH
+    for start in range(0, len(rows), n):
+        r, c = rows[start : start + n], cols[start : start + n]
+        pad = n - len(r)
+        rp, cp = np.concatenate([r, np.repeat(r[:1], pad)]), np.concatenate([c, np.repeat(c[:1], pad)])
+        code, br = fn(
+            jnp.asarray(i[rp]),
+            jnp.asarray(j[rp]),
+            jnp.asarray(theta[rp], dtype=dtype),
+            jnp.asarray(phi[cp], dtype=dtype),
+            layout,
+        )
+        code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
+        codes[r, c] = code
+        branch[r, c] = np.where(code == 0, br, -1)
 
 
 def grid_angles(n: int) -> np.ndarray:
@@ -460,12 +768,7 @@ def situation_map(
             (0, 0, None, None, None, None),
         ),
     )
-    ho = _jitted(
-        mm,
-        f"hand_object_{jnp.dtype(dtype).name}",
-        jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
-    )
-    hand_object = np.asarray(ho(jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype))) > 0
+    hand_object = _hand_object_ok(mm, i_flat, t_flat, dtype)
     area_ok = np.empty(len(i_flat), dtype=bool)
     for cls in np.unique(i_flat):
         sel = i_flat == cls

@@ -1,0 +1,123 @@
+"""The fast map kernel against the naive per-cell baseline (scripts/_naive_kernel.py), cell by cell.
+
+The two compute every test differently (hoisted rows and (cos, sin) limit tests vs 4x4 matmuls, atan2
+and an FK check), so they may only disagree where a margin is within float round-off of zero; the fast
+kernel sends its own close calls through `feasibility.cell_codes`, so in practice they agree exactly.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from regrasp_jax import feasibility as F
+from regrasp_jax import ik as IK
+from regrasp_jax import maps
+from regrasp_jax.model import load_model
+from regrasp_jax.task import load_task
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+import _naive_kernel as NK
+
+TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
+DEMO = TASKS / "l_bracket_fig1.yaml"
+N_DEMO = 36  # θ and φ samples of the demo comparison
+N_RANDOM = 24  # and of the random tasks
+ZERO_TOL = {jnp.float64: 1e-9, jnp.float32: 1e-4}  # m / rad: a margin this close to 0 is round-off
+MAX_DIFFER = 3  # cells allowed to differ per map (only at such margins)
+
+
+def _near_zero(mm, layout, cells) -> np.ndarray:
+    """min |margin| of each cell (i, j, a, b) over every constraint the map applies (m or rad)."""
+    i, j, th, ph = cells
+
+    def one(a, b, t, p):
+        m = F.cell_margins(mm, layout, a, b, t, p)
+        return jnp.min(jnp.abs(jnp.concatenate([m["hand_table"][None], m["ik"], m["arm_table"]])))
+
+    dtype = layout.table_point.dtype
+    fn = jax.jit(jax.vmap(one))
+    near = np.asarray(
+        fn(jnp.asarray(i), jnp.asarray(j), jnp.asarray(th, dtype=dtype), jnp.asarray(ph, dtype=dtype))
+    )
+    ho = jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype))(
+        jnp.asarray(i), jnp.asarray(th, dtype=dtype)
+    )
+    return np.minimum(near, np.abs(np.asarray(ho)))
+
+
+def _compare(mm, layout, n):
+    fmap = maps.compute_map(mm, layout, n, n, progress=False)
+    codes, branch = NK.naive_map(mm, layout, n, n)
+    differ = (fmap.rejected_by != codes) | (fmap.branch != branch)
+    idx = np.argwhere(differ)
+    theta, phi = maps.grid_angles(n), maps.grid_angles(n)
+    near = (
+        _near_zero(mm, layout, (idx[:, 0], idx[:, 1], theta[idx[:, 2]], phi[idx[:, 3]])) if len(idx) else []
+    )
+    tol = ZERO_TOL[jnp.dtype(layout.table_point.dtype).type]
+    print(
+        f"\n{mm.model.geometry.sha256[:8]} {jnp.dtype(layout.table_point.dtype).name}: {len(idx)} of {codes.size} cells differ; codes {np.bincount(codes.ravel())}"
+    )
+    assert np.all(np.asarray(near) < tol), [
+        (tuple(c), float(m)) for c, m in zip(idx[:5], near[:5], strict=False)
+    ]
+    assert len(idx) <= MAX_DIFFER
+    return fmap, codes
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_fast_map_equals_naive_on_the_demo(dtype):
+    model = load_model(load_task(DEMO))
+    mm = F.map_model(model)
+    fmap, codes = _compare(mm, F.layout_of(model, dtype), N_DEMO)
+    # every constraint decides some cells
+    assert {0, F.HAND_OBJECT, F.HAND_TABLE, F.IK, F.ARM_TABLE} <= set(np.unique(codes).tolist())
+
+
+@pytest.mark.parametrize(("task", "seed"), [("t_part.yaml", 1), ("u_channel.yaml", 2), ("wedge.yaml", 3)])
+def test_fast_map_equals_naive_on_random_tasks(task, seed):
+    """A built-in part with the table point at a random place on the table top (rows left undecided)."""
+    model = load_model(load_task(TASKS / task))
+    mm = F.map_model(model)
+    rng = np.random.default_rng(seed)
+    base = F.layout_of(model, jnp.float64)
+    half = 0.5 * np.asarray(model.task.table.size) - 0.05
+    H = np.asarray(model.task.table.point, dtype=np.float64).copy()
+    H[:2] = np.asarray(base.table_center) + rng.uniform(-half, half)
+    H[2] = rng.uniform(0.25, 0.5)
+    layout = F.Layout(jnp.asarray(H), base.table_center, base.T_world_root)
+    _compare(mm, layout, N_RANDOM)
+
+
+def test_cos_sin_limit_tests_match_the_ik_kernel_with_its_fk_check():
+    """`ik.opw_trig` (no atan2, no FK check) decides every branch as `opw_kernel`'s margin sign does."""
+    model = load_model(load_task(DEMO))
+    robot = model.robot
+    assert robot is not None
+    rng = np.random.default_rng(0)
+    q = rng.uniform(robot.lower - 0.3, robot.upper + 0.3, size=(4000, 6))
+    T = np.array(robot.fk(jnp.asarray(q)))
+    T[:1000, :3, 3] *= 1.6  # some out of reach
+    P = robot.ik_params
+    K = IK.OPWConstants.of(P)
+    Rb, pb = np.asarray(P.R_root_base), np.asarray(P.p_root_base)
+    Rt, pt = np.asarray(P.R_tool_flange), np.asarray(P.p_tool_flange)
+    R_bt = np.einsum("ji,njk,lk->nil", Rb, T[:, :3, :3], Rt)
+    p_bt = np.einsum("ji,nj->ni", Rb, T[:, :3, 3] - pb) - np.einsum("nij,j->ni", R_bt, pt)
+    R_terms = [[jnp.asarray(R_bt[:, r, c]) for c in range(3)] for r in range(3)]
+    p_terms = [jnp.asarray(p_bt[:, r]) for r in range(3)]
+    fast = IK.opw_trig(K, R_terms, p_terms, jnp.float64, band=1e-9)
+    valid = np.stack([np.broadcast_to(np.asarray(v), (len(q),)) for v in fast["valid"]], axis=1)
+    _, ref_valid, margin = (
+        np.asarray(x) for x in jax.vmap(lambda t: IK.opw_kernel(P, t[:3, :3], t[:3, 3]))(T)
+    )
+    differ = valid != ref_valid
+    assert ref_valid.any() and (~ref_valid).any()
+    assert np.all(np.abs(margin[differ]) < 1e-9), margin[differ]
+    assert differ.sum() <= 2
