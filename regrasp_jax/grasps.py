@@ -612,9 +612,17 @@ def _candidate_points(region: BaseGeometry, com_uv: np.ndarray) -> list[np.ndarr
                 if region.contains(Point(p)):
                     cands.append(p)
     else:
-        for f in (0.0, 0.25, 0.5, 0.75, 1.0):
-            p = region.interpolate(f, normalized=True)
-            cands.append(np.array([p.x, p.y]))
+        # zero area: a line, several, or only points (a MultiPoint, a collection): interpolate along
+        # the longest line when there is one, else take the points themselves
+        parts = list(getattr(region, "geoms", [region]))
+        lines = [g for g in parts if isinstance(g, LineString) and g.length > 0]
+        if lines:
+            line = max(lines, key=lambda g: g.length)
+            for f in (0.0, 0.25, 0.5, 0.75, 1.0):
+                p = line.interpolate(f, normalized=True)
+                cands.append(np.array([p.x, p.y]))
+        else:
+            cands.extend(np.asarray(_geometry_points(region), dtype=np.float64)[:5])
     return cands
 
 
