@@ -1,0 +1,110 @@
+"""Numerical edge cases with defined behaviour, and a scan of the package for unsafe parsing.
+
+Defined here: a held start at theta_deg 360 is the angle 0 (its exact row is computed at 0); IK at the
+PUMA's wrist singularity (q5 = 0) and at its fully stretched shoulder/elbow returns finite joint
+vectors, and every branch it calls valid reproduces the target by FK; a target beyond the reach gives
+no valid branch (and no NaN marked valid); a zero-area contact region that is only points gives
+candidate points, not a crash.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import GeometryCollection, MultiPoint, Point
+
+from regrasp_jax import load_robot
+from regrasp_jax.grasps import _candidate_points
+from regrasp_jax.pipeline import exact_rows_wanted
+from regrasp_jax.task import load_task
+
+PKG = Path(__file__).resolve().parent.parent / "regrasp_jax"
+TASKS = PKG.parent / "scripts" / "tasks"
+POSE_TOL = 1e-6  # m / rad: float64 FK of an IK solution, far below any clearance
+
+
+@pytest.fixture(scope="module")
+def puma():
+    return load_robot("builtin:puma560")
+
+
+def _check_ik(robot, q_target):
+    T = np.asarray(robot.fk(np.asarray(q_target, dtype=np.float64)))
+    q, valid = (np.asarray(a) for a in robot.ik(T))
+    assert q.shape == (8, 6) and valid.shape == (8,)
+    for k in np.flatnonzero(valid):
+        assert np.all(np.isfinite(q[k]))
+        np.testing.assert_allclose(np.asarray(robot.fk(q[k])), T, atol=POSE_TOL)
+    return valid
+
+
+def test_wrist_singularity_gives_valid_finite_solutions(puma) -> None:
+    assert _check_ik(puma, [0.3, 0.8, -1.2, 0.4, 0.0, 0.2]).any()
+
+
+def test_shoulder_and_elbow_singular_poses_are_finite(puma) -> None:
+    for q in ([0.0, 1.5707963, -1.5707963, 0.0, 0.5, 0.0], [0.2, 0.9, 0.0, 0.0, 0.7, 0.0]):
+        _check_ik(puma, q)
+
+
+def test_beyond_reach_has_no_valid_branch(puma) -> None:
+    T = np.eye(4)
+    T[:3, 3] = [3.0, 0.0, 0.5]
+    _q, valid = (np.asarray(a) for a in puma.ik(T))
+    assert not valid.any()
+
+
+def test_start_theta_360_is_0(tmp_path) -> None:
+    text = (TASKS / "l_bracket_grasp.yaml").read_text().replace("theta_deg: 40", "theta_deg: 360")
+    path = tmp_path / "t.yaml"
+    path.write_text(text)
+    rows = exact_rows_wanted(load_task(path))
+    assert rows[0][0] == 0
+    assert math.isclose(rows[0][1], 0.0, abs_tol=1e-12)  # wrapped to [0, 2π): 360° is the row at 0
+
+
+@pytest.mark.parametrize(
+    "region", [MultiPoint([(0, 0), (0.02, 0)]), GeometryCollection([Point(0, 0), Point(0.01, 0)])]
+)
+def test_zero_area_point_regions_give_candidates(region) -> None:
+    cands = _candidate_points(region, np.zeros(2))
+    assert cands and all(np.all(np.isfinite(c)) for c in cands)
+
+
+# ------------------------------------------------------------------------------------ safe parsing
+
+
+def _sources() -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted(PKG.glob("*.py"))}
+
+
+def test_yaml_only_through_safe_loaders() -> None:
+    for name, text in _sources().items():
+        for m in re.finditer(r"yaml\.(load|unsafe_load|full_load)\(([^)]*)\)", text):
+            assert m.group(1) == "load" and "Loader=_StrictLoader" in m.group(2), (name, m.group(0))
+    assert "class _StrictLoader(yaml.SafeLoader)" in _sources()["task.py"]
+
+
+def test_no_pickle_anywhere() -> None:
+    for name, text in _sources().items():
+        assert not re.search(r"^\s*(import|from)\s+(c?pickle|dill|joblib)\b", text, re.M), name
+        for m in re.finditer(r"np\.load\(([^)]*)\)", text):
+            assert "allow_pickle=False" in m.group(1), (name, m.group(0))
+
+
+def test_xml_only_through_defusedxml() -> None:
+    for name, text in _sources().items():
+        assert not re.search(r"^\s*(import|from)\s+(xml\.|lxml)", text, re.M), name
+    assert "DET.fromstring" in _sources()["robot.py"]
+
+
+def test_task_paths_are_never_executed_or_expanded() -> None:
+    for name, text in _sources().items():
+        assert not re.search(r"\b(os\.system|subprocess|eval\(|exec\()", text), name
+    task = _sources()["task.py"]
+    body = task[task.index("def _resolve_path") :][:400]
+    assert "expandvars(" not in body and "expanduser(" not in body and "base_dir / path" in body
