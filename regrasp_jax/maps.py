@@ -153,13 +153,13 @@ def _hand_object_verdicts(mm: MapModel, i, theta, dtype):
     k = jnp.asarray(mm.hand_k, dtype=dtype)
     pts = jnp.asarray(mm.object_points, dtype=dtype)
     px, py, pz = pts[None, :, 0], pts[None, :, 1], pts[None, :, 2]
-    worst = None
+    worst: Any = None
     for b in range(len(mm.box_half)):
         t_fb = T[b, :3, 3][None, :] + (0.5 * width * sign[b])[:, None] * k[None, :]  # (n, 3)
         R_ob = T_of[:, :3, :3] @ T[b, :3, :3]  # (n, 3, 3)
         t_ob = jnp.einsum("nij,nj->ni", T_of[:, :3, :3], t_fb) + T_of[:, :3, 3]
         dx, dy, dz = px - t_ob[:, 0, None], py - t_ob[:, 1, None], pz - t_ob[:, 2, None]
-        q = None
+        q: Any = None
         for kk in range(3):
             loc = dx * R_ob[:, 0, kk, None] + dy * R_ob[:, 1, kk, None] + dz * R_ob[:, 2, kk, None]
             qk = jnp.abs(loc) - float(mm.box_half[b, kk])
@@ -226,7 +226,7 @@ def _capsule_plan(robot) -> list[tuple[str, Any, Any]]:
             continue
         moved = []
         for point in ends:
-            p = point.copy()
+            p: Any = point.copy()
             for m in range(k + 1, 6):  # into the frame after joint m, if joint m leaves it in place
                 T = np.asarray(chain.T_prev_joint[m])
                 u = T[:3, :3].T @ (p - T[:3, 3])
@@ -341,8 +341,8 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
     # arm vs table: per capsule, the verdict of every branch
     clr = mm.clearance
     radii = [float(r) for r in robot.capsule_radii]
-    world_R = tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3))
-    world_p = tuple(p_wr[a] for a in range(3))
+    world_R: Any = tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3))
+    world_p: Any = tuple(p_wr[a] for a in range(3))
     arm_frames: dict[tuple[int, int, int], Any] = {}
 
     def frames_upto(b_idx: int, upto: int):
@@ -350,7 +350,8 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
         key = (upto, sh, el if upto >= 1 else 0)
         if key in arm_frames:
             return arm_frames[key]
-        R, p = world_R, world_p
+        R: Any = world_R
+        p: Any = world_p
         out = []
         for kk in range(upto + 1):
             Rc, pc = RB._const_frame(np.asarray(robot.chain.T_prev_joint[kk]))
@@ -364,7 +365,7 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
 
     def place(frame, local):
         R, p = frame
-        v = tuple(float(x) for x in local)
+        v: Any = tuple(float(x) for x in local)
         return RB._vadd(RB._rot_apply(R, v), p)
 
     def clear_of(a, b, t, point: bool):
@@ -396,6 +397,7 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
             point = bool(np.allclose(a_l, b_l))
             cache: dict[Any, Any] = {}
             for b_idx in range(8):
+                key: Any
                 if kind == "arm":
                     key = ((b_idx >> 1) & 1, b_idx & 1 if k_frame >= 1 else 0)
                 else:
@@ -616,13 +618,24 @@ def compute_map(
         mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
     )
     shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
-    dtype = layout.table_point.dtype
-    T_of = jax.vmap(jax.vmap(lambda a, t: F.T_object_flange_at(mm, a, t, dtype), (None, 0)), (0, None))(
-        jnp.arange(mm.n_grasp), jnp.asarray(theta, dtype=dtype)
+    # the pose arrays in float64 numpy (no eager JAX ops: each would compile a kernel of its own)
+    from regrasp_jax.grasps import _hand_frame
+
+    T_of = np.stack(
+        [
+            np.stack([_hand_frame(np, mm.T_object_grasp[a], t) @ mm.T_hand_flange for t in theta])
+            for a in range(mm.n_grasp)
+        ]
     )
-    T_wo = jax.vmap(
-        jax.vmap(lambda b, p: F.T_world_object_at(mm, b, p, layout.table_point), (None, 0)), (0, None)
-    )(jnp.arange(mm.n_place), jnp.asarray(phi, dtype=dtype))
+    H = np.asarray(layout.table_point, dtype=np.float64)
+    c, s = np.cos(phi), np.sin(phi)
+    Rz = np.zeros((n_phi, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    R = np.einsum("bik,jkl->jbil", Rz, mm.R_rest)  # (n_place, n_phi, 3, 3)
+    T_wo = np.zeros((mm.n_place, n_phi, 4, 4))
+    T_wo[..., :3, :3] = R
+    T_wo[..., :3, 3] = H - np.einsum("jbik,jk->jbi", R, mm.H_object)
+    T_wo[..., 3, 3] = 1.0
     return FeasibilityMap(
         theta=theta,
         phi=phi,

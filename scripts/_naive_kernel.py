@@ -84,7 +84,10 @@ class NaiveKernel:
         for s in range(0, n, CELLS_PER_CALL):
             sl = slice(s, min(s + CELLS_PER_CALL, n))
             m = sl.stop - sl.start
-            pad = lambda x: np.concatenate([x[sl], np.repeat(x[sl][:1], CELLS_PER_CALL - m)])  # noqa: E731
+
+            def pad(x, sl=sl, m=m):
+                return np.concatenate([x[sl], np.repeat(x[sl][:1], CELLS_PER_CALL - m)])
+
             c, b = self.fn(
                 jnp.asarray(pad(i), dtype=jnp.int32),
                 jnp.asarray(pad(j), dtype=jnp.int32),

@@ -75,7 +75,7 @@ def _compare(mm, layout, n):
 def test_fast_map_equals_naive_on_the_demo(dtype):
     model = load_model(load_task(DEMO))
     mm = F.map_model(model)
-    fmap, codes = _compare(mm, F.layout_of(model, dtype), N_DEMO)
+    _, codes = _compare(mm, F.layout_of(model, dtype), N_DEMO)
     # every constraint decides some cells
     assert {0, F.HAND_OBJECT, F.HAND_TABLE, F.IK, F.ARM_TABLE} <= set(np.unique(codes).tolist())
 

@@ -1,0 +1,268 @@
+"""Benchmark of the feasibility map kernel, one run, one table (issue 7).
+
+The demo task's full map (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360) through
+- ``fast f32`` / ``fast f64``: ``maps.compute_map`` (the product), whole map, cold (compile) then warm;
+- ``naive JAX``: scripts/_naive_kernel.py, ``jit(vmap(cell))`` on a random sample of cells, extrapolated;
+- ``numpy OPW IK``: scripts/_numpy_ik.py on the sample's flange poses (IK verdicts only), extrapolated;
+- ``pytorch-kinematics``: batched ``PseudoInverseIK`` on a small sample (IK verdicts only), extrapolated,
+with agreement of verdicts against ours. Each variant runs in its own subprocess (peak RSS = its VmHWM).
+Run: ``python scripts/bench.py [--sample N] [--pk-sample N] [--only fast32,naive]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+TASK = HERE / "tasks" / "l_bracket_fig1.yaml"
+N = 360
+VARIANTS = ("fast32", "fast64", "naive", "numpy_ik", "pk_ik")
+
+
+def machine() -> str:
+    """CPU model, core count and load average."""
+    model = "unknown CPU"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            model = line.split(":", 1)[1].strip()
+            break
+    load = os.getloadavg()
+    return f"{model}, {os.cpu_count()} cores, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}"
+
+
+def peak_rss_mb() -> float:
+    """VmHWM of this process, MB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def _setup(x64: bool):
+    import jax
+
+    jax.config.update("jax_enable_x64", x64)
+    import jax.numpy as jnp
+
+    from regrasp_jax import feasibility as F
+    from regrasp_jax.model import load_model
+    from regrasp_jax.task import load_task
+
+    model = load_model(load_task(TASK))
+    mm = F.map_model(model)
+    return model, mm, F.layout_of(model, jnp.float64 if x64 else jnp.float32)
+
+
+def _sample_cells(mm, n: int, seed: int = 0):
+    """n random cells (i, j, ϑ, φ) of the 360 x 360 map."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    grid = 2 * np.pi * np.arange(N) / N
+    return (
+        rng.integers(0, mm.n_grasp, n),
+        rng.integers(0, mm.n_place, n),
+        grid[rng.integers(0, N, n)],
+        grid[rng.integers(0, N, n)],
+    )
+
+
+def _root_poses(mm, layout, cells):
+    """(n, 4, 4) float64 T_root_flange of cells (numpy)."""
+    import numpy as np
+
+    from regrasp_jax import feasibility as F
+    from regrasp_jax.grasps import _hand_frame
+
+    i, j, th, ph = cells
+    T_go = np.asarray(mm.T_object_grasp)
+    out = np.empty((len(i), 4, 4))
+    H = np.asarray(layout.table_point, dtype=np.float64)
+    T_root_world = np.linalg.inv(np.asarray(layout.T_world_root, dtype=np.float64))
+    for n in range(len(i)):
+        T_of = _hand_frame(np, T_go[i[n]], th[n]) @ mm.T_hand_flange
+        c, s = np.cos(ph[n]), np.sin(ph[n])
+        Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        T_wo = np.eye(4)
+        T_wo[:3, :3] = Rz @ mm.R_rest[j[n]]
+        T_wo[:3, 3] = H - T_wo[:3, :3] @ mm.H_object[j[n]]
+        out[n] = T_root_world @ T_wo @ T_of
+    del F
+    return out
+
+
+def run_variant(name: str, sample: int, pk_sample: int) -> dict:
+    """Measure one variant in this process."""
+    import numpy as np
+
+    cells_total = None
+    if name in ("fast32", "fast64"):
+        from regrasp_jax import maps
+
+        model, mm, layout = _setup(name == "fast64")
+        t0 = time.perf_counter()
+        maps.compute_map(mm, layout, N, N, progress=False)
+        cold = time.perf_counter() - t0
+        warm = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            fmap = maps.compute_map(mm, layout, N, N, progress=False)
+            warm.append(time.perf_counter() - t0)
+        t = min(warm)
+        cells_total = fmap.rejected_by.size
+        np.save(f"/tmp/bench_{name}_codes.npy", fmap.rejected_by)
+        return {
+            "cells_per_s": cells_total / t,
+            "map_s": t,
+            "compile_s": cold - t,
+            "rss": peak_rss_mb(),
+            "n": cells_total,
+        }
+    model, mm, layout = _setup(True)  # the references run in float64
+    cells_total = mm.n_grasp * mm.n_place * N * N
+    cells = _sample_cells(mm, sample)
+    if name == "naive":
+        sys.path.insert(0, str(HERE))
+        import _naive_kernel as NK
+
+        k = NK.NaiveKernel(mm, layout)
+        t0 = time.perf_counter()
+        k.cells(*(x[: NK.CELLS_PER_CALL] for x in cells))
+        compile_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        k.cells(*cells)
+        per_cell = (time.perf_counter() - t0) / sample
+        theta = 2 * np.pi * np.arange(N) / N
+        t0 = time.perf_counter()
+        NK.part_codes(mm, theta, layout.table_point.dtype)  # the (i, ϑ) stage, once per map
+        part_s = time.perf_counter() - t0
+        t = per_cell * cells_total + part_s
+        return {
+            "cells_per_s": cells_total / t,
+            "map_s": t,
+            "compile_s": compile_s,
+            "rss": peak_rss_mb(),
+            "n": sample,
+        }
+    robot = model.robot
+    T = _root_poses(mm, layout, cells)
+    ours = np.asarray(robot.ik(T)[1]).any(-1)
+    if name == "numpy_ik":
+        sys.path.insert(0, str(HERE))
+        import _numpy_ik as NI
+
+        t0 = time.perf_counter()
+        v = NI.opw_valid(robot.ik_params, T[:, :3, :3], T[:, :3, 3]).any(-1)
+        per_cell = (time.perf_counter() - t0) / sample
+        agree = float((v == ours).mean())
+        t = per_cell * cells_total
+        return {
+            "cells_per_s": 1 / per_cell,
+            "map_s": t,
+            "compile_s": 0.0,
+            "rss": peak_rss_mb(),
+            "n": sample,
+            "agree": agree,
+        }
+    import pytorch_kinematics as pk
+    import torch
+
+    chain = pk.build_serial_chain_from_urdf(open(robot.source).read(), robot.flange_link).to(
+        dtype=torch.float64
+    )
+    limits = torch.tensor(np.stack([robot.lower, robot.upper], axis=1))
+    solver = pk.PseudoInverseIK(
+        chain,
+        max_iterations=100,
+        num_retries=8,
+        joint_limits=limits,
+        early_stopping_any_converged=True,
+        pos_tolerance=1e-4,
+        rot_tolerance=1e-3,
+        lr=0.5,
+    )
+    idx = np.arange(pk_sample)
+    Tt = pk.Transform3d(matrix=torch.tensor(T[idx]), dtype=torch.float64)
+    t0 = time.perf_counter()
+    sol = solver.solve(Tt)
+    per_cell = (time.perf_counter() - t0) / pk_sample
+    agree = float((sol.converged_any.numpy() == ours[idx]).mean())
+    t = per_cell * cells_total
+    return {
+        "cells_per_s": 1 / per_cell,
+        "map_s": t,
+        "compile_s": 0.0,
+        "rss": peak_rss_mb(),
+        "n": pk_sample,
+        "agree": agree,
+    }
+
+
+LABELS = {
+    "fast32": "fast kernel, float32 (maps.compute_map)",
+    "fast64": "fast kernel, float64",
+    "naive": "naive JAX jit(vmap(cell)), float64",
+    "numpy_ik": "numpy OPW IK only, float64",
+    "pk_ik": "pytorch-kinematics PseudoInverseIK only",
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--variant", help=argparse.SUPPRESS)
+    ap.add_argument("--sample", type=int, default=32_768, help="cells for the naive and numpy variants")
+    ap.add_argument("--pk-sample", type=int, default=200, help="cells for pytorch-kinematics")
+    ap.add_argument(
+        "--only", default=",".join(VARIANTS), help="comma-separated subset of " + ",".join(VARIANTS)
+    )
+    args = ap.parse_args()
+    if args.variant:
+        print(json.dumps(run_variant(args.variant, args.sample, args.pk_sample)))
+        return
+    print(f"machine: {machine()}")
+    print(f"task: {TASK.name}, all pairs, {N} x {N}; peak RSS per variant (own subprocess)")
+    res = {}
+    for v in args.only.split(","):
+        cmd = [
+            sys.executable,
+            __file__,
+            "--variant",
+            v,
+            "--sample",
+            str(args.sample),
+            "--pk-sample",
+            str(args.pk_sample),
+        ]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if out.returncode != 0:
+            print(f"{v}: failed\n{out.stderr[-2000:]}")
+            continue
+        res[v] = json.loads(out.stdout.strip().splitlines()[-1])
+    ref = res.get("fast32")
+    print(
+        f"\n{'variant':<42}{'cells/s':>11}{'map s':>10}{'compile s':>10}{'RSS MB':>8}{'sample':>9}{'agree':>7}{'fast32 ×':>10}"
+    )
+    for v, r in res.items():
+        ratio = f"{ref['cells_per_s'] / r['cells_per_s']:.3g}" if ref else "-"
+        agree = f"{r['agree']:.1%}" if "agree" in r else ""
+        print(
+            f"{LABELS[v]:<42}{r['cells_per_s']:>11.3g}{r['map_s']:>10.3g}{r['compile_s']:>10.2f}{r['rss']:>8.0f}"
+            f"{r['n']:>9}{agree:>7}{ratio:>10}"
+        )
+    if "fast32" in res and "fast64" in res:
+        print(f"float64 / float32 map time: {res['fast64']['map_s'] / res['fast32']['map_s']:.2f}")
+    print("map s of sampled variants = cost per sampled cell × all cells (naive: + its (i, ϑ) part stage);")
+    print(
+        "IK-only variants decide IK feasibility only (a strict subset of the predicate); agree = same verdict"
+    )
+    print("as our analytic IK with its FK check (regrasp_jax robot.ik) on the same flange poses.")
+
+
+if __name__ == "__main__":
+    main()
