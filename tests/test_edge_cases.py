@@ -108,3 +108,60 @@ def test_task_paths_are_never_executed_or_expanded() -> None:
     task = _sources()["task.py"]
     body = task[task.index("def _resolve_path") :][:400]
     assert "expandvars(" not in body and "expanduser(" not in body and "base_dir / path" in body
+
+
+def test_hand_frame_at_0_and_2pi_is_the_same() -> None:
+    import jax.numpy as jnp
+
+    from regrasp_jax.geometry import load_object
+    from regrasp_jax.grasps import T_object_flange, grasp_classes
+    from regrasp_jax.gripper import load_gripper
+
+    gc = grasp_classes(load_object("builtin:wedge"), load_gripper("builtin:parallel_jaw"))
+    for i in range(gc.n_grasp):
+        a = np.asarray(T_object_flange(gc, i, jnp.float64(0.0)))
+        b = np.asarray(T_object_flange(gc, i, jnp.float64(2 * math.pi)))
+        np.testing.assert_allclose(a, b, atol=1e-12)  # rad → m: only the round-off of sin(2π)
+
+
+def test_parallel_faces_whose_projections_only_touch_give_no_class() -> None:
+    """A Z profile: the outer left face (z in [0, 10] mm) and the outer right face (z in [10, 20] mm)
+    are parallel but their projections share only the line z = 10: a zero-area overlap, not a grasp."""
+    from regrasp_jax.geometry import object_from_mesh
+    from regrasp_jax.grasps import grasp_classes
+    from regrasp_jax.gripper import load_gripper
+    from regrasp_jax.parts import _extrude_xz
+
+    mesh = _extrude_xz([(0, 0), (30, 0), (30, 10), (50, 10), (50, 20), (20, 20), (20, 10), (0, 10)], 30)
+    geometry = object_from_mesh(mesh)
+    gc = grasp_classes(geometry, load_gripper("builtin:parallel_jaw"))
+    left = next(k for k, f in enumerate(geometry.facets) if f.normal[0] < -0.99 and f.offset < 1e-9)
+    right = next(
+        k for k, f in enumerate(geometry.facets) if f.normal[0] > 0.99 and abs(f.offset - 0.05) < 1e-9
+    )
+    pairs = {(p[1], m[1]) for p, m in gc.features}
+    assert (left, right) not in pairs and (right, left) not in pairs
+    assert gc.rejected["no-overlap"] >= 2  # that pair, in both orders
+    assert gc.n_grasp > 0  # the part still has its real grasps
+
+
+def test_placements_need_a_positive_margin() -> None:
+    """Margin 0 (the centre of mass over a facet's rim) is never a placement: every kept facet has a
+    positive margin even at min_margin = 0, and a facet whose margin is below min_margin is dropped."""
+    import trimesh
+
+    from regrasp_jax.geometry import object_from_mesh
+    from regrasp_jax.placements import placement_classes
+
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    placements = placement_classes(object_from_mesh(box), min_margin=0.0)
+    assert placements.n_place == 6
+    np.testing.assert_allclose(placements.stability_margin, 0.02, atol=1e-12)
+    # right-angled tetrahedron: the centre of mass (a/4, a/4, a/4) projects strictly inside each face
+    tet = trimesh.convex.convex_hull(
+        0.04 * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    )
+    tp = placement_classes(object_from_mesh(tet), min_margin=0.0)
+    assert tp.n_place == 4 and np.all(tp.stability_margin > 0)
+    smallest = float(tp.stability_margin.min())
+    assert placement_classes(object_from_mesh(tet), min_margin=smallest + 1e-9).n_place < 4

@@ -1,0 +1,70 @@
+"""The on-disk cache: concurrent writers, damaged entries, atomic files (see also tests/test_maps.py)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from regrasp_jax.cache import atomic_write_bytes, load_npz, save_npz
+
+REPO = Path(__file__).resolve().parent.parent
+
+_WRITER = """
+import sys, numpy as np, jax.numpy as jnp
+from regrasp_jax.task import load_task
+from regrasp_jax.model import load_model
+from regrasp_jax import feasibility as F, maps
+model = load_model(load_task(sys.argv[1]))
+mm = F.map_model(model)
+fmap, hit = maps.cached_map(mm, F.layout_of(model, jnp.float32), 12, 12, use_cache=True, progress=False)
+np.save(sys.argv[2], fmap.rejected_by, allow_pickle=False)
+"""
+
+
+def test_two_processes_writing_the_same_entry_leave_a_good_one(tmp_path) -> None:
+    env = {"REGRASP_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+    task = str(REPO / "scripts" / "tasks" / "l_bracket_grasp.yaml")
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", textwrap.dedent(_WRITER), task, str(tmp_path / f"out{k}.npy")],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for k in range(2)
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err.decode()[-2000:]
+    a, b = (np.load(tmp_path / f"out{k}.npy", allow_pickle=False) for k in range(2))
+    np.testing.assert_array_equal(a, b)
+    entries = list((tmp_path / "cache" / "maps").glob("*.npz"))
+    assert len(entries) == 1, entries
+    assert not list((tmp_path / "cache" / "maps").glob(".*")), "no temporary file left behind"
+    with np.load(entries[0], allow_pickle=False) as d:
+        np.testing.assert_array_equal(d["rejected_by"], a)
+
+
+def test_truncated_entry_is_a_miss_not_a_crash(tmp_path) -> None:
+    path = tmp_path / "entry.npz"
+    save_npz(path, {"x": np.arange(1000)}, key="k")
+    data = path.read_bytes()
+    for cut in (0, 10, len(data) // 2, len(data) - 1):
+        path.write_bytes(data[:cut])
+        assert load_npz(path, key="k") is None
+    save_npz(path, {"x": np.arange(1000)}, key="k")
+    assert load_npz(path, key="other") is None  # written for another key: stale
+    np.testing.assert_array_equal(load_npz(path, key="k")["x"], np.arange(1000))
+
+
+def test_atomic_write_replaces_whole_files_only(tmp_path) -> None:
+    path = tmp_path / "out" / "plan.json"
+    atomic_write_bytes(path, b"first")
+    atomic_write_bytes(path, b"second, longer")
+    assert path.read_bytes() == b"second, longer"
+    assert [p.name for p in path.parent.iterdir()] == ["plan.json"]
