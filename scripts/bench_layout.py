@@ -28,7 +28,12 @@ from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-DEFAULT_TASKS = ["layout/l_bracket_far_corner.yaml", "l_bracket_grasp.yaml", "l_bracket_fig1.yaml", "t_part.yaml"]
+DEFAULT_TASKS = [
+    "layout/l_bracket_far_corner.yaml",
+    "l_bracket_grasp.yaml",
+    "l_bracket_fig1.yaml",
+    "t_part.yaml",
+]
 
 
 def _cell_key(task) -> str:
