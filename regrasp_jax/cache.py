@@ -82,7 +82,8 @@ def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
     os.close(fd)
     try:
-        np.savez_compressed(tmp, **{name: np.asarray(a) for name, a in arrays.items()})
+        payload: dict[str, Any] = {name: np.asarray(a) for name, a in arrays.items()}
+        np.savez_compressed(tmp, **payload)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

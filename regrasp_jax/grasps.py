@@ -88,7 +88,7 @@ class GraspClasses:
 
 
 def T_object_hand(
-    T_object_grasp: Float[ArrayLike, "4 4"], theta: Float[ArrayLike, ""]
+    T_object_grasp: Float[ArrayLike, "4 4"], theta: Float[ArrayLike, ""] | float
 ) -> Float[Array, "4 4"]:
     """Hand frame [i, k×i, k | C] for one class frame and angle ϑ (rad)."""
     return _hand_frame(jnp, jnp.asarray(T_object_grasp), theta)
@@ -105,7 +105,7 @@ def _hand_frame(xp, T, theta):
 
 
 def T_object_flange(
-    grasps: GraspClasses, i: Int[ArrayLike, ""] | int, theta: Float[ArrayLike, ""]
+    grasps: GraspClasses, i: Int[ArrayLike, ""] | int, theta: Float[ArrayLike, ""] | float
 ) -> Float[Array, "4 4"]:
     """``T_object_hand · inv(T_flange_hand)`` for class ``i`` (may be traced) at angle ϑ (rad)."""
     T_object_grasp = jnp.asarray(grasps.T_object_grasp)[i]

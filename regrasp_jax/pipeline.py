@@ -216,7 +216,7 @@ def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
     info = {"reachable_from_start": result.reachable_from_start, "seconds": prep.seconds}
     if result.status != "solved":
         diagnosis = "; ".join(p for p in (map_diagnosis(prep), result.diagnosis) if p)
-        plan = Plan("infeasible", None, **base, diagnosis=diagnosis, info=info)
+        plan = Plan("infeasible", None, base["task"], base["gripper"], diagnosis=diagnosis, info=info)
         return plan, verify_plan(plan, model)
     fmap = prep.fmap
     failures = []
@@ -265,7 +265,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
             raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
         qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
         ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
-        T_wo = np.asarray(F.T_world_object_at(mm, j, phi, layout.table_point))
+        T_wo = np.asarray(F.T_world_object_at(mm, jnp.asarray(j), jnp.asarray(phi), layout.table_point))
         placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb]))
     task = model.task
     q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
@@ -295,7 +295,9 @@ def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> n
         F.T_object_flange_at(mm, cand.cls, cand.theta, jnp.float64)
     )
     T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
-    q, _ = prep.model.robot.ik(jnp.asarray(T_root_flange))
+    robot = prep.model.robot
+    assert robot is not None
+    q, _ = robot.ik(jnp.asarray(T_root_flange))
     return np.asarray(q)[int(branch)]
 
 

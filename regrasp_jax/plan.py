@@ -319,10 +319,10 @@ def choose_angles(
     def rank(cs: list[_Cand]) -> list[_Cand]:
         grid_cs = [c for c in cs if c.grid_index is not None]
         mask = np.zeros(len(theta), dtype=bool)
-        mask[[c.grid_index for c in grid_cs]] = True
+        mask[[int(c.grid_index) for c in grid_cs if c.grid_index is not None]] = True
         order = {a: r for r, a in enumerate(_ranked(mask, len(theta)))}
         exact = [c for c in cs if c.extra_index is not None]
-        return exact + sorted(grid_cs, key=lambda c: order.get(c.grid_index, 10**9))
+        return exact + sorted(grid_cs, key=lambda c: order.get(int(c.grid_index or 0), 10**9))
 
     def extend(s: int, prev_b: int | None, chosen: list[_Cand], phis: list[int]) -> None:
         if len(solutions) >= breadth:
