@@ -75,7 +75,7 @@ class FeasibilityMap:
     @property
     def shape(self) -> tuple[int, int, int, int]:
         """(n_grasp, n_place, n_theta, n_phi)."""
-        return self.rejected_by.shape  # type: ignore[return-value]
+        return self.rejected_by.shape
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The ``map.npz`` contract's arrays (plus the extras)."""
