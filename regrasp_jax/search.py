@@ -634,6 +634,14 @@ def _diagnose(
             f"from none of the {n_place} placements at any φ"
         )
     if bwd.exhausted:
+        shared = sorted(set(reach) & set(goal.classes()))
+        if shared:
+            # The classes meet, their angles do not: say so, or the class lists read as a contradiction.
+            return (
+                f"start and goal lie in different components: the start reaches class(es) {shared} of the "
+                f"goal, but only at angles outside the goal's ({_describe(rows, goal)}); "
+                f"grasps that lead to the goal come from classes {_classes(rows, bwd)}"
+            )
         return (
             f"start and goal lie in different components: from the start one can reach classes {reach}, "
             f"the goal needs {goal.classes()} (reachable only from classes {_classes(rows, bwd)})"
