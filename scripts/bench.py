@@ -173,20 +173,10 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     import pytorch_kinematics as pk
     import torch
 
-    chain = pk.build_serial_chain_from_urdf(open(robot.source).read(), robot.flange_link).to(
-        dtype=torch.float64
-    )
-    limits = torch.tensor(np.stack([robot.lower, robot.upper], axis=1))
-    solver = pk.PseudoInverseIK(
-        chain,
-        max_iterations=100,
-        num_retries=8,
-        joint_limits=limits,
-        early_stopping_any_converged=True,
-        pos_tolerance=1e-4,
-        rot_tolerance=1e-3,
-        lr=0.5,
-    )
+    sys.path.insert(0, str(HERE))
+    from _pk_ik import pk_chain_and_solver
+
+    _chain, solver = pk_chain_and_solver(robot)
     idx = np.arange(pk_sample)
     Tt = pk.Transform3d(matrix=torch.tensor(T[idx]), dtype=torch.float64)
     t0 = time.perf_counter()

@@ -8,7 +8,9 @@ agreement of the two feasibility verdicts. Run: ``python scripts/bench_kinematic
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 
@@ -19,6 +21,9 @@ import pytorch_kinematics as pk  # noqa: E402
 import torch  # noqa: E402
 
 from regrasp_jax.robot import load_robot  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _pk_ik import pk_chain_and_solver  # noqa: E402
 
 
 def _best_of(fn, repeats=3):
@@ -33,9 +38,7 @@ def _best_of(fn, repeats=3):
 def bench_arm(name: str, batches: list[int], n_ik: int, n_pk: int) -> list[tuple[str, float, float]]:
     robot = load_robot(f"builtin:{name}")
     rows = []
-    chain = pk.build_serial_chain_from_urdf(open(robot.source).read(), robot.flange_link).to(
-        dtype=torch.float64
-    )
+    chain, solver = pk_chain_and_solver(robot)
     rng = np.random.default_rng(0)
     for n in batches:
         q = rng.uniform(robot.lower, robot.upper, size=(n, 6))
@@ -66,17 +69,6 @@ def bench_arm(name: str, batches: list[int], n_ik: int, n_pk: int) -> list[tuple
     ours = np.asarray(robot.ik(Tj)[1]).any(-1)
 
     idx = np.concatenate([np.arange(n_pk // 2), half + np.arange(n_pk - n_pk // 2)])
-    limits = torch.tensor(np.stack([robot.lower, robot.upper], axis=1))
-    solver = pk.PseudoInverseIK(
-        chain,
-        max_iterations=100,
-        num_retries=8,
-        joint_limits=limits,
-        early_stopping_any_converged=True,
-        pos_tolerance=1e-4,
-        rot_tolerance=1e-3,
-        lr=0.5,
-    )
     Tt = pk.Transform3d(matrix=torch.tensor(T[idx]), dtype=torch.float64)
     t0 = time.perf_counter()
     sol = solver.solve(Tt)
