@@ -174,11 +174,8 @@ def map_diagnosis(prep: Prepared) -> str:
     codes = prep.fmap.rejected_by
     if not np.any(codes == 0):
         counts = np.bincount(codes.ravel(), minlength=len(names))
-        if (
-            counts[F.IK]
-            and counts[F.IK] + counts[F.ARM_TABLE] == counts[F.IK :].sum()
-            and counts[F.ARM_TABLE] == 0
-        ):
+        # the regrasp map holds codes up to arm-table only (obstacle codes belong to situations)
+        if counts[F.IK] and not counts[F.ARM_TABLE]:
             parts.append(f"H = {H} is out of reach for every grasp: IK fails for all φ")
         elif counts[F.ARM_TABLE]:
             parts.append(f"at H = {H} the arm hits the table wherever IK reaches the part")
