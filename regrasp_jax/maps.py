@@ -138,31 +138,86 @@ def _row_hand_table(mm: MapModel, layout: Layout, i, j, theta):
     return jnp.where(clear, ROW_CLEAR, jnp.where(blocked, ROW_BLOCKED, ROW_UNDECIDED)).astype(jnp.uint8)
 
 
-def _hand_object_verdicts(mm: MapModel, i, theta, dtype):
+_PRUNE_EPS = 1e-3  # m: a part sample this far outside a hand box's swept ring can never decide its test
+_FAR = 1e3  # m: box-frame offset of padding samples (they never decide the test)
+
+
+def _hand_object_tables(mm: MapModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (box, class) the part samples that can come near the closed hand box, in its own terms.
+
+    In the grasp frame [u v w | C] of class i the hand at ϑ is Rz(ϑ)·B_b (B_b: box b in the hand frame,
+    its rotation the same for every class), so a sample (x, y, z) has box coordinates
+    ``loc_k = α_k(ϑ)·x + β_k(ϑ)·y + e_k`` with α_k = B_k0 cos ϑ − B_k1 sin ϑ, β_k = B_k0 sin ϑ + B_k1 cos ϑ
+    (B = B_b's rotation transposed) and e_k = B_k2·z − (B·t_b)_k. Over all ϑ box b sweeps a solid of
+    revolution about w inside the ring r ∈ [r_min, r_max], z ∈ [z_min, z_max] of its corners; a sample
+    ``_PRUNE_EPS`` outside that ring is that far from the box at every ϑ, so its L∞ excess is above
+    contact_tol-free close-call bands and it cannot decide the sign (nor a close call): it is dropped.
+    Returns B (n_box, 3, 3) and, per box, samples (n_box, n_grasp, P, 5) = (x, y, e_0, e_1, e_2) padded
+    with far points, as float64 numpy; P is the largest count over classes and boxes.
+    """
+    cached = mm._cache.get("hand_object_tables")
+    if cached is not None:
+        return cached
+    from shapely.geometry import MultiPoint, Point
+
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    pts = np.asarray(mm.object_points, dtype=np.float64)
+    n_box, n_grasp = len(mm.box_half), mm.n_grasp
+    rows: list[list[np.ndarray]] = [[] for _ in range(n_box)]
+    B_rot = np.empty((n_box, 3, 3))
+    for b in range(n_box):
+        for i in range(n_grasp):
+            T_fb = np.array(mm.T_flange_box[b], dtype=np.float64)
+            T_fb[:3, 3] += 0.5 * mm.widths[i] * mm.box_open_sign[b] * np.asarray(mm.hand_k)
+            B = np.asarray(mm.T_hand_flange, dtype=np.float64) @ T_fb  # box b in the hand frame
+            B_rot[b] = B[:3, :3].T
+            Tg = mm.T_object_grasp[i]
+            pg = (pts - Tg[:3, 3]) @ Tg[:3, :3]  # samples in the grasp frame
+            corners = (signs * mm.box_half[b]) @ B[:3, :3].T + B[:3, 3]
+            r = np.hypot(pg[:, 0], pg[:, 1])
+            r_max = np.hypot(corners[:, 0], corners[:, 1]).max()
+            r_min = MultiPoint([tuple(c) for c in corners[:, :2]]).convex_hull.distance(Point(0.0, 0.0))
+            keep = (
+                (r <= r_max + _PRUNE_EPS)
+                & (r >= r_min - _PRUNE_EPS)
+                & (pg[:, 2] >= corners[:, 2].min() - _PRUNE_EPS)
+                & (pg[:, 2] <= corners[:, 2].max() + _PRUNE_EPS)
+            )
+            q = pg[keep]
+            d = B_rot[b] @ B[:3, 3]
+            e = q[:, 2:3] * B_rot[b][None, :, 2] - d[None, :]
+            rows[b].append(np.concatenate([q[:, :2], e], axis=1))
+    P = max(1, max(len(x) for per_box in rows for x in per_box))
+    table = np.zeros((n_box, n_grasp, P, 5))
+    table[..., 2:] = _FAR
+    for b in range(n_box):
+        for i, x in enumerate(rows[b]):
+            table[b, i, : len(x)] = x
+    mm._cache["hand_object_tables"] = out = (B_rot, table, np.asarray(mm.box_half, dtype=np.float64))
+    return out
+
+
+def _hand_object_verdicts(mm: MapModel, i, cos_t, sin_t, table, dtype):
     """(1) per (class, ϑ): hand clear of the part (bool) and close call (bool), no square roots.
 
     ``hand_object_margin`` > 0 iff every surface sample lies outside every hand box shrunk by
     ``contact_tol``: the box SDF + tol is > 0 outside the box, and equals max_k(|x_k| − h_k) + tol inside
-    it, so the L∞ form decides the same sign (a close call: within the band of zero).
+    it, so the L∞ form decides the same sign (a close call: within the band of zero). Samples come from
+    ``_hand_object_tables`` (``table`` (n_box, n_grasp, P, 5) in ``dtype``).
     """
     band = CLOSE_CALL_F32 if jnp.dtype(dtype) == jnp.float32 else CLOSE_CALL_F64
-    T_of = jax.vmap(lambda a, t: F.T_object_flange_at(mm, a, t, dtype))(i, theta)  # (n, 4, 4)
-    width = jnp.asarray(mm.widths, dtype=dtype)[i]
-    T = jnp.asarray(mm.T_flange_box, dtype=dtype)
-    sign = jnp.asarray(mm.box_open_sign, dtype=dtype)
-    k = jnp.asarray(mm.hand_k, dtype=dtype)
-    pts = jnp.asarray(mm.object_points, dtype=dtype)
-    px, py, pz = pts[None, :, 0], pts[None, :, 1], pts[None, :, 2]
+    B_rot, _, box_half = _hand_object_tables(mm)
+    c, s = cos_t[:, None], sin_t[:, None]
     worst: Any = None
-    for b in range(len(mm.box_half)):
-        t_fb = T[b, :3, 3][None, :] + (0.5 * width * sign[b])[:, None] * k[None, :]  # (n, 3)
-        R_ob = T_of[:, :3, :3] @ T[b, :3, :3]  # (n, 3, 3)
-        t_ob = jnp.einsum("nij,nj->ni", T_of[:, :3, :3], t_fb) + T_of[:, :3, 3]
-        dx, dy, dz = px - t_ob[:, 0, None], py - t_ob[:, 1, None], pz - t_ob[:, 2, None]
+    for b in range(len(box_half)):
+        tab = table[b][i]  # (n, P, 5)
+        x, y = tab[..., 0], tab[..., 1]
         q: Any = None
         for kk in range(3):
-            loc = dx * R_ob[:, 0, kk, None] + dy * R_ob[:, 1, kk, None] + dz * R_ob[:, 2, kk, None]
-            qk = jnp.abs(loc) - float(mm.box_half[b, kk])
+            b0, b1 = float(B_rot[b, kk, 0]), float(B_rot[b, kk, 1])
+            alpha = b0 * c - b1 * s
+            beta = b0 * s + b1 * c
+            qk = jnp.abs(alpha * x + beta * y + tab[..., 2 + kk]) - float(box_half[b, kk])
             q = qk if q is None else jnp.maximum(q, qk)
         m = jnp.min(q, axis=1)
         worst = m if worst is None else jnp.minimum(worst, m)
@@ -170,27 +225,45 @@ def _hand_object_verdicts(mm: MapModel, i, theta, dtype):
     return margin > 0, jnp.abs(margin) < band
 
 
+_HAND_OBJECT_CHUNK = 256  # (class, ϑ) pairs per call (fixed shape: one compile)
+
+
 def _hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np.ndarray:
     """(n,) bool: ``hand_object_margin(mm, i, ϑ) > 0``, close calls through that function itself."""
     n = len(i)
-    chunk = 256
+    chunk = _HAND_OBJECT_CHUNK
+    name = jnp.dtype(dtype).name
     fn = _jitted(
-        mm, f"hand_object_fast_{jnp.dtype(dtype).name}", lambda a, t: _hand_object_verdicts(mm, a, t, dtype)
+        mm,
+        f"hand_object_fast_{name}",
+        lambda a, c, s, tab: _hand_object_verdicts(mm, a, c, s, tab, dtype),
     )
-    ok = np.zeros(n, dtype=bool)
-    close = np.zeros(n, dtype=bool)
-    for start in range(0, n, chunk):
-        a, t = i[start : start + chunk], theta[start : start + chunk]
-        pad = chunk - len(a)
-        ap, tp = np.concatenate([a, np.repeat(a[:1], pad)]), np.concatenate([t, np.repeat(t[:1], pad)])
-        o, c = fn(jnp.asarray(ap, dtype=jnp.int32), jnp.asarray(tp, dtype=dtype))
-        ok[start : start + len(a)] = np.asarray(o)[: len(a)]
-        close[start : start + len(a)] = np.asarray(c)[: len(a)]
+    key = ("hand_object_table", name)
+    if key not in mm._cache:
+        mm._cache[key] = jnp.asarray(_hand_object_tables(mm)[1], dtype=dtype)
+    table = mm._cache[key]
+    i = np.asarray(i, dtype=np.int32)
+    theta = np.asarray(theta, dtype=np.float64)
+    n_pad = -n % chunk
+    ip = np.concatenate([i, np.repeat(i[:1], n_pad)])
+    cp = np.cos(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
+    sp = np.sin(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
+    pending = [
+        fn(
+            jnp.asarray(ip[start : start + chunk]),
+            jnp.asarray(cp[start : start + chunk], dtype=dtype),
+            jnp.asarray(sp[start : start + chunk], dtype=dtype),
+            table,
+        )
+        for start in range(0, n, chunk)
+    ]  # dispatched asynchronously, read back below
+    ok = np.concatenate([np.asarray(o) for o, _ in pending])[:n] if pending else np.zeros(0, dtype=bool)
+    close = np.concatenate([np.asarray(c) for _, c in pending])[:n] if pending else np.zeros(0, dtype=bool)
     idx = np.flatnonzero(close)
     if len(idx):
         ho = _jitted(
             mm,
-            f"hand_object_{jnp.dtype(dtype).name}",
+            f"hand_object_{name}",
             jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
         )
         ok[idx] = (
@@ -454,10 +527,20 @@ def _mesh() -> Mesh:
     return Mesh(np.array(jax.devices()), ("rows",))
 
 
+# XLA:CPU's YNNPACK library fusions (on by default in jaxlib 0.10) turn these kernels' broadcasts of
+# per-row scalars into materialised (rows, samples) arrays: up to 5x slower and slower to compile here.
+_CPU_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+
+
+def _compiler_options() -> dict[str, Any] | None:
+    return dict(_CPU_COMPILER_OPTIONS) if jax.default_backend() == "cpu" else None
+
+
 def _jitted(mm: MapModel, name: str, fn):
+    """``jax.jit(fn)`` once per ``MapModel`` and name (with this module's XLA:CPU options)."""
     key = ("jit", name)
     if key not in mm._cache:
-        mm._cache[key] = jax.jit(fn)
+        mm._cache[key] = jax.jit(fn, compiler_options=_compiler_options())
     return mm._cache[key]
 
 
