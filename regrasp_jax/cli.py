@@ -83,16 +83,18 @@ def cmd_map(args: argparse.Namespace) -> int:
     """``regrasp map TASK --out DIR [--json] [--pair I,J]``."""
     from regrasp_jax import viz
     from regrasp_jax.cache import atomic_save_npz
+    from regrasp_jax.model import write_part_files
     from regrasp_jax.pipeline import map_report, prepare
 
     task = _load_task(args)
     out = Path(args.out).resolve()
     prep = prepare(task, use_cache=not args.no_cache, progress=not args.json, object_dir=out)
+    pairs = [_parse_pair(pair, prep.mm.n_grasp, prep.mm.n_place) for pair in args.pair or []]
+    write_part_files()  # everything is computed and checked: the outputs follow
     files = {"map": str(atomic_save_npz(out / "map.npz", prep.map_arrays()))}
     fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
     files["table"] = str(viz.save(fig, out / "map_table.png"))
-    for pair in args.pair or []:
-        i, j = _parse_pair(pair, prep.mm.n_grasp, prep.mm.n_place)
+    for i, j in pairs:
         files[f"pair_{i}_{j}"] = str(
             viz.save(viz.pair_heatmap_figure(prep.fmap, i, j), out / f"pair_G{i}_P{j}.png")
         )
@@ -216,9 +218,11 @@ def _plan_and_write(
     object_dir: Path | None,
 ):
     from regrasp_jax.cache import atomic_write_text
+    from regrasp_jax.model import write_part_files
     from regrasp_jax.pipeline import solve
 
     prep, _result, plan, checks = solve(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
+    write_part_files()  # the plan is verified: its part's STL, then the outputs
     files: dict[str, str] = {}
     if out_json is not None:
         atomic_write_text(out_json, plan.dumps())  # verified inside solve(): nothing unverified is written
@@ -385,10 +389,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ["REGRASP_NO_CACHE"] = "1"
     handler = COMMANDS[args.command][0]
     try:
+        from regrasp_jax.model import part_files_deferred
+
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                return handler(args)
+                with part_files_deferred():  # a failed run writes no built-in part STL into its output
+                    return handler(args)
             finally:
                 _print_warnings(caught)
     except RegraspInputError as e:

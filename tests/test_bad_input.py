@@ -4,9 +4,9 @@ Every case builds its files in ``tmp_path`` (small fixtures come from ``tests/da
 ``regrasp inspect|map|plan`` on a task that names them. An illegal input must give exit code 2 and
 exactly one line ``regrasp <cmd>: error: <file>: <problem> — fix: <fix>`` on stderr (warnings may
 precede it, each on a ``warning:`` line), no traceback, nothing on stdout, and no output file (no
-``plan.json`` or ``map.npz``, no temporary file) in the ``--out`` folder. The only file a failed run may
-leave there is the built-in part's STL, a complete file written atomically before the failure (the
-model writes it when it loads the part).
+``plan.json`` or ``map.npz``, no temporary file, no built-in part STL) in the ``--out`` folder: the
+model names a built-in part's STL beside the outputs but the CLI writes it only once the run has
+computed everything (``model.part_files_deferred``).
 
 Legal but suspicious inputs exit 0 with one ``warning:`` line saying what was assumed or fixed:
 
@@ -36,7 +36,6 @@ import yaml
 
 from regrasp_jax.cli import main
 from regrasp_jax.geometry import MAX_MESH_FACES, mesh_stl_bytes
-from regrasp_jax.parts import builtin_part
 
 HERE = Path(__file__).resolve().parent
 BAD = HERE / "data" / "bad"
@@ -471,17 +470,10 @@ def _argv(case: Case, task: Path, out: Path) -> list[str]:
 
 
 def _leftovers(out: Path) -> list[str]:
-    """Files in the output folder other than a complete built-in part STL."""
+    """Every file in the output folder (a failed run leaves none, not even the built-in part's STL)."""
     if not out.exists():
         return []
-    left = []
-    for p in sorted(out.rglob("*")):
-        if p.is_dir():
-            continue
-        if p.suffix == ".stl" and p.read_bytes() == mesh_stl_bytes(builtin_part(p.stem)):
-            continue
-        left.append(p.name)
-    return left
+    return [p.name for p in sorted(out.rglob("*")) if not p.is_dir()]
 
 
 def test_the_suite_covers_at_least_25_inputs() -> None:

@@ -111,3 +111,59 @@ def test_bad_override_is_exit_2(capsys) -> None:
     code = main(["inspect", str(TASKS / "l_bracket_grasp.yaml"), "--table-point", "0.5,0,-0.1"])
     assert code == 2
     assert "table" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- nothing half-way in --out
+
+
+def _argv_into(command: str, out: Path) -> list[str]:
+    task = str(TASKS / "l_bracket_grasp.yaml")
+    argv = {
+        "demo": ["demo", "--out", str(out)],
+        "plan": ["plan", task, "--out", str(out / "plan.json"), "--json"],
+        "map": ["map", task, "--out", str(out), "--json"],
+    }[command]
+    return [*argv, "--resolution", "8,8", "--no-cache"]
+
+
+def _files(out: Path) -> list[str]:
+    return sorted(p.name for p in out.rglob("*")) if out.exists() else []
+
+
+@pytest.mark.parametrize("command", ["demo", "plan", "map"])
+def test_a_run_failing_after_the_part_is_loaded_leaves_out_empty(
+    tmp_path, monkeypatch, capsys, command
+) -> None:
+    """The built-in part's STL is named beside the outputs, but written with them, not before a failure."""
+    import regrasp_jax.pipeline as pipeline
+    from regrasp_jax.errors import RegraspInputError
+
+    def no_map(*_args, **_kwargs):
+        raise RegraspInputError("stopped by the test after the model loaded")
+
+    monkeypatch.setattr(pipeline, "cached_map", no_map)
+    monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    assert main(_argv_into(command, out)) == 2
+    assert "stopped by the test" in capsys.readouterr().err
+    assert _files(out) == []  # demo creates the folder first: it stays empty
+
+
+def test_map_writes_the_part_stl_with_its_outputs_and_nothing_on_a_bad_pair(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    from regrasp_jax.geometry import mesh_stl_bytes
+    from regrasp_jax.parts import builtin_part
+
+    monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
+    bad = tmp_path / "bad"
+    assert main([*_argv_into("map", bad), "--pair", "99,0"]) == 2  # known bad only once the map is computed
+    assert "--pair 99,0" in capsys.readouterr().err
+    assert _files(bad) == []
+    good = tmp_path / "good"
+    assert main([*_argv_into("map", good), "--pair", "0,0"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    stl = Path(report["task"]["object_file"])
+    assert stl == good.resolve() / "l_bracket.stl"
+    assert stl.read_bytes() == mesh_stl_bytes(builtin_part("l_bracket"))
+    assert _files(good) == ["l_bracket.stl", "map.npz", "map_table.png", "pair_G0_P0.png"]
