@@ -240,7 +240,7 @@ def _hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np
     )
     key = ("hand_object_table", name)
     if key not in mm._cache:
-        mm._cache[key] = jnp.asarray(_hand_object_tables(mm)[1], dtype=dtype)
+        mm._cache[key] = jax.device_put(_host(_hand_object_tables(mm)[1], dtype))
     table = mm._cache[key]
     i = np.asarray(i, dtype=np.int32)
     theta = np.asarray(theta, dtype=np.float64)
@@ -250,9 +250,9 @@ def _hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np
     sp = np.sin(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
     pending = [
         fn(
-            jnp.asarray(ip[start : start + chunk]),
-            jnp.asarray(cp[start : start + chunk], dtype=dtype),
-            jnp.asarray(sp[start : start + chunk], dtype=dtype),
+            _host(ip[start : start + chunk], np.int32),
+            _host(cp[start : start + chunk], dtype),
+            _host(sp[start : start + chunk], dtype),
             table,
         )
         for start in range(0, n, chunk)
@@ -266,10 +266,13 @@ def _hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np
             f"hand_object_{name}",
             jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)),
         )
-        ok[idx] = (
-            np.asarray(ho(jnp.asarray(i[idx], dtype=jnp.int32), jnp.asarray(theta[idx], dtype=dtype))) > 0
-        )
+        ok[idx] = np.asarray(ho(_host(i[idx], np.int32), _host(theta[idx], dtype))) > 0
     return ok
+
+
+def _host(x, dtype) -> np.ndarray:
+    """x as a numpy array of ``dtype`` (converted on the host: no one-op XLA kernel to compile)."""
+    return np.ascontiguousarray(x, dtype=jnp.dtype(dtype))
 
 
 def _rigid_inv(R, p):
@@ -540,7 +543,12 @@ def _jitted(mm: MapModel, name: str, fn):
     """``jax.jit(fn)`` once per ``MapModel`` and name (with this module's XLA:CPU options)."""
     key = ("jit", name)
     if key not in mm._cache:
-        mm._cache[key] = jax.jit(fn, compiler_options=_compiler_options())
+
+        def named(*args):
+            return fn(*args)
+
+        named.__name__ = named.__qualname__ = name  # names it in JAX's compile logs and cache files
+        mm._cache[key] = jax.jit(named, compiler_options=_compiler_options())
     return mm._cache[key]
 
 
@@ -596,11 +604,11 @@ def compute_rows(
         "row_hand_table",
         jax.vmap(lambda a, b, t, lay: _row_hand_table(mm, lay, a, b, t), (0, 0, 0, None)),
     )
-    status = np.asarray(rh(jnp.asarray(i), jnp.asarray(j), jnp.asarray(theta, dtype=dtype), layout))
+    status = np.asarray(rh(_host(i, np.int32), _host(j, np.int32), _host(theta, dtype), layout))
     alive = hand_object & area_ok
     codes[alive & (status == ROW_BLOCKED)] = F.HAND_TABLE
-    c_phi = jnp.asarray(np.cos(phi), dtype=dtype)
-    s_phi = jnp.asarray(np.sin(phi), dtype=dtype)
+    c_phi = _host(np.cos(phi), dtype)
+    s_phi = _host(np.sin(phi), dtype)
     chunk = rows_chunk(n_phi, n_dev, budget)
     todo = [
         (np.flatnonzero(alive & (status == ROW_CLEAR)), False),
@@ -621,9 +629,9 @@ def compute_rows(
             pad = chunk - len(sel)
             padded = np.concatenate([sel, np.repeat(sel[:1], pad)])  # fixed shape: one compile
             args = [
-                jax.device_put(jnp.asarray(i[padded]), rows_sharding),
-                jax.device_put(jnp.asarray(j[padded]), rows_sharding),
-                jax.device_put(jnp.asarray(theta[padded], dtype=dtype), rows_sharding),
+                jax.device_put(_host(i[padded], np.int32), rows_sharding),
+                jax.device_put(_host(j[padded], np.int32), rows_sharding),
+                jax.device_put(_host(theta[padded], dtype), rows_sharding),
             ]
             c, br, cl = fn(*args, layout, c_phi, s_phi)
             codes[sel] = np.asarray(c)[: len(sel)]
@@ -656,10 +664,10 @@ def _recompute_close_calls(mm, layout, i, j, theta, phi, rows, cols, codes, bran
         pad = n - len(r)
         rp, cp = np.concatenate([r, np.repeat(r[:1], pad)]), np.concatenate([c, np.repeat(c[:1], pad)])
         code, br = fn(
-            jnp.asarray(i[rp]),
-            jnp.asarray(j[rp]),
-            jnp.asarray(theta[rp], dtype=dtype),
-            jnp.asarray(phi[cp], dtype=dtype),
+            _host(i[rp], np.int32),
+            _host(j[rp], np.int32),
+            _host(theta[rp], dtype),
+            _host(phi[cp], dtype),
             layout,
         )
         code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
@@ -854,7 +862,7 @@ def situation_map(
     ii, tt = np.meshgrid(classes, np.asarray(theta, dtype=np.float64), indexing="ij")
     i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
     T_obs, half_obs = F.obstacle_arrays(situation.obstacles, dtype)
-    T_wo = jnp.asarray(situation.T_world_object, dtype=dtype)
+    T_wo = _host(situation.T_world_object, dtype)
     # Obstacles are arguments, not constants: one compile serves every situation with as many boxes.
     fn = _jitted(
         mm,
@@ -872,9 +880,7 @@ def situation_map(
         area_ok[sel] = gc.contact_area(int(cls), t_flat[sel]) >= gc.min_contact_area
     codes, branch = (
         np.asarray(x)
-        for x in fn(
-            jnp.asarray(i_flat), jnp.asarray(t_flat, dtype=dtype), layout.T_world_root, T_wo, T_obs, half_obs
-        )
+        for x in fn(_host(i_flat, np.int32), _host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)
     )
     codes = np.where(~hand_object, F.HAND_OBJECT, np.where(~area_ok, F.CONTACT_AREA, codes)).astype(np.uint8)
     branch = np.where(codes == 0, branch, -1).astype(np.int8)
