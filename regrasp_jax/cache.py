@@ -2,7 +2,8 @@
 
 The folder is ``$REGRASP_CACHE_DIR``, else ``~/.cache/regrasp_jax``. Every entry stores the hash it was
 computed for; an entry that is truncated, tampered with or written by another version is detected on
-load and recomputed, never trusted.
+load and recomputed, never trusted. ``enable_compilation_cache`` puts JAX's persistent compilation cache
+in its ``xla`` subfolder (``REGRASP_NO_CACHE=1`` turns both off).
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from typing import Any
 import numpy as np
 
 CACHE_VERSION = 1
+# Compiles shorter than this are not written to the persistent compilation cache (eager one-op kernels
+# take ~5 ms to compile; reading an entry back costs about as much).
+XLA_CACHE_MIN_COMPILE_S = 0.1
 
 
 def cache_dir() -> Path:
@@ -26,6 +30,29 @@ def cache_dir() -> Path:
     path = Path(root) if root else Path.home() / ".cache" / "regrasp_jax"
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def enable_compilation_cache() -> Path | None:
+    """Point JAX's persistent compilation cache at ``cache_dir() / "xla"``; its folder, or None when off.
+
+    Called where a command or pipeline starts (never at import: a library must not change JAX's global
+    configuration behind its user's back). Off under ``REGRASP_NO_CACHE=1``; a cache folder the user
+    gave JAX itself (``JAX_COMPILATION_CACHE_DIR``) is left alone. Follows ``REGRASP_CACHE_DIR`` when it
+    changes between calls. A second process then loads the map kernels instead of compiling them (the
+    key covers the program, the compiler options, the JAX version and the device).
+    """
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
+    want = None if os.environ.get("REGRASP_NO_CACHE") == "1" else str(cache_dir() / "xla")
+    if getattr(jax.config, "jax_compilation_cache_dir", None) != want:
+        jax.config.update("jax_compilation_cache_dir", want)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", XLA_CACHE_MIN_COMPILE_S)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        compilation_cache.reset_cache()  # the next compile opens the folder now configured
+    return Path(want) if want else None
 
 
 def content_hash(*parts: Any) -> str:

@@ -387,6 +387,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
     if args.__dict__.get("no_cache"):
         os.environ["REGRASP_NO_CACHE"] = "1"
+    from regrasp_jax.cache import enable_compilation_cache
+
+    enable_compilation_cache()  # compiled kernels persist across runs (off with --no-cache)
     handler = COMMANDS[args.command][0]
     try:
         from regrasp_jax.model import part_files_deferred

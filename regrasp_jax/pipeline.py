@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from regrasp_jax import feasibility as F
+from regrasp_jax.cache import enable_compilation_cache
 from regrasp_jax.feasibility import Layout, MapModel
 from regrasp_jax.maps import FeasibilityMap, Rows, SituationMap, cached_map, compute_rows, situation_map
 from regrasp_jax.model import Model, load_model
@@ -66,6 +67,8 @@ def prepare(
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``."""
     t0 = time.perf_counter()
+    if use_cache:
+        enable_compilation_cache()  # a later process loads the compiled kernels instead of compiling
     model = load_model(task, object_dir=object_dir)
     mm = F.map_model(model)
     layout = F.layout_of(model, dtype)

@@ -1,21 +1,27 @@
 """Benchmark of the feasibility map kernel, one run, one table (issue 7).
 
 The demo task's full map (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360) through
-- ``fast f32`` / ``fast f64``: ``maps.compute_map`` (the product), whole map, cold (compile) then warm;
+- ``fast f32`` / ``fast f64``: ``maps.compute_map`` (the product), whole map, cold (compile) then warm,
+  twice, each in a fresh process sharing one new persistent compilation cache folder: the first compiles
+  from nothing (``compile cold``), the second finds the compiled kernels on disk (``compile warm``);
 - ``naive JAX``: scripts/_naive_kernel.py, ``jit(vmap(cell))`` on a random sample of cells, extrapolated;
 - ``numpy OPW IK``: scripts/_numpy_ik.py on the sample's flange poses (IK verdicts only), extrapolated;
 - ``pytorch-kinematics``: batched ``PseudoInverseIK`` on a small sample (IK verdicts only), extrapolated,
 with agreement of verdicts against ours. Each variant runs in its own subprocess (peak RSS = its VmHWM).
-Run: ``python scripts/bench.py [--sample N] [--pk-sample N] [--only fast32,naive]``.
+Run: ``python scripts/bench.py [--sample N] [--pk-sample N] [--only fast32,naive] [--breakdown]``
+(``--breakdown``: per compiled function, seconds of tracing, lowering and XLA compilation).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
+import re
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -97,6 +103,38 @@ def _root_poses(mm, layout, cells):
     return out
 
 
+class _CompileLog(logging.Handler):
+    """Seconds of tracing, lowering and XLA compilation (or persistent-cache loading) per jitted function."""
+
+    PATTERN = re.compile(
+        r"Finished (tracing|jaxpr to MLIR module conversion|XLA compilation of) (?:jit\()?([^ )]+)\)?"
+        r"(?: for jit)? in ([0-9.e-]+) sec"
+    )
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.seconds: dict[str, list[float]] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        m = self.PATTERN.match(record.getMessage())
+        if m:
+            stage = {"tracing": 0, "jaxpr to MLIR module conversion": 1}.get(m.group(1), 2)
+            self.seconds.setdefault(m.group(2), [0.0, 0.0, 0.0])[stage] += float(m.group(3))
+
+    def table(self) -> dict[str, list[float]]:
+        return dict(self.seconds)
+
+
+def _compile_log() -> _CompileLog:
+    handler = _CompileLog()
+    for name in ("jax._src.dispatch", "jax._src.interpreters.pxla", "jax._src.compiler"):
+        logger = logging.getLogger(name)
+        logger.addHandler(handler)
+        logger.setLevel(logging.DEBUG)
+        logger.propagate = False
+    return handler
+
+
 def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     """Measure one variant in this process."""
     import numpy as np
@@ -104,8 +142,11 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     cells_total = None
     if name in ("fast32", "fast64"):
         from regrasp_jax import maps
+        from regrasp_jax.cache import enable_compilation_cache
 
         model, mm, layout = _setup(name == "fast64")
+        enable_compilation_cache()  # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)
+        log = _compile_log()
         t0 = time.perf_counter()
         maps.compute_map(mm, layout, N, N, progress=False)
         cold = time.perf_counter() - t0
@@ -123,6 +164,7 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
             "compile_s": cold - t,
             "rss": peak_rss_mb(),
             "n": cells_total,
+            "breakdown": log.table(),
         }
     model, mm, layout = _setup(True)  # the references run in float64
     cells_total = mm.n_grasp * mm.n_place * N * N
@@ -211,6 +253,7 @@ def main() -> None:
     ap.add_argument(
         "--only", default=",".join(VARIANTS), help="comma-separated subset of " + ",".join(VARIANTS)
     )
+    ap.add_argument("--breakdown", action="store_true", help="compile seconds per jitted function")
     args = ap.parse_args()
     if args.variant:
         print(json.dumps(run_variant(args.variant, args.sample, args.pk_sample)))
@@ -218,6 +261,7 @@ def main() -> None:
     print(f"machine: {machine()}")
     print(f"task: {TASK.name}, all pairs, {N} x {N}; peak RSS per variant (own subprocess)")
     res = {}
+    warm_cache: dict[str, dict] = {}
     for v in args.only.split(","):
         cmd = [
             sys.executable,
@@ -229,29 +273,59 @@ def main() -> None:
             "--pk-sample",
             str(args.pk_sample),
         ]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if out.returncode != 0:
-            print(f"{v}: failed\n{out.stderr[-2000:]}")
-            continue
-        res[v] = json.loads(out.stdout.strip().splitlines()[-1])
+        with tempfile.TemporaryDirectory(prefix="regrasp-bench-") as cache:
+            env = {
+                k: x
+                for k, x in os.environ.items()
+                if k not in ("REGRASP_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")
+            }
+            env["REGRASP_CACHE_DIR"] = cache  # a new, empty cache: the first run compiles everything
+            runs = 2 if v in ("fast32", "fast64") else 1
+            for k in range(runs):
+                out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+                if out.returncode != 0:
+                    print(f"{v}: failed\n{out.stderr[-2000:]}")
+                    break
+                r = json.loads(out.stdout.strip().splitlines()[-1])
+                if k == 0:
+                    res[v] = r
+                else:
+                    warm_cache[v] = r
     ref = res.get("fast32")
     print(
-        f"\n{'variant':<42}{'cells/s':>11}{'map s':>10}{'compile s':>10}{'RSS MB':>8}{'sample':>9}{'agree':>7}{'fast32 ×':>10}"
+        f"\n{'variant':<42}{'cells/s':>11}{'map s':>8}{'compile s':>10}{'warm-cache':>11}{'cold/warm':>10}"
+        f"{'RSS MB':>8}{'sample':>9}{'agree':>7}{'fast32 ×':>10}"
     )
     for v, r in res.items():
         ratio = f"{ref['cells_per_s'] / r['cells_per_s']:.3g}" if ref else "-"
         agree = f"{r['agree']:.1%}" if "agree" in r else ""
+        w = warm_cache.get(v)
+        warm = f"{w['compile_s']:.2f}" if w else ""
+        cw = f"{r['compile_s'] / max(w['compile_s'], 1e-3):.3g}" if w else ""
         print(
-            f"{LABELS[v]:<42}{r['cells_per_s']:>11.3g}{r['map_s']:>10.3g}{r['compile_s']:>10.2f}{r['rss']:>8.0f}"
-            f"{r['n']:>9}{agree:>7}{ratio:>10}"
+            f"{LABELS[v]:<42}{r['cells_per_s']:>11.3g}{r['map_s']:>8.3g}{r['compile_s']:>10.2f}{warm:>11}{cw:>10}"
+            f"{r['rss']:>8.0f}{r['n']:>9}{agree:>7}{ratio:>10}"
         )
     if "fast32" in res and "fast64" in res:
         print(f"float64 / float32 map time: {res['fast64']['map_s'] / res['fast32']['map_s']:.2f}")
+    print("compile s = first map - warm map in one process, from an empty persistent compilation cache;")
+    print("warm-cache = the same in a second process, its kernels loaded from that cache (tracing remains).")
     print("map s of sampled variants = cost per sampled cell × all cells (naive: + its (i, ϑ) part stage);")
     print(
         "IK-only variants decide IK feasibility only (a strict subset of the predicate); agree = same verdict"
     )
     print("as our analytic IK with its FK check (regrasp_jax robot.ik) on the same flange poses.")
+    if args.breakdown:
+        for v, r in res.items():
+            for label, run in (("cold", r), ("warm-cache", warm_cache.get(v))):
+                if not run or not run.get("breakdown"):
+                    continue
+                print(f"\n{LABELS[v]}, {label}: seconds per jitted function (trace, lower, compile or load)")
+                table = sorted(run["breakdown"].items(), key=lambda kv: -sum(kv[1]))
+                for fn, (tr, lo, co) in table:
+                    print(f"  {fn:<34}{tr:>7.2f}{lo:>7.2f}{co:>7.2f}")
+                tot = [sum(x[k] for _, x in table) for k in range(3)]
+                print(f"  {'total':<34}{tot[0]:>7.2f}{tot[1]:>7.2f}{tot[2]:>7.2f}")
 
 
 if __name__ == "__main__":
