@@ -605,6 +605,30 @@ def opw_trig(K: OPWConstants, R_bt, p_bt, dtype, band: float | None = None) -> d
     six (cos, sin) pairs of the OPW angles θ (normalised), for forward kinematics of the links; with a
     ``band``, ``close``: some test's slack (m for reach, cosine units for limits) is within it of zero.
     """
+    valid: list[Any] = [None] * 8
+    trig: list[Any] = [None] * 8
+    close: Any = False
+    for sh, sigma in ((0, 1.0), (1, -1.0)):
+        for el, e in ((0, 1.0), (1, -1.0)):
+            res = opw_trig_variant(K, R_bt, p_bt, dtype, sigma, e, band)
+            for wr in range(2):
+                valid[4 * wr + 2 * sh + el] = res["valid"][wr]
+                trig[4 * wr + 2 * sh + el] = res["trig"][wr]
+            if res["close"] is not False:
+                close = res["close"] if close is False else close | res["close"]
+    return {"valid": valid, "trig": trig, "close": close}
+
+
+def opw_trig_variant(
+    K: OPWConstants, R_bt, p_bt, dtype, sigma, e, band: float | None = None
+) -> dict[str, Any]:
+    """``opw_trig`` for one shoulder (σ = +1, −1) and elbow (e = +1, −1) variant: its two wrist branches.
+
+    σ and e may be traced scalars, so one traced copy of this function serves all four variants (a
+    ``lax.map`` over them keeps the map kernel's program small). Returns ``valid``: 2 bool arrays, the
+    wrist flip 0 and 1 (branch 4·wrist + 2·shoulder + elbow), ``trig``: their six (cos, sin) pairs, and
+    ``close`` as ``opw_trig``.
+    """
     cl = _Close(band)
     tiny = jnp.asarray(_TINY, dtype=dtype)
     _, _, sing_eps = _tolerances(dtype)
@@ -627,70 +651,66 @@ def opw_trig(K: OPWConstants, R_bt, p_bt, dtype, band: float | None = None) -> d
     a0 = K.alpha[0]
     t4c = K.alpha[3]
     c4c, s4c = math.cos(t4c), math.sin(t4c)
-    valid: list[Any] = [None] * 8
-    trig: list[Any] = [None] * 8
-    for sh, sigma in ((0, 1.0), (1, -1.0)):
-        cos1 = (sigma * cx * r + cy * K.b) * inv_rho2
-        sin1 = (sigma * cy * r - cx * K.b) * inv_rho2
-        if K.b == 0.0:  # the shoulder singularity (wrist centre on the joint 1 axis): the range's centre
-            d_c, d_s = (math.cos(a0), math.sin(a0)) if sigma > 0 else (-math.cos(a0), -math.sin(a0))
-            cos1 = jnp.where(degenerate, d_c, cos1)
-            sin1 = jnp.where(degenerate, d_s, sin1)
-        ok1 = _and(ok_rho, _limit_ok(K, 0, cos1, sin1, cl))
-        vx = sigma * r - K.a1
-        s2 = vx * vx + vz * vz
-        s = sq(s2)
-        inv_s = 1.0 / s
-        ok_reach = _and(ok1, cl.slack(c_hi - s) & cl.slack(s - c_lo))
-        g = jnp.clip((s2 - K.c2 * K.c2 - k2) * (1.0 / (2.0 * K.c2 * k)), -1.0, 1.0)
-        d = jnp.clip((s2 + K.c2 * K.c2 - k2) * inv_s * (1.0 / (2.0 * K.c2)), -1.0, 1.0)
-        sin_g, sin_d = sq(1.0 - g * g), sq(1.0 - d * d)
-        cos_b, sin_b = vz * inv_s, vx * inv_s
-        # rows of R_bt turned by -θ1: X (radial), Y (tangential), Z
-        X = [cos1 * R_bt[0][j] + sin1 * R_bt[1][j] for j in range(3)]
-        Y = [cos1 * R_bt[1][j] - sin1 * R_bt[0][j] for j in range(3)]
-        Z = [R_bt[2][j] for j in range(3)]
-        for el, e in ((0, 1.0), (1, -1.0)):
-            cos2 = cos_b * d + e * sin_b * sin_d
-            sin2 = sin_b * d - e * cos_b * sin_d
-            cos3 = g * cpsi + e * sin_g * spsi
-            sin3 = e * sin_g * cpsi - g * spsi
-            ok3 = _and(ok_reach, _and(_limit_ok(K, 1, cos2, sin2, cl), _limit_ok(K, 2, cos3, sin3, cl)))
-            c23 = cos2 * cos3 - sin2 * sin3
-            s23 = sin2 * cos3 + cos2 * sin3
-            w02 = c23 * X[2] - s23 * Z[2]
-            w12 = Y[2]
-            w22 = s23 * X[2] + c23 * Z[2]
-            w20 = s23 * X[0] + c23 * Z[0]
-            w21 = s23 * X[1] + c23 * Z[1]
-            sb = sq(w02 * w02 + w12 * w12)
-            sing = ~cl.slack(sb - sing_eps)
-            n5 = 1.0 / sq(sb * sb + w22 * w22)
-            cos5, sin5 = w22 * n5, sb * n5
-            inv_sb = 1.0 / sb
-            n6 = 1.0 / sq(w20 * w20 + w21 * w21)
-            # singular wrist: θ4 at its range's centre, θ6 takes the rotation about the aligned axes
-            w00 = c23 * X[0] - s23 * Z[0]
-            w10 = Y[0]
-            na = 1.0 / sq(w00 * w00 + w10 * w10)
-            ca, sa = w00 * na, w10 * na
-            up = w22 > 0
-            cos6_s = jnp.where(up, ca * c4c + sa * s4c, -(c4c * ca + s4c * sa))
-            sin6_s = jnp.where(up, sa * c4c - ca * s4c, -(s4c * ca - c4c * sa))
-            cos4 = jnp.where(sing, c4c, w02 * inv_sb)
-            sin4 = jnp.where(sing, s4c, w12 * inv_sb)
-            cos6 = jnp.where(sing, cos6_s, -w20 * n6)
-            sin6 = jnp.where(sing, sin6_s, w21 * n6)
-            for wr, f in ((0, 1.0), (1, -1.0)):
-                b_idx = 4 * wr + 2 * sh + el
-                c4_, s4_ = f * cos4, f * sin4
-                c5_, s5_ = cos5, f * sin5
-                c6_, s6_ = f * cos6, f * sin6
-                ok = _and(ok3, _limit_ok(K, 3, c4_, s4_, cl))
-                ok = _and(ok, _limit_ok(K, 4, c5_, s5_, cl))
-                ok = _and(ok, _limit_ok(K, 5, c6_, s6_, cl))
-                valid[b_idx] = ok
-                trig[b_idx] = ((cos1, sin1), (cos2, sin2), (cos3, sin3), (c4_, s4_), (c5_, s5_), (c6_, s6_))
+    cos1 = (sigma * cx * r + cy * K.b) * inv_rho2
+    sin1 = (sigma * cy * r - cx * K.b) * inv_rho2
+    if K.b == 0.0:  # the shoulder singularity (wrist centre on the joint 1 axis): the range's centre
+        cos1 = jnp.where(degenerate, sigma * math.cos(a0), cos1)
+        sin1 = jnp.where(degenerate, sigma * math.sin(a0), sin1)
+    ok1 = _and(ok_rho, _limit_ok(K, 0, cos1, sin1, cl))
+    vx = sigma * r - K.a1
+    s2 = vx * vx + vz * vz
+    s = sq(s2)
+    inv_s = 1.0 / s
+    ok_reach = _and(ok1, cl.slack(c_hi - s) & cl.slack(s - c_lo))
+    g = jnp.clip((s2 - K.c2 * K.c2 - k2) * (1.0 / (2.0 * K.c2 * k)), -1.0, 1.0)
+    d = jnp.clip((s2 + K.c2 * K.c2 - k2) * inv_s * (1.0 / (2.0 * K.c2)), -1.0, 1.0)
+    sin_g, sin_d = sq(1.0 - g * g), sq(1.0 - d * d)
+    cos_b, sin_b = vz * inv_s, vx * inv_s
+    # rows of R_bt turned by -θ1: X (radial), Y (tangential), Z
+    X = [cos1 * R_bt[0][j] + sin1 * R_bt[1][j] for j in range(3)]
+    Y = [cos1 * R_bt[1][j] - sin1 * R_bt[0][j] for j in range(3)]
+    Z = [R_bt[2][j] for j in range(3)]
+    cos2 = cos_b * d + e * sin_b * sin_d
+    sin2 = sin_b * d - e * cos_b * sin_d
+    cos3 = g * cpsi + e * sin_g * spsi
+    sin3 = e * sin_g * cpsi - g * spsi
+    ok3 = _and(ok_reach, _and(_limit_ok(K, 1, cos2, sin2, cl), _limit_ok(K, 2, cos3, sin3, cl)))
+    c23 = cos2 * cos3 - sin2 * sin3
+    s23 = sin2 * cos3 + cos2 * sin3
+    w02 = c23 * X[2] - s23 * Z[2]
+    w12 = Y[2]
+    w22 = s23 * X[2] + c23 * Z[2]
+    w20 = s23 * X[0] + c23 * Z[0]
+    w21 = s23 * X[1] + c23 * Z[1]
+    sb = sq(w02 * w02 + w12 * w12)
+    sing = ~cl.slack(sb - sing_eps)
+    n5 = 1.0 / sq(sb * sb + w22 * w22)
+    cos5, sin5 = w22 * n5, sb * n5
+    inv_sb = 1.0 / sb
+    n6 = 1.0 / sq(w20 * w20 + w21 * w21)
+    # singular wrist: θ4 at its range's centre, θ6 takes the rotation about the aligned axes
+    w00 = c23 * X[0] - s23 * Z[0]
+    w10 = Y[0]
+    na = 1.0 / sq(w00 * w00 + w10 * w10)
+    ca, sa = w00 * na, w10 * na
+    up = w22 > 0
+    cos6_s = jnp.where(up, ca * c4c + sa * s4c, -(c4c * ca + s4c * sa))
+    sin6_s = jnp.where(up, sa * c4c - ca * s4c, -(s4c * ca - c4c * sa))
+    cos4 = jnp.where(sing, c4c, w02 * inv_sb)
+    sin4 = jnp.where(sing, s4c, w12 * inv_sb)
+    cos6 = jnp.where(sing, cos6_s, -w20 * n6)
+    sin6 = jnp.where(sing, sin6_s, w21 * n6)
+    valid: list[Any] = []
+    trig: list[Any] = []
+    for f in (1.0, -1.0):
+        c4_, s4_ = f * cos4, f * sin4
+        c5_, s5_ = cos5, f * sin5
+        c6_, s6_ = f * cos6, f * sin6
+        ok = _and(ok3, _limit_ok(K, 3, c4_, s4_, cl))
+        ok = _and(ok, _limit_ok(K, 4, c5_, s5_, cl))
+        ok = _and(ok, _limit_ok(K, 5, c6_, s6_, cl))
+        valid.append(ok)
+        trig.append(((cos1, sin1), (cos2, sin2), (cos3, sin3), (c4_, s4_), (c5_, s5_), (c6_, s6_)))
     return {"valid": valid, "trig": trig, "close": cl.flag}
 
 

@@ -408,48 +408,85 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
         for r in range(3)
     ]
     band = CLOSE_CALL_F32 if jnp.dtype(dtype) == jnp.float32 else CLOSE_CALL_F64
-    res = IK.opw_trig(K, [row[:3] for row in T_bt], [row[3] for row in T_bt], dtype, band)
-    close = IK._Close(band)
-    close.flag = res["close"]
-    valid, trig = res["valid"], res["trig"]
-    ik_ok = [jnp.broadcast_to(v, T_bt[0][0].shape) for v in valid]
-
-    # arm vs table: per capsule, the verdict of every branch
+    R_terms, p_terms = [row[:3] for row in T_bt], [row[3] for row in T_bt]
     clr = mm.clearance
     radii = [float(r) for r in robot.capsule_radii]
     world_R: Any = tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3))
     world_p: Any = tuple(p_wr[a] for a in range(3))
-    arm_frames: dict[tuple[int, int, int], Any] = {}
-
-    def frames_upto(b_idx: int, upto: int):
-        sh, el = (b_idx >> 1) & 1, b_idx & 1
-        key = (upto, sh, el if upto >= 1 else 0)
-        if key in arm_frames:
-            return arm_frames[key]
-        R: Any = world_R
-        p: Any = world_p
-        out = []
-        for kk in range(upto + 1):
-            Rc, pc = RB._const_frame(np.asarray(robot.chain.T_prev_joint[kk]))
-            p = RB._vadd(RB._rot_apply(R, pc), p)
-            R = RB._rot_mul(R, Rc)
-            cq, sq_ = IK.joint_trig(K, kk, *trig[b_idx][kk])
-            R = RB._rot_mul(R, RB._axis_rot(robot.chain.axes[kk], cq, sq_))
-            out.append((R, p))
-        arm_frames[key] = out
-        return out
 
     def place(frame, local):
         R, p = frame
         v: Any = tuple(float(x) for x in local)
         return RB._vadd(RB._rot_apply(R, v), p)
 
-    def clear_of(a, b, t, point: bool):
+    def clear_of(a, b, t, point: bool, close):
         if point:
             return _point_clear(a, center, half, t, close)
         return _segment_clear(a, b, center, half, t, close)
 
-    arm_ok = list(ik_ok)
+    def variant(se):
+        """IK and the arm's capsules for shoulder se >> 1, elbow se & 1: both wrist branches."""
+        sigma = 1.0 - 2.0 * (se >> 1).astype(dtype)
+        e = 1.0 - 2.0 * (se & 1).astype(dtype)
+        res = IK.opw_trig_variant(K, R_terms, p_terms, dtype, sigma, e, band)
+        close = IK._Close(band)
+        close.flag = res["close"]
+        valid, trig = res["valid"], res["trig"]
+        arm_frames: list[Any] = []  # (R, p) in the world after joints 0, 1, 2 (no wrist flip moves them)
+        wrist_frames: list[list[Any]] = [[], []]  # after joints 3, 4, 5, per wrist flip
+
+        def step(prev, kk: int, wr: int):
+            R, p = prev
+            Rc, pc = RB._const_frame(np.asarray(robot.chain.T_prev_joint[kk]))
+            p = RB._vadd(RB._rot_apply(R, pc), p)
+            R = RB._rot_mul(R, Rc)
+            cq, sq_ = IK.joint_trig(K, kk, *trig[wr][kk])
+            return RB._rot_mul(R, RB._axis_rot(robot.chain.axes[kk], cq, sq_)), p
+
+        def frame(wr: int, k: int):
+            while len(arm_frames) <= min(k, 2):
+                arm_frames.append(
+                    step(arm_frames[-1] if arm_frames else (world_R, world_p), len(arm_frames), 0)
+                )
+            if k <= 2:
+                return arm_frames[k]
+            out = wrist_frames[wr]
+            while len(out) <= k - 3:
+                out.append(step(out[-1] if out else arm_frames[2], 3 + len(out), wr))
+            return out[k - 3]
+
+        ok_w = [jnp.broadcast_to(v, T_bt[0][0].shape) for v in valid]
+        arm_w = list(ok_w)
+        for c, entry in enumerate(plan):
+            if entry[0] not in ("arm", "wrist"):
+                continue
+            t = (radii[c], clr)
+            k_frame, (a_l, b_l) = entry[1], entry[2]
+            point = bool(np.allclose(a_l, b_l))
+            for wr in range(2) if entry[0] == "wrist" else (0,):
+                fr = frame(wr, k_frame)
+                ok = clear_of(place(fr, a_l), place(fr, b_l), t, point, close)
+                targets = (wr,) if entry[0] == "wrist" else (0, 1)
+                for w in targets:
+                    arm_w[w] = arm_w[w] & ok
+        # one uint8 per cell (stacking per-branch arrays would make XLA recompute their shared terms):
+        # bit 0, 1: wrist flip 0, 1 feasible; bit 2: some IK branch; bit 3: a close call
+        bits = (
+            arm_w[0].astype(jnp.uint8)
+            | (arm_w[1].astype(jnp.uint8) << 1)
+            | ((ok_w[0] | ok_w[1]).astype(jnp.uint8) << 2)
+        )
+        if close.flag is not False:
+            bits = bits | (jnp.broadcast_to(close.flag, bits.shape).astype(jnp.uint8) << 3)
+        return bits
+
+    # one traced copy of the IK and the moving capsules serves all four variants (a loop in the
+    # program, not four unrolled copies: half the compile time at the same speed)
+    per_variant = jax.lax.map(variant, jnp.arange(4, dtype=jnp.int32))  # (4, R, Φ), 2·shoulder + elbow
+
+    # capsules that no branch moves: fixed in the root frame, or on the wrist axes (flange frame)
+    close = IK._Close(band)
+    fixed: Any = True
     for c, entry in enumerate(plan):
         t = (radii[c], clr)
         kind = entry[0]
@@ -457,8 +494,7 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
             a_l, b_l = entry[1], entry[2]
             a = [R_wr[r] @ jnp.asarray(a_l, dtype=dtype) + p_wr[r] for r in range(3)]
             b = [R_wr[r] @ jnp.asarray(b_l, dtype=dtype) + p_wr[r] for r in range(3)]
-            ok = clear_of(a, b, t, bool(np.allclose(a_l, b_l)))
-            arm_ok = [x & ok for x in arm_ok]
+            fixed = fixed & clear_of(a, b, t, bool(np.allclose(a_l, b_l)), close)
         elif kind == "flange":
             ends = []
             for v in (entry[1], entry[2]):
@@ -466,33 +502,23 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
                 m = M[:, :, :3] @ vv + M[:, :, 3]  # (R, 3) in the rest frame
                 x0, x1, x2 = m[:, 0, None], m[:, 1, None], m[:, 2, None]
                 ends.append([cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]])
-            ok = clear_of(ends[0], ends[1], t, bool(np.allclose(entry[1], entry[2])))
-            arm_ok = [x & ok for x in arm_ok]
-        else:
-            k_frame, (a_l, b_l) = entry[1], entry[2]
-            point = bool(np.allclose(a_l, b_l))
-            cache: dict[Any, Any] = {}
-            for b_idx in range(8):
-                key: Any
-                if kind == "arm":
-                    key = ((b_idx >> 1) & 1, b_idx & 1 if k_frame >= 1 else 0)
-                else:
-                    key = b_idx
-                if key not in cache:
-                    fr = frames_upto(b_idx, k_frame)[k_frame]
-                    cache[key] = clear_of(place(fr, a_l), place(fr, b_l), t, point)
-                arm_ok[b_idx] = arm_ok[b_idx] & cache[key]
-
-    any_ik = functools.reduce(jnp.logical_or, ik_ok)
-    any_arm = functools.reduce(jnp.logical_or, arm_ok)
+            fixed = fixed & clear_of(ends[0], ends[1], t, bool(np.allclose(entry[1], entry[2])), close)
+    v = [per_variant[se] for se in range(4)]
+    any_ik = functools.reduce(jnp.logical_or, [(x & 4) > 0 for x in v])
+    flag = functools.reduce(jnp.logical_or, [(x & 8) > 0 for x in v])
+    if close.flag is not False:
+        flag = flag | close.flag
     branch = jnp.full(any_ik.shape, -1, dtype=jnp.int8)
-    for b_idx in reversed(range(8)):
-        branch = jnp.where(arm_ok[b_idx], jnp.int8(b_idx), branch)
+    for b_idx in reversed(range(8)):  # the first feasible branch 4·wrist + 2·shoulder + elbow
+        branch = jnp.where((v[b_idx & 3] & (1 << (b_idx >> 2))) > 0, jnp.int8(b_idx), branch)
+    any_arm = (branch >= 0) & fixed
     code = jnp.where(~any_ik, jnp.uint8(F.IK), jnp.where(~any_arm, jnp.uint8(F.ARM_TABLE), jnp.uint8(0)))
     if check_hand:
         sep = _hand_table_cells(mm, layout, M, i, cphi, sphi, center, half)
+        close.flag = flag
         code = jnp.where(close.slack(sep), code, jnp.uint8(F.HAND_TABLE))
-    flag = jnp.broadcast_to(close.flag, code.shape)
+        flag = close.flag
+    flag = jnp.broadcast_to(flag, code.shape)
     return code, jnp.where(code == 0, branch, jnp.int8(-1)), flag
 
 
