@@ -39,7 +39,9 @@ PATCH_FACING = math.cos(math.radians(45.0))  # a facet tilted more from the pad 
 CONTACT_TOL = 5e-4  # m: a pad "touches" what lies within this of its plane (DESIGN.md plan tolerances)
 EDGE_CONE_MARGIN = math.radians(1.0)  # rad: a closing axis this close to a face normal is a face contact
 GRASP_POINT_INSET = 3e-3  # m: keep the closing axis this far inside the contact region's rim
-N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps)
+N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps; a multiple of 4)
+CENTRE_TOL = 1e-4  # m: points this close to the deepest depth of a region count as its centre
+ROUNDOFF = 1e-9  # m: lengths below this are float round-off (a rigid move of the mesh shifts ~1e-16 m)
 N_SURFACE_SAMPLES = 3000  # object surface points for the finger clearance test
 
 
@@ -179,7 +181,7 @@ def grasp_classes(
             if not width_ok(width):
                 continue
             overlap = pa.region.intersection(pb.region)
-            if overlap.area <= 0.0:
+            if overlap.area <= ROUNDOFF * overlap.length:  # empty, or patches that only share a rim line
                 rejected["no-overlap"] += 1
                 continue
             accepted_ff.append((pa.members, pb.members))
@@ -215,8 +217,9 @@ def grasp_classes(
             width = pa.offset - float(n @ (0.5 * (p0 + p1)))
             if width <= CONTACT_TOL or not width_ok(width):
                 continue
-            region = LineString(fa.to_2d(np.stack([p0, p1]))).intersection(pa.region)
-            if region.length <= 0.0:
+            # the rim counts (an edge over the patch's boundary touches it), whatever the round-off
+            region = LineString(fa.to_2d(np.stack([p0, p1]))).intersection(pa.region.buffer(ROUNDOFF))
+            if region.length <= ROUNDOFF:
                 rejected["no-overlap"] += 1
                 continue
             accepted_fe.append((pa.members, ("edge", e)))
@@ -241,7 +244,7 @@ def grasp_classes(
             if not width_ok(width):
                 continue
             pt = Point(fa.to_2d(vertices[vtx][None])[0])
-            if not pa.region.contains(pt):
+            if not (pa.region.contains(pt) and pa.region.boundary.distance(pt) > ROUNDOFF):  # not on the rim
                 rejected["no-overlap"] += 1
                 continue
             accepted_fe.append((pa.members, ("vertex", int(vtx))))
@@ -259,7 +262,6 @@ def grasp_classes(
     com = geometry.center_of_mass
     T_hand_flange = np.linalg.inv(gripper.T_flange_hand)
     pad = gripper.pad_rectangle()
-    thetas = 2.0 * np.pi * np.arange(N_THETA_SURVEY) / N_THETA_SURVEY
 
     out: dict[str, list] = {
         k: [] for k in ("kinds", "features", "T", "w", "ecc", "area_r", "force_r", "amax", "cov")
@@ -275,6 +277,7 @@ def grasp_classes(
         plane_mid = 0.5 * (cand.plus.support + cand.minus.support)
         width = cand.plus.support - cand.minus.support
         com_uv = np.array([com @ frame[0], com @ frame[1]])
+        thetas = _survey_angles(area_uv)
 
         grasp_frame = functools.partial(_grasp_frame, frame, plane_mid)
         free_at = functools.partial(_free_at, grasp_frame, T_hand_flange, gripper, width, samples, thetas)
@@ -535,7 +538,11 @@ def _grasp_points(
         for c in _candidate_points(part, com_uv):
             areas = np.asarray(shapely.area(shapely.intersection(_pad_polygons(pad, c, thetas), area_uv)))
             free = free_at(c) if np.any(areas >= min_area) else np.zeros(len(thetas), dtype=bool)
-            key = (int(np.sum((areas >= min_area) & free)), -float(np.linalg.norm(c - com_uv)))
+            # the distance in whole ROUNDOFFs: a tie by symmetry stays a tie in every frame
+            key = (
+                int(np.sum((areas >= min_area) & free)),
+                -round(float(np.linalg.norm(c - com_uv)) / ROUNDOFF),
+            )
             if best_key is None or key > best_key:
                 best, best_key = (c, areas, free), key
         if best is not None:
@@ -557,11 +564,10 @@ def _split_elongated(region: BaseGeometry, pad_len: float) -> list[BaseGeometry]
     if region.is_empty:
         return []
     coords = _geometry_points(region)
-    centre = coords.mean(axis=0)
     if len(coords) < 2:
         return [region]
-    _, _, vt = np.linalg.svd(coords - centre, full_matrices=False)
-    axis = vt[0]
+    centre, axes = _region_axes(region)
+    axis = axes[:, 0]
     t = (coords - centre) @ axis
     length = float(t.max() - t.min())
     n = int(length // pad_len)
@@ -594,23 +600,85 @@ def _geometry_points(geom: BaseGeometry) -> np.ndarray:
     return np.asarray(shapely.get_coordinates(geom))
 
 
+def _region_axes(region: BaseGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """The region's own 2D frame: origin (2,) and axes (2, 2) (columns) of its minimum-area rectangle.
+
+    The first axis runs along the rectangle's longer side. Built from the region alone, the frame moves
+    with the part: it does not depend on u (the object's x axis). Where the rectangle is a square or
+    the region a point, the frame is fixed only up to a quarter turn, or is the identity; the grid of
+    ``_candidate_points`` and the ϑ survey (N_THETA_SURVEY a multiple of 4) are the same in each choice.
+    """
+    envelope = shapely.oriented_envelope(region)
+    if not isinstance(envelope, Polygon):
+        coords = _geometry_points(envelope) if not envelope.is_empty else np.zeros((1, 2))
+        if len(coords) >= 2 and np.linalg.norm(coords[-1] - coords[0]) > ROUNDOFF:  # a segment
+            d = (coords[-1] - coords[0]) / np.linalg.norm(coords[-1] - coords[0])
+            return 0.5 * (coords[0] + coords[-1]), np.array([[d[0], -d[1]], [d[1], d[0]]])
+        return coords.mean(axis=0), np.eye(2)
+    c = np.asarray(envelope.exterior.coords)[:4]
+    side_a, side_b = c[1] - c[0], c[2] - c[1]
+    d = side_a if np.linalg.norm(side_a) >= np.linalg.norm(side_b) else side_b
+    d = d / np.linalg.norm(d)
+    return c.mean(axis=0), np.array([[d[0], -d[1]], [d[1], d[0]]])
+
+
+def _survey_angles(area_uv: BaseGeometry) -> np.ndarray:
+    """(N_THETA_SURVEY,) ϑ samples in 10° steps, one of them along the contact region's own long axis.
+
+    The phase comes from the region, not from u, so the same hand poses relative to the part are
+    surveyed in every mesh frame (a class usable over a narrow ϑ window is found in all or in none).
+    """
+    step = 2.0 * np.pi / N_THETA_SURVEY
+    phase = 0.0
+    if not area_uv.is_empty:
+        d = _region_axes(area_uv)[1][:, 0]
+        phase = math.atan2(d[1], d[0]) % step
+        if step - phase < 1e-12:  # round-off below a grid angle
+            phase = 0.0
+    return phase + step * np.arange(N_THETA_SURVEY)
+
+
+def _centre(region: BaseGeometry) -> np.ndarray:
+    """(2,) the region's centre: its centroid when inside, else the deepest point nearest the centroid.
+
+    "Deepest" is within CENTRE_TOL of the largest inscribed circle's radius. A rectangle's deepest
+    points form a segment, so the pole of inaccessibility alone is no single point; nearest the centroid
+    makes it one, the same in every frame.
+    """
+    centroid = region.centroid
+    if region.contains(centroid) and region.boundary.distance(centroid) > ROUNDOFF:  # not on the rim
+        return np.array([centroid.x, centroid.y])
+    poly = region if isinstance(region, Polygon) else max(region.geoms, key=lambda g: g.area)
+    radius = shapely.maximum_inscribed_circle(poly, CENTRE_TOL).length
+    core = poly.buffer(-(radius - CENTRE_TOL))
+    if core.is_empty:
+        label = shapely.ops.polylabel(poly, CENTRE_TOL)
+        return np.array([label.x, label.y])
+    nearest = shapely.ops.nearest_points(core, centroid)[0]
+    return np.array([nearest.x, nearest.y])
+
+
 def _candidate_points(region: BaseGeometry, com_uv: np.ndarray) -> list[np.ndarray]:
-    """A few points inside ``region``: the COM's projection (or its nearest point), the centre, a grid."""
+    """A few points inside ``region``: the COM's projection (or its nearest point), the centre, a grid.
+
+    The centre and the 3 × 3 grid are taken in the region's own frame (``_region_axes``), so the
+    points move with the part whatever the mesh frame.
+    """
     if isinstance(region, Point):
         return [np.array([region.x, region.y])]
     nearest = shapely.ops.nearest_points(region, Point(com_uv))[0]
     cands = [np.array([nearest.x, nearest.y])]
     if region.area > 0:
-        label = shapely.ops.polylabel(
-            region if isinstance(region, Polygon) else max(region.geoms, key=lambda g: g.area)
-        )
-        cands.append(np.array([label.x, label.y]))
-        x0, y0, x1, y1 = region.bounds
+        cands.append(_centre(region))
+        origin, axes = _region_axes(region)
+        # local = axesᵀ (p − origin), p = axes local + origin
+        local = _affine(region, axes.T, -axes.T @ origin)
+        x0, y0, x1, y1 = local.bounds
         for fx in (0.25, 0.5, 0.75):
             for fy in (0.25, 0.5, 0.75):
-                p = np.array([x0 + fx * (x1 - x0), y0 + fy * (y1 - y0)])
-                if region.contains(Point(p)):
-                    cands.append(p)
+                q = np.array([x0 + fx * (x1 - x0), y0 + fy * (y1 - y0)])
+                if shapely.dwithin(local, Point(q), ROUNDOFF):  # on the rim counts, whatever the round-off
+                    cands.append(origin + axes @ q)
     else:
         # zero area: a line, several, or only points (a MultiPoint, a collection): interpolate along
         # the longest line when there is one, else take the points themselves

@@ -15,7 +15,7 @@ property                                                        examples
 ==============================================================  ========
 random meshes load to classes or one RegraspInputError (no crash)      40
 placement-class count invariant under the mesh's frame                25
-grasp-class count invariant under the mesh's frame (xfail, no shrink)  25
+grasp-class count invariant under the mesh's frame                    25
 pipeline on random parts: a result or RegraspInputError; plans verify   2
 minimum regrasp count invariant under a rigid move of the whole cell    2
 random table points: a result or RegraspInputError; plans verify        2
@@ -23,7 +23,11 @@ random table points: a result or RegraspInputError; plans verify        2
 
 The rigid-move property also solves the unmoved task once (its reference count). Found by the
 class-count property: a zero-area contact region that is only points (a MultiPoint) crashed
-``grasps._candidate_points`` with shapely's TypeError (fixed; regression in test_edge_cases.py).
+``grasps._candidate_points`` with shapely's TypeError (fixed; regression in test_edge_cases.py); and
+box-union prisms lost or gained classes under a turn of the mesh (8 vs 10, 8 vs 6), because the grasp
+points tried and the surveyed ϑ were laid out from the object's x axis, so a class usable over a few
+degrees of ϑ was seen in one frame only (fixed: both come from the contact region's own frame;
+regression with the reduced L-shaped prism in test_grasps.py).
 
 The rigid move of the cell is a yaw about z by a multiple of 90° and a translation with dz ≥ 0: the
 task format gives the table no yaw (its footprint is axis-aligned, ``table.size`` in world x and y),
@@ -43,7 +47,7 @@ import pytest
 import shapely
 import trimesh
 import yaml
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -144,12 +148,7 @@ def test_placement_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
     assert _classes(moved)[1] == counts[1]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="grasps.py: the grasp-class count of some non-convex rectilinear prisms changes under a 90° "
-    "yaw of the mesh frame (8 vs 10 classes seen); not yet reduced to a minimal mesh",
-)
-@settings(GEOMETRY_SETTINGS, max_examples=25, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+@settings(GEOMETRY_SETTINGS, max_examples=25)
 @given(mesh=meshes, T=rigid_transforms())
 def test_grasp_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
     try:

@@ -12,6 +12,7 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
+from shapely.geometry import Polygon
 
 from regrasp_jax.geometry import load_object, object_from_mesh
 from regrasp_jax.grasps import KINDS, T_object_flange, T_object_hand, grasp_classes
@@ -219,3 +220,34 @@ def test_classes_are_invariant_to_the_mesh_frame(rotvec, shift) -> None:
     assert Counter(a.kinds) == Counter(b.kinds)
     np.testing.assert_allclose(np.sort(a.widths), np.sort(b.widths), atol=1e-7)  # m: round-off of the move
     np.testing.assert_allclose(np.sort(np.abs(a.eccentricity)), np.sort(np.abs(b.eccentricity)), atol=1e-7)
+
+
+def _l_prism() -> trimesh.Trimesh:
+    """A 20 × 20 × 40 mm block with a 10 × 15 mm arm on one side, as tall (box-union prism of test_fuzz)."""
+    outline = np.array([(0, 0), (20, 0), (20, 20), (10, 20), (10, 35), (0, 35)], dtype=float) * 1e-3
+    return trimesh.creation.extrude_polygon(Polygon(outline), 0.04)
+
+
+def test_a_narrow_theta_window_class_survives_a_turn_of_the_mesh_frame() -> None:
+    # Issue #8, reduced from test_fuzz: pinching the 10 mm arm across x, the finger on the +x side must
+    # stay clear of the block beside the arm, so only a grasp point near the arm's far end with the
+    # fingers along the arm works, a few degrees of ϑ wide. The grasp points tried and the surveyed ϑ
+    # were laid out from u (the object's x axis projected): turned 45° about x, the mesh lost the class
+    # (8 → 6 classes). Both now come from the contact region's own frame, so they move with the part.
+    mesh = _l_prism()
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("x", 45, degrees=True).as_matrix()
+    T[:3, 3] = [0.1, -0.2, 0.3]
+    a = _classes(mesh)
+    b = _classes(mesh.copy().apply_transform(T))
+    assert a.n_grasp == b.n_grasp == 8
+    assert sorted(np.round(b.widths, 9)) == pytest.approx([0.01, 0.01, 0.02, 0.02, 0.035, 0.035, 0.04, 0.04])
+    # the same grasps, moved rigidly: closing axes, grasp points, ϑ coverage and pad area
+    R, t = T[:3, :3], T[:3, 3]
+    for k in range(a.n_grasp):
+        w, C = R @ a.normals[k], R @ a.grasp_points[k] + t
+        m = int(np.argmin(np.linalg.norm(b.normals - w, axis=1) + np.linalg.norm(b.grasp_points - C, axis=1)))
+        np.testing.assert_allclose(b.normals[m], w, atol=1e-9)
+        np.testing.assert_allclose(b.grasp_points[m], C, atol=1e-9)  # m: round-off of the move
+        assert b.theta_coverage[m] == a.theta_coverage[k]
+        assert b.max_contact_area[m] == pytest.approx(a.max_contact_area[k], rel=1e-9)
