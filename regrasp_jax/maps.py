@@ -9,6 +9,7 @@ sharded over all local devices, and the result is cached on disk.
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import math
 import os
@@ -37,6 +38,7 @@ ROW_UNDECIDED, ROW_CLEAR, ROW_BLOCKED = 0, 1, 2
 CLOSE_CALL_F64 = 1e-9
 CLOSE_CALL_F32 = 2e-5
 CLOSE_CALL_BATCH = 256  # cells per `cell_codes` call (fixed shape: one compile)
+_IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
 
 
 @dataclass(frozen=True)
@@ -522,6 +524,16 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
     return code, jnp.where(code == 0, branch, jnp.int8(-1)), flag
 
 
+def _hand_table_verdicts(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin):
+    """(R, Φ) hand clear of the table (bool) and close call (bool), per cell, for undecided rows."""
+    dtype = layout.table_point.dtype
+    band = CLOSE_CALL_F32 if jnp.dtype(dtype) == jnp.float32 else CLOSE_CALL_F64
+    center, half = F.table_box(layout, mm)
+    M = jax.vmap(lambda a, b, t: _row_frames(mm, a, b, t, dtype))(i, j, theta)[:, :3, :]  # (R, 3, 4)
+    sep = _hand_table_cells(mm, layout, M, i, phi_cos[None, :], phi_sin[None, :], center, half)
+    return sep > 0, jnp.abs(sep) < band
+
+
 def _hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, half):
     """(R, Φ) hand-table SAT margin, m, > 0 iff clear (generic box-box SAT; rows the row test left open)."""
     dtype = layout.table_point.dtype
@@ -607,6 +619,7 @@ def compute_rows(
     branch = np.full((n_row, n_phi), -1, dtype=np.int8)
     if n_row == 0:
         return Rows(i, j, theta, codes, branch)
+    close_fn = _close_call_kernel(mm, layout)  # compiles in the background meanwhile
     n_dev = len(jax.devices())
     mesh = _mesh()
     rows_sharding = NamedSharding(mesh, PartitionSpec("rows"))
@@ -636,20 +649,44 @@ def compute_rows(
     c_phi = _host(np.cos(phi), dtype)
     s_phi = _host(np.sin(phi), dtype)
     chunk = rows_chunk(n_phi, n_dev, budget)
+    # IK and arm for every open row; the hand against the table per cell on the rows the row test left
+    # undecided, by a kernel of its own (compiled only for a map that has such rows)
     todo = [
-        (np.flatnonzero(alive & (status == ROW_CLEAR)), False),
+        (np.flatnonzero(alive & (status != ROW_BLOCKED)), False),
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
     close_rows: list[np.ndarray] = []
     close_phi: list[np.ndarray] = []
-    for idx, check_hand in todo:
-        fn = _jitted(
-            mm,
-            f"cells_{check_hand}",
-            lambda a, b, t, lay, c, s, ch=check_hand: _cells(mm, lay, a, b, t, c, s, ch),
-        )
+    pending: list[tuple[np.ndarray, bool, Any]] = []
+
+    def collect(sel, hand: bool, out) -> None:
+        if hand:
+            clear, cl = (np.asarray(x)[: len(sel)] for x in out)
+            codes[sel] = np.where(clear, codes[sel], np.uint8(F.HAND_TABLE))
+            branch[sel] = np.where(codes[sel] == 0, branch[sel], np.int8(-1))
+        else:
+            c, br, cl = out
+            codes[sel] = np.asarray(c)[: len(sel)]
+            branch[sel] = np.asarray(br)[: len(sel)]
+            cl = np.asarray(cl)[: len(sel)]
+        rr, bb = np.nonzero(cl)
+        close_rows.append(sel[rr])
+        close_phi.append(bb)
+        bar.update(1)
+
+    for idx, hand in todo:
+        if hand:
+            fn = _jitted(
+                mm,
+                "hand_table_cells",
+                lambda a, b, t, lay, c, s: _hand_table_verdicts(mm, lay, a, b, t, c, s),
+            )
+            while pending:  # the IK codes of these rows first
+                collect(*pending.pop(0))
+        else:
+            fn = _jitted(mm, "cells_False", lambda a, b, t, lay, c, s: _cells(mm, lay, a, b, t, c, s, False))
         for start in range(0, len(idx), chunk):
             sel = idx[start : start + chunk]
             pad = chunk - len(sel)
@@ -659,43 +696,75 @@ def compute_rows(
                 jax.device_put(_host(j[padded], np.int32), rows_sharding),
                 jax.device_put(_host(theta[padded], dtype), rows_sharding),
             ]
-            c, br, cl = fn(*args, layout, c_phi, s_phi)
-            codes[sel] = np.asarray(c)[: len(sel)]
-            branch[sel] = np.asarray(br)[: len(sel)]
-            rr, bb = np.nonzero(np.asarray(cl)[: len(sel)])
-            close_rows.append(sel[rr])
-            close_phi.append(bb)
-            bar.update(1)
+            pending.append((sel, hand, fn(*args, layout, c_phi, s_phi)))  # dispatched, not waited for
+            if len(pending) > _IN_FLIGHT:
+                collect(*pending.pop(0))
+    for item in pending:
+        collect(*item)
     bar.close()
     if close_rows:
         _recompute_close_calls(
-            mm, layout, i, j, theta, phi, np.concatenate(close_rows), np.concatenate(close_phi), codes, branch
+            close_fn,
+            layout,
+            i,
+            j,
+            theta,
+            phi,
+            np.concatenate(close_rows),
+            np.concatenate(close_phi),
+            codes,
+            branch,
         )
     return Rows(i, j, theta, codes, branch)
 
 
-def _recompute_close_calls(mm, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
+_COMPILER = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="regrasp-compile")
+
+
+def _close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future:
+    """``cell_codes`` over ``CLOSE_CALL_BATCH`` cells, compiled in a background thread (a Future).
+
+    Whether a map has close calls is known only once its cells are computed; compiling the margin
+    path for them meanwhile (XLA compiles without the GIL, so on another core) takes it off the
+    critical path of a first map. Once per ``MapModel`` and dtype.
+    """
+    dtype = layout.table_point.dtype
+    key = ("close_call_kernel", jnp.dtype(dtype).name)
+    if key not in mm._cache:
+        fn = _jitted(
+            mm,
+            "cell_codes",
+            jax.vmap(lambda a, b, t, p, lay: F.cell_codes(mm, lay, a, b, t, p), (0, 0, 0, 0, None)),
+        )
+        n = CLOSE_CALL_BATCH
+        ints = jax.ShapeDtypeStruct((n,), jnp.int32)
+        reals = jax.ShapeDtypeStruct((n,), dtype)
+        lay = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), layout)
+        mm._cache[key] = _COMPILER.submit(lambda: fn.lower(ints, ints, reals, reals, lay).compile())
+    return mm._cache[key]
+
+
+def _recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
     """Codes of close-call cells through ``feasibility.cell_codes`` (the margin path), in place."""
     if len(rows) == 0:
         return
     dtype = layout.table_point.dtype
-    fn = _jitted(
-        mm,
-        "cell_codes",
-        jax.vmap(lambda a, b, t, p, lay: F.cell_codes(mm, lay, a, b, t, p), (0, 0, 0, 0, None)),
-    )
+    fn = close_fn.result()
     n = CLOSE_CALL_BATCH
+    pending = []
     for start in range(0, len(rows), n):
         r, c = rows[start : start + n], cols[start : start + n]
         pad = n - len(r)
         rp, cp = np.concatenate([r, np.repeat(r[:1], pad)]), np.concatenate([c, np.repeat(c[:1], pad)])
-        code, br = fn(
+        out = fn(
             _host(i[rp], np.int32),
             _host(j[rp], np.int32),
             _host(theta[rp], dtype),
             _host(phi[cp], dtype),
             layout,
         )
+        pending.append((r, c, out))  # every batch dispatched before the first is read back
+    for r, c, (code, br) in pending:
         code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
         codes[r, c] = code
         branch[r, c] = np.where(code == 0, br, -1)
@@ -735,15 +804,17 @@ def compute_map(
         mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
     )
     shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
-    # the pose arrays in float64 numpy (no eager JAX ops: each would compile a kernel of its own)
-    from regrasp_jax.grasps import _hand_frame
-
-    T_of = np.stack(
-        [
-            np.stack([_hand_frame(np, mm.T_object_grasp[a], t) @ mm.T_hand_flange for t in theta])
-            for a in range(mm.n_grasp)
-        ]
-    )
+    # the pose arrays in float64 numpy (no eager JAX ops: each would compile a kernel of its own);
+    # T_object_hand as grasps._hand_frame builds it, for every (class, ϑ) at once (the same numbers)
+    T_og = mm.T_object_grasp[:, None]  # (n_grasp, 1, 4, 4)
+    ct, st = np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
+    u, v = T_og[..., :3, 0], T_og[..., :3, 1]
+    hand_i, hand_j = ct * u + st * v, ct * v - st * u
+    T_oh = np.zeros((mm.n_grasp, n_theta, 4, 4))
+    T_oh[..., :3, 0], T_oh[..., :3, 1] = hand_i, hand_j
+    T_oh[..., :3, 2], T_oh[..., :3, 3] = T_og[..., :3, 2], T_og[..., :3, 3]
+    T_oh[..., 3, 3] = 1.0
+    T_of = T_oh @ mm.T_hand_flange
     H = np.asarray(layout.table_point, dtype=np.float64)
     c, s = np.cos(phi), np.sin(phi)
     Rz = np.zeros((n_phi, 3, 3))
