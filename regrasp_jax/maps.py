@@ -27,7 +27,6 @@ from tqdm.auto import tqdm
 from regrasp_jax import feasibility as F
 from regrasp_jax.cache import cache_dir, content_hash, load_npz, save_npz
 from regrasp_jax.feasibility import Layout, MapModel
-from regrasp_jax.sdf import box_box_separation
 
 MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (the peak is a few of these)
 _BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `_cells` (float32, 8 branches)
@@ -535,33 +534,61 @@ def _hand_table_verdicts(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi
 
 
 def _hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, half):
-    """(R, Φ) hand-table SAT margin, m, > 0 iff clear (generic box-box SAT; rows the row test left open)."""
+    """(R, Φ) hand-table SAT margin, m, > 0 iff clear (rows the row test left open).
+
+    ``sdf.box_box_separation`` of every hand box against the table inflated by the clearance, written
+    out per cell on (R, Φ) arrays: each box's pose in the rest frame once per row, turned by φ per cell;
+    the 15 SAT axes of a box and an axis-aligned box in closed form (no batched 4x4 products).
+    """
+    from regrasp_jax.sdf import PARALLEL_EDGE_EPS
+
     dtype = layout.table_point.dtype
     H = layout.table_point
-    T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
-    n_row, n_phi = M.shape[0], cphi.shape[1]
-    c = jnp.broadcast_to(cphi, (n_row, n_phi))
-    s = jnp.broadcast_to(sphi, (n_row, n_phi))
-    Mb = jnp.broadcast_to(M[:, None], (n_row, n_phi, 3, 4))
-    row0 = c[..., None] * Mb[..., 0, :] - s[..., None] * Mb[..., 1, :]
-    row1 = s[..., None] * Mb[..., 0, :] + c[..., None] * Mb[..., 1, :]
-    row2 = Mb[..., 2, :]
-    top = jnp.stack([row0, row1, row2], axis=-2).at[..., 3].add(H)
-    bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], dtype=dtype), (n_row, n_phi, 1, 4))
-    T_wf = jnp.concatenate([top, bottom], axis=-2)
+    T_boxes, halves = jax.vmap(lambda a: F.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[a], dtype))(i)
+    R_fb, t_fb = T_boxes[:, :, :3, :3], T_boxes[:, :, :3, 3]  # (R, B, 3, 3), (R, B, 3)
+    R_rest = jnp.einsum("rij,rbjk->rbik", M[:, :, :3], R_fb)  # box axes in the rest frame (columns)
+    c_rest = jnp.einsum("rij,rbj->rbi", M[:, :, :3], t_fb) + M[:, None, :, 3]
+    ht = [half[k] + mm.clearance for k in range(3)]
+    worst: Any = None
+    for bx in range(T_boxes.shape[1]):
+        h = [halves[:, bx, k, None] for k in range(3)]  # (R, 1)
 
-    def per_row(T_row, a):
-        T_boxes, halves = F.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[a], dtype)
+        def turn(x, y, z):  # Rz(φ) of a rest-frame vector given per row: (R, Φ) components
+            return [
+                cphi * x - sphi * y,
+                sphi * x + cphi * y,
+                jnp.broadcast_to(z, (x.shape[0], cphi.shape[1])),
+            ]
 
-        def per_cell(T):
-            sep = jax.vmap(lambda T_fb, h: box_box_separation(T @ T_fb, h, T_table, half + mm.clearance))(
-                T_boxes, halves
-            )
-            return jnp.min(sep)
-
-        return jax.vmap(per_cell)(T_row)
-
-    return jax.vmap(per_row)(T_wf, i)
+        u = [turn(*(R_rest[:, bx, r, m, None] for r in range(3))) for m in range(3)]  # u[m][k]
+        cb = turn(*(c_rest[:, bx, r, None] for r in range(3)))
+        d = [center[k] - (cb[k] + H[k]) for k in range(3)]
+        gaps = []
+        for m in range(3):  # box axes
+            n = u[m]
+            norm = jnp.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            nd = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) / norm
+            r_a = sum(jnp.abs(n[0] * u[l_][0] + n[1] * u[l_][1] + n[2] * u[l_][2]) * h[l_] for l_ in range(3))
+            r_b = sum(jnp.abs(n[k]) * ht[k] for k in range(3))
+            gaps.append(jnp.abs(nd) - r_a / norm - r_b / norm)
+        for k in range(3):  # table axes
+            r_a = sum(jnp.abs(u[l_][k]) * h[l_] for l_ in range(3))
+            gaps.append(jnp.abs(d[k]) - r_a - ht[k])
+        for m in range(3):  # cross axes u_m × e_k: components (u_m[k+1], −u_m[k+2]) cyclic, 0 along k
+            for k in range(3):
+                p, q = (k + 1) % 3, (k + 2) % 3
+                n = [None, None, None]
+                n[k], n[p], n[q] = 0.0, u[m][q], -u[m][p]
+                sq = u[m][q] * u[m][q] + u[m][p] * u[m][p]
+                ok = sq > PARALLEL_EDGE_EPS**2
+                norm = jnp.sqrt(jnp.where(ok, sq, 1.0))
+                nd = n[p] * d[p] + n[q] * d[q]
+                r_a = sum(jnp.abs(n[p] * u[l_][p] + n[q] * u[l_][q]) * h[l_] for l_ in range(3))
+                r_b = jnp.abs(n[p]) * ht[p] + jnp.abs(n[q]) * ht[q]
+                gaps.append(jnp.where(ok, (jnp.abs(nd) - r_a - r_b) / norm, -jnp.inf))
+        sep = functools.reduce(jnp.maximum, gaps)
+        worst = sep if worst is None else jnp.minimum(worst, sep)
+    return worst
 
 
 def _mesh() -> Mesh:
