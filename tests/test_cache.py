@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -68,3 +69,43 @@ def test_atomic_write_replaces_whole_files_only(tmp_path) -> None:
     atomic_write_bytes(path, b"second, longer")
     assert path.read_bytes() == b"second, longer"
     assert [p.name for p in path.parent.iterdir()] == ["plan.json"]
+
+
+_COMPILER_CACHE = """
+import json, os, sys, time
+import jax, jax.numpy as jnp
+from regrasp_jax.cache import enable_compilation_cache
+folder = enable_compilation_cache()
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)  # cache even this tiny kernel
+t0 = time.perf_counter()
+jax.jit(lambda x: jnp.sin(x) * 2.0 + jnp.cos(x)).lower(jnp.zeros(7)).compile()
+print(json.dumps({"folder": str(folder) if folder else None, "config": jax.config.jax_compilation_cache_dir}))
+"""
+
+
+def test_compilation_cache_goes_to_the_cache_folder_and_respects_no_cache(tmp_path) -> None:
+    """`enable_compilation_cache`: JAX's compiled programs under $REGRASP_CACHE_DIR/xla; off with REGRASP_NO_CACHE."""
+    base = {"REGRASP_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+
+    def run(**extra: str) -> dict:
+        out = subprocess.run(
+            [sys.executable, "-c", textwrap.dedent(_COMPILER_CACHE)],
+            cwd=REPO,
+            env={**base, **extra},
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+        )
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    on = run()
+    assert on["folder"] == on["config"] == str(tmp_path / "cache" / "xla")
+    entries = list((tmp_path / "cache" / "xla").iterdir())
+    assert entries, "the compiled program is written to the cache folder"
+    run()  # a second process finds it (and adds nothing new for the same program)
+    assert sorted(p.name for p in (tmp_path / "cache" / "xla").iterdir() if "cache" in p.name) == sorted(
+        p.name for p in entries if "cache" in p.name
+    )
+    off = run(REGRASP_NO_CACHE="1")
+    assert off["folder"] is None and off["config"] is None
