@@ -55,6 +55,7 @@ from tqdm.auto import tqdm
 from regrasp_jax import feasibility as F
 from regrasp_jax import ik as IK
 from regrasp_jax import maps
+from regrasp_jax import robot as RB
 from regrasp_jax.feasibility import Layout, MapModel
 
 FEASIBLE, UNKNOWN, INFEASIBLE = 1, 0, -1
@@ -189,21 +190,36 @@ def sample_margins(
     k = jnp.sqrt(P.a2**2 + P.c3**2)
     t5 = P.signs[4] * br["q"][:, 4] + P.offsets[4]
 
-    q = br["q"]
-    a_root, b_root = robot.link_capsules(q)  # (8, C, 3)
-    frames = robot.link_frames(q)[:, :6]  # (8, 6, 4, 4): after joints 0..5, root frame
-    axes = jnp.asarray(np.asarray(robot.chain.axes, dtype=np.float64), dtype=dtype)  # (6, 3) own frames
-    u = jnp.einsum("blij,lj->bli", frames[..., :3, :3], axes)  # (8, 6, 3)
-    o = frames[..., :3, 3]
-
-    def axis_dist(p):  # (8, C, 3) -> (8, C, 6)
-        d = p[:, :, None, :] - o[:, None, :, :]
-        along = jnp.sum(d * u[:, None, :, :], axis=-1)
-        perp = d - along[..., None] * u[:, None, :, :]
-        return jnp.sqrt(jnp.sum(perp * perp, axis=-1))
-
-    a_w = a_root @ R_wr.T + p_wr[None, None, :]
-    b_w = b_root @ R_wr.T + p_wr[None, None, :]
+    # capsule ends and their distances from the joint axes, as scalar terms per branch (8,): XLA
+    # fuses these into one loop, where stacked (8, C, 3) arrays and tiny matmuls would not
+    frames = RB.chain_frames(robot.chain, br["q"])[:6]  # after joints 0..5, root frame
+    axis_terms = [RB._rot_apply(R, robot.chain.axes[m]) for m, (R, _) in enumerate(frames)]
+    ident: Any = (((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 0.0))
+    ends_w: list[list[Any]] = [[], []]
+    dist: list[Any] = []
+    for cap in range(robot.n_capsule):
+        k_frame = int(robot.capsule_frame[cap])
+        R_k, p_k = ident if k_frame < 0 else frames[k_frame]
+        per_end = []
+        for e, local in enumerate((robot.capsule_a_local[cap], robot.capsule_b_local[cap])):
+            v: Any = tuple(float(x) for x in local)
+            x = RB._vadd(RB._rot_apply(R_k, v), p_k)  # root frame
+            ends_w[e].append([sum(R_wr[r, m] * x[m] for m in range(3)) + p_wr[r] for r in range(3)])
+            row = []
+            for m in range(6):
+                if m > k_frame:
+                    row.append(jnp.zeros(8, dtype=dtype))
+                    continue
+                d = [x[r] - frames[m][1][r] for r in range(3)]
+                along = sum(d[r] * axis_terms[m][r] for r in range(3))
+                perp2 = jnp.maximum(sum(d[r] * d[r] for r in range(3)) - along * along, 0.0)
+                row.append(jnp.broadcast_to(jnp.sqrt(perp2), (8,)))
+            per_end.append(row)
+        dist.append(jnp.stack([jnp.maximum(p0, p1) for p0, p1 in zip(*per_end, strict=True)], axis=-1))
+    a_w, b_w = (
+        jnp.stack([jnp.stack([jnp.broadcast_to(t, (8,)) for t in x], axis=-1) for x in ends], axis=1)
+        for ends in ends_w
+    )  # (8, C, 3) world
     radii = jnp.asarray(robot.capsule_radii, dtype=dtype)[None, :] + clr
     mid = 0.5 * (a_w + b_w) - center[None, None, :]
     hseg = 0.5 * (b_w - a_w)
@@ -225,7 +241,7 @@ def sample_margins(
         "cap_lo": face - radii,
         "cap_up": up - radii,
         "cap_radius": jnp.maximum(_horizontal_radius(a_w, H), _horizontal_radius(b_w, H)),
-        "axis_dist": jnp.maximum(axis_dist(a_root), axis_dist(b_root)),
+        "axis_dist": jnp.stack(dist, axis=1),
     }
 
 
