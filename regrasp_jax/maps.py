@@ -326,16 +326,22 @@ def _segment_clear(a, b, center, half, t, close=None):
 
     The verdict of ``segment_aabb_separation(a, b, center, half) > t`` without square roots: a cross
     axis c = h × e_k separates by more than t iff |c·m| − |c|·half > 0 and its square exceeds t²|c|².
+    A close call (``close``) is a verdict round-off could turn: some axis within the band of its
+    threshold and none clear of it by more than the band (one such axis decides the verdict alone).
     """
+    band = None if close is None else close.band
     m = [0.5 * (a[k] + b[k]) - center[k] for k in range(3)]
     h = [0.5 * (b[k] - a[k]) for k in range(3)]
     ah = [jnp.abs(x) for x in h]
-    clear = None
+    clear: Any = None
+    near: Any = False
+    sure: Any = False
     r, clr = t
     for k in range(3):  # the same operations, in the same order, as the margin path (round-off ties)
         g = ((jnp.abs(m[k]) - ah[k] - half[k]) - r) - clr
-        f = g > 0 if close is None else close.slack(g)
-        clear = f if clear is None else clear | f
+        clear = g > 0 if clear is None else clear | (g > 0)
+        if band is not None:
+            near, sure = near | (jnp.abs(g) < band), sure | (g > band)
     tt = r + clr
     hh = h[0] * h[0] + h[1] * h[1] + h[2] * h[2]
     floor = (F._AXIS_EPS**2) * jnp.maximum(hh, 1e-30)
@@ -345,21 +351,33 @@ def _segment_clear(a, b, center, half, t, close=None):
         sq = h[i] * h[i] + h[j] * h[j]
         lhs = jnp.abs(h[j] * m[i] - h[i] * m[j]) - (ah[j] * half[i] + ah[i] * half[j])
         clear = clear | ((sq > floor) & (lhs > 0) & (lhs * lhs > (tt * tt) * sq))
-        if close is not None and close.band is not None:  # |lhs/|c| − tt| < band, squared
-            lo, hi = max(tt - close.band, 0.0), tt + close.band
-            near = (sq > floor) & (lhs > 0) & (lhs * lhs > (lo * lo) * sq) & (lhs * lhs < (hi * hi) * sq)
-            close.flag = near if close.flag is False else close.flag | near
+        if band is not None:  # |lhs/|c| − tt| < band, squared
+            lo, hi = max(tt - band, 0.0), tt + band
+            used = (sq > floor) & (lhs > 0)
+            near = near | (used & (lhs * lhs > (lo * lo) * sq) & (lhs * lhs < (hi * hi) * sq))
+            # an axis this far above its threshold, well clear of the parallel-axis cut-off, decides
+            sure = sure | ((sq > 4.0 * floor) & (lhs > 0) & (lhs * lhs >= (hi * hi) * sq))
+    if band is not None:
+        flag = near & ~sure
+        close.flag = flag if close.flag is False else close.flag | flag
     return clear
 
 
 def _point_clear(a, center, half, t, close=None):
     """A point farther than t from an axis-aligned box along one of its axes (a segment of length 0)."""
+    band = None if close is None else close.band
     r, clr = t
-    clear = None
+    clear: Any = None
+    near: Any = False
+    sure: Any = False
     for k in range(3):
         g = ((jnp.abs(0.5 * (a[k] + a[k]) - center[k]) - half[k]) - r) - clr
-        f = g > 0 if close is None else close.slack(g)
-        clear = f if clear is None else clear | f
+        clear = g > 0 if clear is None else clear | (g > 0)
+        if band is not None:
+            near, sure = near | (jnp.abs(g) < band), sure | (g > band)
+    if band is not None:
+        flag = near & ~sure
+        close.flag = flag if close.flag is False else close.flag | flag
     return clear
 
 
