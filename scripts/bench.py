@@ -224,7 +224,7 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     t0 = time.perf_counter()
     sol = solver.solve(Tt)
     per_cell = (time.perf_counter() - t0) / pk_sample
-    agree = float((sol.converged_any.numpy() == ours[idx]).mean())
+    agree = float(np.mean(np.asarray(sol.converged_any.numpy()) == np.asarray(ours)[idx]))
     t = per_cell * cells_total
     return {
         "cells_per_s": 1 / per_cell,
@@ -293,7 +293,7 @@ def main() -> None:
                     warm_cache[v] = r
     ref = res.get("fast32")
     print(
-        f"\n{'variant':<42}{'cells/s':>11}{'map s':>8}{'compile s':>10}{'warm-cache':>11}{'cold/warm':>10}"
+        f"\n{'variant':<42}{'cells/s':>11}{'map s':>10}{'compile s':>10}{'warm-cache':>11}{'cold/warm':>10}"
         f"{'RSS MB':>8}{'sample':>9}{'agree':>7}{'fast32 ×':>10}"
     )
     for v, r in res.items():
@@ -303,7 +303,7 @@ def main() -> None:
         warm = f"{w['compile_s']:.2f}" if w else ""
         cw = f"{r['compile_s'] / max(w['compile_s'], 1e-3):.3g}" if w else ""
         print(
-            f"{LABELS[v]:<42}{r['cells_per_s']:>11.3g}{r['map_s']:>8.3g}{r['compile_s']:>10.2f}{warm:>11}{cw:>10}"
+            f"{LABELS[v]:<42}{r['cells_per_s']:>11.3g}{r['map_s']:>10.3g}{r['compile_s']:>10.2f}{warm:>11}{cw:>10}"
             f"{r['rss']:>8.0f}{r['n']:>9}{agree:>7}{ratio:>10}"
         )
     if "fast32" in res and "fast64" in res:
