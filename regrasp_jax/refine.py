@@ -76,7 +76,7 @@ class RefinedMap:
     cells_dense: int  # cells the dense map sends to the cell stage (rows past the row tests × n_phi)
     cells_evaluated: int  # of those, how many the map kernel evaluated here
     certificate_samples: int  # samples of the certificate kernel (margins and states)
-    spans: np.ndarray  # (n_level, 3) int: per level, spans proved feasible, proved infeasible, refined
+    spans: np.ndarray  # (n_level − 1, 3) int: per certified level, spans proved feasible, infeasible, refined
     contradicted: int  # spans whose certificate an end's verdict contradicts (refined; 0 if sound)
     seconds: float
 
@@ -90,12 +90,9 @@ class RefinedMap:
 class _Constants:
     """Robot constants of the certificate (closed over by the kernels)."""
 
-    a1: float
-    b: float
-    c1: float
-    c2: float
-    c4: float
-    k: float
+    b: float  # m, OPW shoulder offset
+    c2: float  # m, upper arm
+    k: float  # m, forearm to the wrist centre, √(a2² + c3²)
     limited: np.ndarray  # (6,) bool: the joint's range is shorter than a full turn
     capsule_frame: np.ndarray  # (n_capsule,) int: the link frame a capsule rides on, −1 the root
     flange_fixed: np.ndarray  # (n_capsule,) bool: no wrist joint moves the capsule
@@ -109,11 +106,8 @@ def _constants(mm: MapModel, dtype: Any) -> _Constants:
     K = IK.OPWConstants.of(robot.ik_params)
     _, _, sing_eps = IK._tolerances(dtype)
     return _Constants(
-        a1=K.a1,
         b=K.b,
-        c1=K.c1,
         c2=K.c2,
-        c4=K.c4,
         k=math.hypot(K.a2, K.c3),
         limited=np.array(K.limited, dtype=bool),
         capsule_frame=np.asarray(robot.capsule_frame, dtype=np.int64),
@@ -447,24 +441,23 @@ def _row_stage(mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta
     return alive, status == maps.ROW_UNDECIDED
 
 
-def _verdicts(mm, layout, i, j, theta, phi_idx, phi, grid, evaluated) -> int:
-    """Map-kernel verdicts of rows (i, j, ϑ) at grid columns ``phi_idx`` (n_row, w), in place."""
-    n_row, w = phi_idx.shape
-    if n_row == 0 or w == 0:
+def _verdicts(mm, layout, rows, i, j, theta, columns, phi, grid, evaluated) -> int:
+    """Map-kernel verdicts of ``rows`` (indices into i, j, ϑ) at grid ``columns`` (w,), into grid."""
+    if len(rows) == 0 or len(columns) == 0:
         return 0
-    rows = maps.compute_rows(
+    out = maps.compute_rows(
         mm,
         layout,
-        i,
-        j,
-        theta,
-        phi[phi_idx[0]],
-        budget=_VERDICT_ROWS * maps._BYTES_PER_CELL * w,
+        i[rows],
+        j[rows],
+        theta[rows],
+        phi[columns],
+        budget=_VERDICT_ROWS * maps._BYTES_PER_CELL * len(columns),
         progress=False,
     )
-    grid[np.arange(n_row)[:, None], phi_idx] = rows.codes == 0
-    evaluated[np.arange(n_row)[:, None], phi_idx] = True
-    return n_row * w
+    grid[rows[:, None], columns[None, :]] = out.codes == 0
+    evaluated[rows[:, None], columns[None, :]] = True
+    return out.codes.size
 
 
 def refined_map(
@@ -508,42 +501,25 @@ def refined_map(
         _row_stage(mm, layout, i_all, j_all, th_all) if len(i_all) else (np.zeros(0, bool),) * 2
     )
     rows = np.flatnonzero(alive)
-    n_cells = 0
-    n_cert = 0
-    contradicted = 0
-    spans = np.zeros((len(steps), 3), dtype=np.int64)
-
-    # level 0: every row at every steps[0]-th column; one segment per row, round the circle
-    s0 = steps[0]
-    cols = np.arange(0, n_phi, s0)
-    seg_rows = rows
-    # (fancy indexing copies: results are written back explicitly)
-    g, e = grid[rows], evaluated[rows]
-    n_cells += _verdicts(
-        mm, layout, i_all[rows], j_all[rows], th_all[rows], np.tile(cols, (len(rows), 1)), phi, g, e
-    )
-    grid[rows], evaluated[rows] = g, e
-    seg_start = np.zeros(len(rows), dtype=np.int64)
-    seg_width = n_phi
-    total = len(rows) * (n_phi // s0 + 1)
-    bar = tqdm(total=total, desc="certify", unit="sample", disable=not progress or total == 0, leave=False)
+    n_cells = n_cert = contradicted = 0
+    spans = np.zeros((len(steps) - 1, 3), dtype=np.int64)
+    # segments (row, first column) of width seg_width, sampled every `step` columns on each level;
+    # level 0: one segment per row, all the way round
+    seg_rows, seg_start, seg_width = rows, np.zeros(len(rows), dtype=np.int64), n_phi
+    bar = tqdm(total=0, desc="certify", unit="sample", disable=not progress, leave=False)
     for level, step in enumerate(steps):
         m = seg_width // step + 1  # samples per segment, both ends included
         offsets = np.arange(m) * step
-        if level > 0 and len(seg_rows):
-            # interior samples of this level, grouped by segment start (one φ set per call)
-            for a in np.unique(seg_start):
-                sel = np.flatnonzero(seg_start == a)
-                r = seg_rows[sel]
-                idx = np.tile((a + offsets[1:-1]) % n_phi, (len(r), 1))
-                g, e = grid[r], evaluated[r]
-                n_cells += _verdicts(mm, layout, i_all[r], j_all[r], th_all[r], idx, phi, g, e)
-                grid[r], evaluated[r] = g, e
+        new = offsets[:-1] if level == 0 else offsets[1:-1]  # the ends are known from the level above
+        for a in np.unique(seg_start):  # one φ set per map-kernel call
+            sel = seg_rows[seg_start == a]
+            n_cells += _verdicts(
+                mm, layout, sel, i_all, j_all, th_all, (a + new) % n_phi, phi, grid, evaluated
+            )
         if step == 1 or not len(seg_rows):
-            spans[level, 2] = 0
             break
         phis = (seg_start[:, None] + offsets[None, :]) * (2.0 * np.pi / n_phi)
-        bar.total = bar.n + len(seg_rows)
+        bar.total += len(seg_rows)
         states = _certify(
             mm,
             C,

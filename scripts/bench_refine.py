@@ -61,7 +61,7 @@ def main() -> None:
         r_cold = time.perf_counter() - t0
         r = refine.refined_map(mm, layout, n, n, steps, progress=False)
         total, worst = interval_error_deg(r.grid, dense.grid)
-        levels = " ".join(f"{a}+{b}/{c}" for a, b, c in r.spans[:-1].tolist())
+        levels = " ".join(f"{a}+{b}/{c}" for a, b, c in r.spans.tolist())
         print(
             f"{text} | {r.cells_dense:,} → {r.cells_evaluated:,} | {r.saving:.2f}x | {r.certificate_samples:,} | "
             f"{levels} | {int((r.grid != dense.grid).sum())} | {total:.1f}/{worst:.1f} | "
