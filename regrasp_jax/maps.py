@@ -151,8 +151,9 @@ def _hand_object_tables(mm: MapModel) -> tuple[np.ndarray, np.ndarray, np.ndarra
     ``loc_k = α_k(ϑ)·x + β_k(ϑ)·y + e_k`` with α_k = B_k0 cos ϑ − B_k1 sin ϑ, β_k = B_k0 sin ϑ + B_k1 cos ϑ
     (B = B_b's rotation transposed) and e_k = B_k2·z − (B·t_b)_k. Over all ϑ box b sweeps a solid of
     revolution about w inside the ring r ∈ [r_min, r_max], z ∈ [z_min, z_max] of its corners; a sample
-    ``_PRUNE_EPS`` outside that ring is that far from the box at every ϑ, so its L∞ excess is above
-    contact_tol-free close-call bands and it cannot decide the sign (nor a close call): it is dropped.
+    ``_PRUNE_EPS`` outside that ring is that far from the box at every ϑ, so its L∞ excess plus
+    contact_tol exceeds the close-call band: it can decide neither the sign nor a close call, and is
+    dropped (the ring's r_min: the distance from w to the box's convex footprint, via shapely).
     Returns B (n_box, 3, 3) and, per box, samples (n_box, n_grasp, P, 5) = (x, y, e_0, e_1, e_2) padded
     with far points, as float64 numpy; P is the largest count over classes and boxes.
     """
