@@ -643,6 +643,42 @@ def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BU
     return max(n_dev, (rows // n_dev) * n_dev)
 
 
+def row_stage(
+    mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tests of rows (i, j, ϑ) that do not depend on φ: row codes (n_row,) uint8 and hand-table status.
+
+    Codes: hand-object and contact area on the distinct (i, ϑ), then the hand against the table top
+    (``HAND_TABLE`` where the row test blocks every φ); 0 leaves the row to the cell stage. Status
+    (n_row,) uint8: ``ROW_CLEAR``, ``ROW_BLOCKED`` or ``ROW_UNDECIDED`` (checked per cell).
+    """
+    dtype = layout.table_point.dtype
+    i = np.asarray(i, dtype=np.int32)
+    theta = np.asarray(theta, dtype=np.float64)
+    codes = np.zeros(len(i), dtype=np.uint8)
+    if len(i) == 0:
+        return codes, codes.copy()
+    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
+    hand_object = _hand_object_ok(mm, pi, pt, dtype)[inverse]
+    area = np.empty(len(pairs))
+    for cls in np.unique(pi):
+        sel = pi == cls
+        area[sel] = mm.model.grasps.contact_area(int(cls), pt[sel]) - mm.model.grasps.min_contact_area
+    area_ok = area[inverse] >= 0
+    codes[~hand_object] = F.HAND_OBJECT
+    codes[hand_object & ~area_ok] = F.CONTACT_AREA
+    rh = _jitted(
+        mm,
+        "row_hand_table",
+        jax.vmap(lambda a, b, t, lay: _row_hand_table(mm, lay, a, b, t), (0, 0, 0, None)),
+    )
+    status = np.asarray(rh(_host(i, np.int32), _host(np.asarray(j), np.int32), _host(theta, dtype), layout))
+    codes[(codes == 0) & (status == ROW_BLOCKED)] = F.HAND_TABLE
+    return codes, status
+
+
 def compute_rows(
     mm: MapModel,
     layout: Layout,
@@ -654,8 +690,12 @@ def compute_rows(
     budget: int = MEMORY_BUDGET,
     progress: bool = True,
     desc: str = "map",
+    stage: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rows:
-    """Per-cell codes for arbitrary rows (i, j, ϑ) over the φ samples, all constraints applied."""
+    """Per-cell codes for arbitrary rows (i, j, ϑ) over the φ samples, all constraints applied.
+
+    ``stage``: these rows' ``row_stage`` when the caller has it already (it does not depend on φ).
+    """
     dtype = layout.table_point.dtype
     n_row, n_phi = len(i), len(phi)
     i = np.asarray(i, dtype=np.int32)
@@ -670,35 +710,16 @@ def compute_rows(
     mesh = _mesh()
     rows_sharding = NamedSharding(mesh, PartitionSpec("rows"))
 
-    # (1), (2) on (i, ϑ): hand vs part, pad area; computed for the distinct (i, ϑ) of these rows
-    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
-    hand_object = _hand_object_ok(mm, pi, pt, dtype)[inverse]
-    area = np.empty(len(pairs))
-    for cls in np.unique(pi):
-        sel = pi == cls
-        area[sel] = mm.model.grasps.contact_area(int(cls), pt[sel]) - mm.model.grasps.min_contact_area
-    area_ok = area[inverse] >= 0
-    codes[~hand_object] = F.HAND_OBJECT
-    codes[hand_object & ~area_ok] = F.CONTACT_AREA
-
-    # (3) hand vs table top on (i, j, ϑ)
-    rh = _jitted(
-        mm,
-        "row_hand_table",
-        jax.vmap(lambda a, b, t, lay: _row_hand_table(mm, lay, a, b, t), (0, 0, 0, None)),
-    )
-    status = np.asarray(rh(_host(i, np.int32), _host(j, np.int32), _host(theta, dtype), layout))
-    alive = hand_object & area_ok
-    codes[alive & (status == ROW_BLOCKED)] = F.HAND_TABLE
+    row_codes, status = row_stage(mm, layout, i, j, theta) if stage is None else stage
+    codes[:] = row_codes[:, None]
+    alive = row_codes == 0
     c_phi = _host(np.cos(phi), dtype)
     s_phi = _host(np.sin(phi), dtype)
     chunk = rows_chunk(n_phi, n_dev, budget)
     # IK and arm for every open row; the hand against the table per cell on the rows the row test left
     # undecided, by a kernel of its own (compiled only for a map that has such rows)
     todo = [
-        (np.flatnonzero(alive & (status != ROW_BLOCKED)), False),
+        (np.flatnonzero(alive), False),
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)

@@ -422,27 +422,8 @@ def _certify(mm, C, layout, i, j, theta, phis, h, undecided, bar) -> np.ndarray:
     return out
 
 
-def _row_stage(mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray):
-    """Rows past the row tests (bool) and, of those, rows whose hand-table test is left per cell (bool)."""
-    dtype = layout.table_point.dtype
-    hand_object = maps._hand_object_ok(mm, i, theta, dtype)
-    area_ok = np.empty(len(i), dtype=bool)
-    for cls in np.unique(i):
-        sel = i == cls
-        gc = mm.model.grasps
-        area_ok[sel] = gc.contact_area(int(cls), theta[sel]) >= gc.min_contact_area
-    rh = maps._jitted(
-        mm,
-        "row_hand_table",
-        jax.vmap(lambda a, b, t, lay: maps._row_hand_table(mm, lay, a, b, t), (0, 0, 0, None)),
-    )
-    status = np.asarray(rh(jnp.asarray(i), jnp.asarray(j), jnp.asarray(theta, dtype=dtype), layout))
-    alive = hand_object & area_ok & (status != maps.ROW_BLOCKED)
-    return alive, status == maps.ROW_UNDECIDED
-
-
-def _verdicts(mm, layout, rows, i, j, theta, columns, phi, grid, evaluated) -> int:
-    """Map-kernel verdicts of ``rows`` (indices into i, j, ϑ) at grid ``columns`` (w,), into grid."""
+def _verdicts(mm, layout, rows, i, j, theta, stage, columns, phi, grid, evaluated) -> int:
+    """Map-kernel verdicts of ``rows`` (indices into i, j, ϑ, stage) at grid ``columns`` (w,), into grid."""
     if len(rows) == 0 or len(columns) == 0:
         return 0
     out = maps.compute_rows(
@@ -454,6 +435,7 @@ def _verdicts(mm, layout, rows, i, j, theta, columns, phi, grid, evaluated) -> i
         phi[columns],
         budget=_VERDICT_ROWS * maps._BYTES_PER_CELL * len(columns),
         progress=False,
+        stage=(stage[0][rows], stage[1][rows]),
     )
     grid[rows[:, None], columns[None, :]] = out.codes == 0
     evaluated[rows[:, None], columns[None, :]] = True
@@ -497,10 +479,9 @@ def refined_map(
     theta, phi = maps.grid_angles(n_theta), maps.grid_angles(n_phi)
     ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n_theta), indexing="ij")
     i_all, j_all, th_all = ii.ravel().astype(np.int32), jj.ravel().astype(np.int32), theta[aa.ravel()]
-    alive, undecided = (
-        _row_stage(mm, layout, i_all, j_all, th_all) if len(i_all) else (np.zeros(0, bool),) * 2
-    )
-    rows = np.flatnonzero(alive)
+    stage = maps.row_stage(mm, layout, i_all, j_all, th_all)
+    rows = np.flatnonzero(stage[0] == 0)  # the rows the dense map sends to its cell stage
+    undecided = stage[1] == maps.ROW_UNDECIDED
     n_cells = n_cert = contradicted = 0
     spans = np.zeros((len(steps) - 1, 3), dtype=np.int64)
     # segments (row, first column) of width seg_width, sampled every `step` columns on each level;
@@ -514,7 +495,7 @@ def refined_map(
         for a in np.unique(seg_start):  # one φ set per map-kernel call
             sel = seg_rows[seg_start == a]
             n_cells += _verdicts(
-                mm, layout, sel, i_all, j_all, th_all, (a + new) % n_phi, phi, grid, evaluated
+                mm, layout, sel, i_all, j_all, th_all, stage, (a + new) % n_phi, phi, grid, evaluated
             )
         if step == 1 or not len(seg_rows):
             break
