@@ -42,6 +42,9 @@ GRASP_POINT_INSET = 3e-3  # m: keep the closing axis this far inside the contact
 N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps; a multiple of 4)
 CENTRE_TOL = 1e-4  # m: points this close to the deepest depth of a region count as its centre
 ROUNDOFF = 1e-9  # m: lengths below this are float round-off (a rigid move of the mesh shifts ~1e-16 m)
+# m²: a pad area this close to the gripper's minimum reaches it. Overlaps of exactly the minimum are
+# common on parts built on a grid (5 mm × 20 mm = 1 cm²), and a rigid move changes them by ~1e-20 m².
+AREA_ROUNDOFF = 1e-12
 N_SURFACE_SAMPLES = 3000  # object surface points for the finger clearance test
 
 
@@ -78,6 +81,10 @@ class GraspClasses:
     def grasp_points(self) -> np.ndarray:
         """(n_grasp, 3) C_i in the object frame (m)."""
         return self.T_object_grasp[:, :3, 3]
+
+    def area_ok(self, i: int, theta: Float[ArrayLike, " n_theta"]) -> np.ndarray:
+        """(n_theta,) bool: the pad covers at least the gripper's minimum area of class ``i``'s region."""
+        return reaches_min_area(self.contact_area(i, theta), self.min_contact_area)
 
     def contact_area(self, i: int, theta: Float[ArrayLike, " n_theta"]) -> np.ndarray:
         """(n_theta,) m², the pad area on the contact region of class ``i`` at hand angles ``theta``."""
@@ -283,8 +290,9 @@ def grasp_classes(
         free_at = functools.partial(_free_at, grasp_frame, T_hand_flange, gripper, width, samples, thetas)
         chosen = _grasp_points(force_uv, area_uv, pad, com_uv, thetas, gripper.min_contact_area, free_at)
         for c_uv, areas, free in chosen:
-            ok = free & (areas >= gripper.min_contact_area)
-            if areas.max() < gripper.min_contact_area:
+            reached = reaches_min_area(areas, gripper.min_contact_area)
+            ok = free & reached
+            if not reached.any():
                 rejected["pad-area"] += 1
                 continue
             if not np.any(ok):
@@ -516,6 +524,11 @@ def _pad_polygons(
     return shapely.polygons(np.stack([u, v], axis=-1))
 
 
+def reaches_min_area(areas: Float[ArrayLike, "*batch"], min_area: float) -> np.ndarray:
+    """areas (m²) ≥ min_area up to ``AREA_ROUNDOFF``: the one pad-area test of classes, maps and plans."""
+    return np.asarray(areas) >= min_area - AREA_ROUNDOFF
+
+
 def _grasp_points(
     force_uv: BaseGeometry,
     area_uv: BaseGeometry,
@@ -537,10 +550,11 @@ def _grasp_points(
         best, best_key = None, None
         for c in _candidate_points(part, com_uv):
             areas = np.asarray(shapely.area(shapely.intersection(_pad_polygons(pad, c, thetas), area_uv)))
-            free = free_at(c) if np.any(areas >= min_area) else np.zeros(len(thetas), dtype=bool)
+            reached = reaches_min_area(areas, min_area)
+            free = free_at(c) if np.any(reached) else np.zeros(len(thetas), dtype=bool)
             # the distance in whole ROUNDOFFs: a tie by symmetry stays a tie in every frame
             key = (
-                int(np.sum((areas >= min_area) & free)),
+                int(np.sum(reached & free)),
                 -round(float(np.linalg.norm(c - com_uv)) / ROUNDOFF),
             )
             if best_key is None or key > best_key:

@@ -45,6 +45,7 @@ from jaxtyping import Array, Bool, Float
 
 from regrasp_jax import feasibility as F
 from regrasp_jax.feasibility import Layout, MapModel
+from regrasp_jax.grasps import AREA_ROUNDOFF
 from regrasp_jax.maps import compute_map, grid_angles
 from regrasp_jax.model import Model
 from regrasp_jax.task import Task
@@ -397,7 +398,7 @@ def alive_rows(mm: MapModel, n_theta: int, dtype: Any = jnp.float64) -> tuple[np
         hand_ok = np.asarray(
             ho(jnp.asarray(ii.ravel(), dtype=jnp.int32), jnp.asarray(tt.ravel(), dtype=dtype))
         )
-    ok = (hand_ok.reshape(ii.shape) > 0) & (F.contact_area_margin(mm, theta) >= 0)
+    ok = (hand_ok.reshape(ii.shape) > 0) & (F.contact_area_margin(mm, theta) >= -AREA_ROUNDOFF)
     aa = np.broadcast_to(np.arange(n_theta), ii.shape)
     return ii[ok].astype(np.int32), aa[ok].astype(np.int32)
 

@@ -662,11 +662,11 @@ def row_stage(
     inverse = inverse.reshape(-1)
     pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
     hand_object = _hand_object_ok(mm, pi, pt, dtype)[inverse]
-    area = np.empty(len(pairs))
+    area_ok = np.empty(len(pairs), dtype=bool)
     for cls in np.unique(pi):
         sel = pi == cls
-        area[sel] = mm.model.grasps.contact_area(int(cls), pt[sel]) - mm.model.grasps.min_contact_area
-    area_ok = area[inverse] >= 0
+        area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
+    area_ok = area_ok[inverse]
     codes[~hand_object] = F.HAND_OBJECT
     codes[hand_object & ~area_ok] = F.CONTACT_AREA
     rh = _jitted(
@@ -1040,8 +1040,7 @@ def situation_map(
     area_ok = np.empty(len(i_flat), dtype=bool)
     for cls in np.unique(i_flat):
         sel = i_flat == cls
-        gc = mm.model.grasps
-        area_ok[sel] = gc.contact_area(int(cls), t_flat[sel]) >= gc.min_contact_area
+        area_ok[sel] = mm.model.grasps.area_ok(int(cls), t_flat[sel])
     codes, branch = (
         np.asarray(x)
         for x in fn(_host(i_flat, np.int32), _host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)

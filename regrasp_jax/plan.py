@@ -185,7 +185,10 @@ def verify_plan(plan: Plan, model: Any) -> list[Check]:
         area = float(gc.contact_area(g.cls, np.array([g.theta]))[0])
         add(
             f"grasp {s}: pad area",
-            (area >= gc.min_contact_area, f"{area * 1e4:.2f} cm² ≥ {gc.min_contact_area * 1e4:.2f} cm²"),
+            (
+                bool(gc.area_ok(g.cls, np.array([g.theta]))[0]),
+                f"{area * 1e4:.2f} cm² ≥ {gc.min_contact_area * 1e4:.2f} cm²",
+            ),
         )
     table = [pc.table_box()]
     for s, p in enumerate(plan.placements):

@@ -251,3 +251,23 @@ def test_a_narrow_theta_window_class_survives_a_turn_of_the_mesh_frame() -> None
         np.testing.assert_allclose(b.grasp_points[m], C, atol=1e-9)  # m: round-off of the move
         assert b.theta_coverage[m] == a.theta_coverage[k]
         assert b.max_contact_area[m] == pytest.approx(a.max_contact_area[k], rel=1e-9)
+
+
+def test_a_pad_overlap_of_exactly_the_minimum_area_counts_in_every_frame() -> None:
+    # Issue #8, found by test_fuzz: the faces x = 15 mm (y 10–35) and x = 55 mm (y 30–45) of this 20 mm
+    # tall prism overlap in exactly 5 × 20 mm = 1 cm², the parallel jaw's minimum pad area. Turned 30°
+    # about y (the example hypothesis found), the overlap's area came out 1e-20 m² short and both 40 mm classes were lost (10 → 8).
+    outline = (
+        np.array([(30, 10), (30, 30), (55, 30), (55, 45), (30, 45), (30, 35), (15, 35), (15, 10)]) * 1e-3
+    )
+    mesh = trimesh.creation.extrude_polygon(Polygon(outline), 0.02)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(
+        [-0.0007156637338749215, 0.2567062118845396, 0.0, 0.9664892180491772]
+    ).as_matrix()
+    T[:3, 3] = [0.0, -0.24549155438121745, 0.0]
+    a = _classes(mesh)
+    b = _classes(mesh.copy().apply_transform(T))
+    assert a.n_grasp == b.n_grasp == 10
+    assert sorted(np.round(a.widths, 9)) == sorted(np.round(b.widths, 9))
+    assert np.round(a.widths, 9).tolist().count(0.04) == 2
