@@ -67,6 +67,9 @@ def test_part_no_grasp_class_fits_is_infeasible_with_that_diagnosis(tmp_path) ->
         start={"pick": {"T_world_object": {"xyz": [0.4, -0.4, 0.105]}, "obstacles": []}},
         goal={"place": {"T_world_object": {"xyz": [0.4, 0.4, 0.105]}, "obstacles": []}},
     )
-    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    with pytest.warns(UserWarning, match="no grasp class: smallest width 0.21 m > max opening 0.08 m"):
+        plan = solve(
+            load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path
+        )[2]
     assert plan.status == "infeasible"
     assert "smallest width 0.21 m > max opening 0.08 m" in plan.diagnosis
