@@ -29,8 +29,9 @@ arm-table, per branch and capsule
     clear: the face-axis gap minus radius and clearance (a lower bound of the SAT margin); blocked: the
     distance of an end or the middle of the segment to the table minus radius and clearance (an upper
     bound). A point on the link after joint k moves at most at Σ_{l≤k} |θ_l'|·d_l, d_l a bound of its
-    distance from joint l's axis (the link offsets in between plus its own offset: robot constants); a
-    point that no wrist joint moves turns with the flange, at its horizontal radius about the vertical.
+    distance from joint l's axis over the span: the larger end value, plus h/2 times the point's speed
+    relative to that axis, Σ_{l<m≤k} |θ_m'|·d_m (only the joints after l change it; d_k is constant);
+    a point that no wrist joint moves turns with the flange, at its horizontal radius about the vertical.
 
 A span is feasible when the hand is clear and some branch is alive (every IK and capsule margin proved
 positive), infeasible when the hand is blocked or every branch is dead (some margin proved negative);
