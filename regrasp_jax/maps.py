@@ -643,6 +643,22 @@ def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BU
     return max(n_dev, (rows // n_dev) * n_dev)
 
 
+def _grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """(1), (2) of (class, ϑ) pairs (n,): hand clear of the part, pad area reached (bool each).
+
+    Computed once per distinct pair (a map's rows repeat each (i, ϑ) for every placement).
+    """
+    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
+    hand_object = _hand_object_ok(mm, pi, pt, dtype)
+    area_ok = np.empty(len(pairs), dtype=bool)
+    for cls in np.unique(pi):
+        sel = pi == cls
+        area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
+    return hand_object[inverse], area_ok[inverse]
+
+
 def row_stage(
     mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -658,15 +674,7 @@ def row_stage(
     codes = np.zeros(len(i), dtype=np.uint8)
     if len(i) == 0:
         return codes, codes.copy()
-    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
-    hand_object = _hand_object_ok(mm, pi, pt, dtype)[inverse]
-    area_ok = np.empty(len(pairs), dtype=bool)
-    for cls in np.unique(pi):
-        sel = pi == cls
-        area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
-    area_ok = area_ok[inverse]
+    hand_object, area_ok = _grasp_verdicts(mm, i, theta, dtype)
     codes[~hand_object] = F.HAND_OBJECT
     codes[hand_object & ~area_ok] = F.CONTACT_AREA
     rh = _jitted(
@@ -1036,11 +1044,7 @@ def situation_map(
             (0, 0, None, None, None, None),
         ),
     )
-    hand_object = _hand_object_ok(mm, i_flat, t_flat, dtype)
-    area_ok = np.empty(len(i_flat), dtype=bool)
-    for cls in np.unique(i_flat):
-        sel = i_flat == cls
-        area_ok[sel] = mm.model.grasps.area_ok(int(cls), t_flat[sel])
+    hand_object, area_ok = _grasp_verdicts(mm, i_flat, t_flat, dtype)
     codes, branch = (
         np.asarray(x)
         for x in fn(_host(i_flat, np.int32), _host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)
