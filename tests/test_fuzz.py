@@ -14,8 +14,7 @@ first example of a pipeline property pays the JIT compilation):
 property                                                        examples
 ==============================================================  ========
 random meshes load to classes or one RegraspInputError (no crash)      40
-placement-class count invariant under the mesh's frame                25
-grasp-class count invariant under the mesh's frame                    25
+grasp- and placement-class counts invariant under the mesh's frame    25
 pipeline on random parts: a result or RegraspInputError; plans verify   2
 minimum regrasp count invariant under a rigid move of the whole cell    2
 random table points: a result or RegraspInputError; plans verify        2
@@ -138,26 +137,15 @@ def test_random_meshes_give_classes_or_one_input_error(mesh) -> None:
 
 @settings(GEOMETRY_SETTINGS, max_examples=25)
 @given(mesh=meshes, T=rigid_transforms())
-def test_placement_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
+def test_class_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
+    """Grasp- and placement-class counts, from one pair of class computations per example."""
     try:
         counts = _classes(mesh)
     except RegraspInputError:
         return
     moved = mesh.copy()
     moved.apply_transform(T)
-    assert _classes(moved)[1] == counts[1]
-
-
-@settings(GEOMETRY_SETTINGS, max_examples=25)
-@given(mesh=meshes, T=rigid_transforms())
-def test_grasp_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
-    try:
-        counts = _classes(mesh)
-    except RegraspInputError:
-        return
-    moved = mesh.copy()
-    moved.apply_transform(T)
-    assert _classes(moved)[0] == counts[0]
+    assert _classes(moved) == counts  # (n_grasp, n_place)
 
 
 # ------------------------------------------------------------------------------- pipeline level
