@@ -202,16 +202,7 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
         t0 = time.perf_counter()
         v = NI.opw_valid(robot.ik_params, T[:, :3, :3], T[:, :3, 3]).any(-1)
         per_cell = (time.perf_counter() - t0) / sample
-        agree = float((v == ours).mean())
-        t = per_cell * cells_total
-        return {
-            "cells_per_s": 1 / per_cell,
-            "map_s": t,
-            "compile_s": 0.0,
-            "rss": peak_rss_mb(),
-            "n": sample,
-            "agree": agree,
-        }
+        return _extrapolated(per_cell, cells_total, sample, float((v == ours).mean()))
     import pytorch_kinematics as pk
     import torch
 
@@ -225,13 +216,17 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     sol = solver.solve(Tt)
     per_cell = (time.perf_counter() - t0) / pk_sample
     agree = float(np.mean(np.asarray(sol.converged_any.numpy()) == np.asarray(ours)[idx]))
-    t = per_cell * cells_total
+    return _extrapolated(per_cell, cells_total, pk_sample, agree)
+
+
+def _extrapolated(per_cell: float, cells_total: int, n: int, agree: float) -> dict:
+    """A sampled variant's row: its cost per cell over the whole map (no compile), verdict agreement."""
     return {
         "cells_per_s": 1 / per_cell,
-        "map_s": t,
+        "map_s": per_cell * cells_total,
         "compile_s": 0.0,
         "rss": peak_rss_mb(),
-        "n": pk_sample,
+        "n": n,
         "agree": agree,
     }
 
