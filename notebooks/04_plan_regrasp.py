@@ -21,8 +21,8 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax import viz
-from regrasp_jax.pipeline import solve
+from regrasp_jax.apps import viz
+from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.task import load_task
 
 task = load_task("../scripts/tasks/l_bracket_fig1.yaml").with_overrides(resolution=(72, 72))

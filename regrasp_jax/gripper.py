@@ -18,8 +18,9 @@ import yaml
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import finite_vector, pose_from_spec
 
-# The repository's robots/ folder (the package is installed editable, see README).
-GRIPPER_DIR = Path(__file__).resolve().parent.parent / "robots" / "grippers"
+from regrasp_jax.resources import grippers_dir
+
+GRIPPER_DIR = grippers_dir()  # built-in gripper files (package data)
 _PLANE_TOL = 1e-6  # m: pads must lie on the grasp plane to this (file rounding, not modelling error)
 
 

@@ -32,9 +32,10 @@ import yaml
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import finite_vector, pose_from_spec
 
-# The repository's robots/ folder (the package is installed editable, see README).
-ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
-GRIPPERS_DIR = ROBOTS_DIR / "grippers"
+from regrasp_jax.resources import grippers_dir, robots_dir
+
+ROBOTS_DIR = robots_dir()  # built-in URDFs (package data)
+GRIPPERS_DIR = grippers_dir()
 MESH_FORMATS = ("stl", "obj", "ply", "off")  # as geometry.SUPPORTED_FORMATS; not imported to stay light
 
 DEFAULT_ROBOT = "builtin:puma560"
@@ -519,7 +520,7 @@ def _resolve_path(text: str, base_dir: Path) -> Path:
 
 
 def _object_source(value: Any, base_dir: Path, label: str) -> str:
-    from regrasp_jax.parts import BUILTIN_PARTS
+    from regrasp_jax.geometry.parts import BUILTIN_PARTS
 
     fix = "write builtin:<name> or a mesh path (stl, obj, ply, off) relative to the task file"
     if not isinstance(value, str) or not value.strip():

@@ -17,9 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax import feasibility as F
-from regrasp_jax.ik import ik_kernel
-from regrasp_jax.sdf import box_box_separation
+from regrasp_jax.maps import reference as F
+from regrasp_jax.kinematics.ik import ik_kernel
+from regrasp_jax.geometry.sdf import box_box_separation
 
 CELLS_PER_CALL = 4096  # fixed shape: one compile
 

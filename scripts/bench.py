@@ -56,7 +56,7 @@ def _setup(x64: bool):
     jax.config.update("jax_enable_x64", x64)
     import jax.numpy as jnp
 
-    from regrasp_jax import feasibility as F
+    from regrasp_jax.maps import reference as F
     from regrasp_jax.model import load_model
     from regrasp_jax.task import load_task
 
@@ -83,8 +83,8 @@ def _root_poses(mm, layout, cells):
     """(n, 4, 4) float64 T_root_flange of cells (numpy)."""
     import numpy as np
 
-    from regrasp_jax import feasibility as F
-    from regrasp_jax.grasps import _hand_frame
+    from regrasp_jax.maps import reference as F
+    from regrasp_jax.geometry.grasps import _hand_frame
 
     i, j, th, ph = cells
     T_go = np.asarray(mm.T_object_grasp)
@@ -141,8 +141,8 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
 
     cells_total = None
     if name in ("fast32", "fast64"):
-        from regrasp_jax import maps
-        from regrasp_jax.cache import enable_compilation_cache
+        from regrasp_jax.maps import fused as maps
+        from regrasp_jax.files import enable_compilation_cache
 
         model, mm, layout = _setup(name == "fast64")
         enable_compilation_cache()  # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 import pytorch_kinematics as pk  # noqa: E402
 import torch  # noqa: E402
 
-from regrasp_jax.robot import load_robot  # noqa: E402
+from regrasp_jax.kinematics.robot import load_robot  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _pk_ik import pk_chain_and_solver  # noqa: E402

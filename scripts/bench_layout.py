@@ -23,7 +23,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from regrasp_jax.layout import layout_report  # noqa: E402
+from regrasp_jax.layout.optimise import layout_report  # noqa: E402
 from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
 

@@ -58,9 +58,9 @@ def numpy_cell(mm, layout, i, j, theta, phi) -> int:
     """The map's code of ONE cell, in plain numpy."""
     import _numpy_ik as NI
 
-    from regrasp_jax import feasibility as F
-    from regrasp_jax.grasps import _hand_frame
-    from regrasp_jax.ik import _axis_angle, chain_fk_numpy
+    from regrasp_jax.maps import reference as F
+    from regrasp_jax.geometry.grasps import _hand_frame
+    from regrasp_jax.kinematics.ik import _axis_angle, chain_fk_numpy
 
     T_of = _hand_frame(np, mm.T_object_grasp[i], theta) @ mm.T_hand_flange
     w = mm.widths[i]
@@ -148,7 +148,7 @@ class _ReplicatedModel:
 
 def memory_check(n_grasp: int, n_place: int, n: int, rows_fraction: float) -> dict:
     """Peak RSS and time of an n_grasp x n_place x n x n map built from the demo's classes (this process)."""
-    from regrasp_jax import maps
+    from regrasp_jax.maps import fused as maps
 
     model, mm, layout = bench._setup(False)
     gi = np.arange(n_grasp) % mm.n_grasp

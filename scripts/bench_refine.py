@@ -17,9 +17,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import maps, refine
-from regrasp_jax.intervals import grid_to_intervals
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.maps import refine
+from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 

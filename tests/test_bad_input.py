@@ -34,8 +34,8 @@ import pytest
 import trimesh
 import yaml
 
-from regrasp_jax.cli import main
-from regrasp_jax.geometry import MAX_MESH_FACES, mesh_stl_bytes
+from regrasp_jax.apps.cli import main
+from regrasp_jax.geometry.mesh import MAX_MESH_FACES, mesh_stl_bytes
 
 HERE = Path(__file__).resolve().parent
 BAD = HERE / "data" / "bad"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from regrasp_jax.cache import atomic_write_bytes, load_npz, save_npz
+from regrasp_jax.files import atomic_write_bytes, load_npz, save_npz
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -18,7 +18,8 @@ _WRITER = """
 import sys, numpy as np, jax.numpy as jnp
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
-from regrasp_jax import feasibility as F, maps
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
 model = load_model(load_task(sys.argv[1]))
 mm = F.map_model(model)
 fmap, hit = maps.cached_map(mm, F.layout_of(model, jnp.float32), 12, 12, use_cache=True, progress=False)
@@ -74,7 +75,7 @@ def test_atomic_write_replaces_whole_files_only(tmp_path) -> None:
 _COMPILER_CACHE = """
 import json, os, sys, time
 import jax, jax.numpy as jnp
-from regrasp_jax.cache import enable_compilation_cache
+from regrasp_jax.files import enable_compilation_cache
 folder = enable_compilation_cache()
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)  # cache even this tiny kernel
 t0 = time.perf_counter()

@@ -10,7 +10,7 @@ import pytest
 import trimesh
 import yaml
 
-from regrasp_jax.cli import main
+from regrasp_jax.apps.cli import main
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
 
@@ -135,7 +135,7 @@ def test_a_run_failing_after_the_part_is_loaded_leaves_out_empty(
     tmp_path, monkeypatch, capsys, command
 ) -> None:
     """The built-in part's STL is named beside the outputs, but written with them, not before a failure."""
-    import regrasp_jax.pipeline as pipeline
+    import regrasp_jax.planning.pipeline as pipeline
     from regrasp_jax.errors import RegraspInputError
 
     def no_map(*_args, **_kwargs):
@@ -152,8 +152,8 @@ def test_a_run_failing_after_the_part_is_loaded_leaves_out_empty(
 def test_map_writes_the_part_stl_with_its_outputs_and_nothing_on_a_bad_pair(
     tmp_path, monkeypatch, capsys
 ) -> None:
-    from regrasp_jax.geometry import mesh_stl_bytes
-    from regrasp_jax.parts import builtin_part
+    from regrasp_jax.geometry.mesh import mesh_stl_bytes
+    from regrasp_jax.geometry.parts import builtin_part
 
     monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
     bad = tmp_path / "bad"

@@ -18,8 +18,8 @@ import pytest
 from shapely.geometry import GeometryCollection, MultiPoint, Point
 
 from regrasp_jax import load_robot
-from regrasp_jax.grasps import _candidate_points
-from regrasp_jax.pipeline import exact_rows_wanted
+from regrasp_jax.geometry.grasps import _candidate_points
+from regrasp_jax.planning.pipeline import exact_rows_wanted
 from regrasp_jax.task import load_task
 
 PKG = Path(__file__).resolve().parent.parent / "regrasp_jax"
@@ -113,8 +113,8 @@ def test_task_paths_are_never_executed_or_expanded() -> None:
 def test_hand_frame_at_0_and_2pi_is_the_same() -> None:
     import jax.numpy as jnp
 
-    from regrasp_jax.geometry import load_object
-    from regrasp_jax.grasps import T_object_flange, grasp_classes
+    from regrasp_jax.geometry.mesh import load_object
+    from regrasp_jax.geometry.grasps import T_object_flange, grasp_classes
     from regrasp_jax.gripper import load_gripper
 
     gc = grasp_classes(load_object("builtin:wedge"), load_gripper("builtin:parallel_jaw"))
@@ -127,10 +127,10 @@ def test_hand_frame_at_0_and_2pi_is_the_same() -> None:
 def test_parallel_faces_whose_projections_only_touch_give_no_class() -> None:
     """A Z profile: the outer left face (z in [0, 10] mm) and the outer right face (z in [10, 20] mm)
     are parallel but their projections share only the line z = 10: a zero-area overlap, not a grasp."""
-    from regrasp_jax.geometry import object_from_mesh
-    from regrasp_jax.grasps import grasp_classes
+    from regrasp_jax.geometry.mesh import object_from_mesh
+    from regrasp_jax.geometry.grasps import grasp_classes
     from regrasp_jax.gripper import load_gripper
-    from regrasp_jax.parts import _extrude_xz
+    from regrasp_jax.geometry.parts import _extrude_xz
 
     mesh = _extrude_xz([(0, 0), (30, 0), (30, 10), (50, 10), (50, 20), (20, 20), (20, 10), (0, 10)], 30)
     geometry = object_from_mesh(mesh)
@@ -150,8 +150,8 @@ def test_placements_need_a_positive_margin() -> None:
     positive margin even at min_margin = 0, and a facet whose margin is below min_margin is dropped."""
     import trimesh
 
-    from regrasp_jax.geometry import object_from_mesh
-    from regrasp_jax.placements import placement_classes
+    from regrasp_jax.geometry.mesh import object_from_mesh
+    from regrasp_jax.geometry.placements import placement_classes
 
     box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
     placements = placement_classes(object_from_mesh(box), min_margin=0.0)

@@ -15,9 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import ik as IK
-from regrasp_jax import maps
+from regrasp_jax.maps import reference as F
+from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.maps import fused as maps
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 

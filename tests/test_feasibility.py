@@ -21,9 +21,9 @@ import pytest
 import trimesh
 from scipy.optimize import least_squares
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import maps
-from regrasp_jax.ik import chain_fk_numpy
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.kinematics.ik import chain_fk_numpy
 
 TASK = "scripts/tasks/l_bracket_grasp.yaml"
 N_THETA = N_PHI = 36

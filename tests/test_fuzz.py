@@ -51,11 +51,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.geometry import mesh_stl_bytes, object_from_mesh
-from regrasp_jax.grasps import grasp_classes
+from regrasp_jax.geometry.mesh import mesh_stl_bytes, object_from_mesh
+from regrasp_jax.geometry.grasps import grasp_classes
 from regrasp_jax.gripper import load_gripper
-from regrasp_jax.placements import placement_classes
-from regrasp_jax.plan import verify_plan
+from regrasp_jax.geometry.placements import placement_classes
+from regrasp_jax.planning.plan import verify_plan
 from regrasp_jax.task import load_task, task_from_dict
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
@@ -152,7 +152,7 @@ def test_class_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
 
 
 def _solve(task):
-    from regrasp_jax.pipeline import solve
+    from regrasp_jax.planning.pipeline import solve
 
     return solve(task, use_cache=False, progress=False)
 

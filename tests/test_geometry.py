@@ -15,8 +15,8 @@ from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.geometry import load_object, mesh_stl_bytes, object_from_mesh, planar_facets
-from regrasp_jax.parts import builtin_part
+from regrasp_jax.geometry.mesh import load_object, mesh_stl_bytes, object_from_mesh, planar_facets
+from regrasp_jax.geometry.parts import builtin_part
 
 # Analytic mass properties are exact up to float64 round-off on mm-sized numbers.
 MASS_TOL = 1e-12

@@ -14,8 +14,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from regrasp_jax import ik as IK
-from regrasp_jax.robot import load_robot
+from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.kinematics.robot import load_robot
 
 DATA = Path(__file__).parent / "data"
 ARMS = ["builtin:puma560", "builtin:irb120"]

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.intervals import (
+from regrasp_jax.planning.intervals import (
     TAU,
     IntervalSet,
     bisect_boundaries,

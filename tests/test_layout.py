@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import layout as L
-from regrasp_jax.maps import compute_map
+from regrasp_jax.maps import reference as F
+from regrasp_jax.layout import optimise as L
+from regrasp_jax.maps.fused import compute_map
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 

@@ -24,11 +24,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import maps
-from regrasp_jax.cache import load_npz
-from regrasp_jax.intervals import grid_to_intervals
-from regrasp_jax.robot import load_robot
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.files import load_npz
+from regrasp_jax.planning.intervals import grid_to_intervals
+from regrasp_jax.kinematics.robot import load_robot
 from regrasp_jax.task import Box, load_task
 
 REPO = Path(__file__).resolve().parent.parent
@@ -272,7 +272,8 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 import jax.numpy as jnp, numpy as np
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
-from regrasp_jax import feasibility as F, maps
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
 assert len(jax.devices()) == 2, jax.devices()
 model = load_model(load_task(sys.argv[1]))
 mm = F.map_model(model)

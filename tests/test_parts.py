@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.geometry import load_object
-from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
+from regrasp_jax.geometry.mesh import load_object
+from regrasp_jax.geometry.parts import BUILTIN_PARTS, builtin_part
 
 # The demo gripper opens to 80 mm; every part must be grippable across some pair of faces.
 MAX_OPENING = 0.08

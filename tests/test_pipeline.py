@@ -9,7 +9,7 @@ import pytest
 import trimesh
 import yaml
 
-from regrasp_jax.pipeline import solve
+from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.task import load_task
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"

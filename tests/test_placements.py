@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from regrasp_jax.frames import rotation_between
-from regrasp_jax.geometry import ObjectGeometry, load_object, object_from_mesh
-from regrasp_jax.parts import BUILTIN_PARTS, builtin_part
-from regrasp_jax.placements import T_world_object, placement_classes
+from regrasp_jax.geometry.mesh import ObjectGeometry, load_object, object_from_mesh
+from regrasp_jax.geometry.parts import BUILTIN_PARTS, builtin_part
+from regrasp_jax.geometry.placements import T_world_object, placement_classes
 
 # Pure float64 arithmetic on mm-sized numbers: poses agree to round-off.
 POSE_TOL = 1e-12

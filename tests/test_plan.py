@@ -10,12 +10,12 @@ import jsonschema
 import numpy as np
 import pytest
 
-from regrasp_jax.pipeline import solve
-from regrasp_jax.plan import Plan, verify_plan
+from regrasp_jax.planning.pipeline import solve
+from regrasp_jax.planning.plan import Plan, verify_plan
 from regrasp_jax.task import load_task
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
-SCHEMA = json.loads(files("regrasp_jax").joinpath("schemas/plan.schema.json").read_text())
+SCHEMA = json.loads(files("regrasp_jax").joinpath("data/schemas/plan.schema.json").read_text())
 RESOLUTION = (24, 24)  # coarse: enough for a plan on every example; fine maps are the demo's job
 
 

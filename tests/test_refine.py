@@ -12,8 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import maps, refine
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.maps import refine
 
 N_THETA, N_PHI = 12, 144  # small maps; steps (12, 4, 1) divide N_PHI, three levels
 STEPS = (12, 4, 1)

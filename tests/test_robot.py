@@ -13,7 +13,7 @@ import pytorch_kinematics as pk
 import torch
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.robot import load_robot
+from regrasp_jax.kinematics.robot import load_robot
 
 DATA = Path(__file__).parent / "data"
 ARMS = ["builtin:puma560", "builtin:irb120"]

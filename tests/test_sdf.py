@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.sdf import (
+from regrasp_jax.geometry.sdf import (
     GOLDEN,
     box_box_separation,
     mesh_sdf,

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.intervals import TAU, IntervalSet, grid_angles
-from regrasp_jax.search import Endpoint, GraspRows, SearchResult, brute_force_bfs, search
+from regrasp_jax.planning.intervals import TAU, IntervalSet, grid_angles
+from regrasp_jax.planning.search import Endpoint, GraspRows, SearchResult, brute_force_bfs, search
 
 SETTINGS = settings(max_examples=60, deadline=None)
 #: Endpoint refinement reaches the exact boundary to this (rad): the search's bisection tolerance.

@@ -113,8 +113,8 @@ def test_example_loads_and_round_trips(path: Path) -> None:
 
 def test_example_classes_exist() -> None:
     """The examples' class indices exist for the built-in gripper (computed, not assumed)."""
-    from regrasp_jax.geometry import load_object
-    from regrasp_jax.grasps import grasp_classes
+    from regrasp_jax.geometry.mesh import load_object
+    from regrasp_jax.geometry.grasps import grasp_classes
     from regrasp_jax.gripper import load_gripper
 
     gripper = load_gripper("builtin:parallel_jaw")
@@ -129,7 +129,7 @@ def test_example_classes_exist() -> None:
 
 def test_fig1_object_rests_on_its_boxes_without_intersecting() -> None:
     """The Figure 1 part touches its conveyor/fixture top and overlaps no obstacle (all axis-aligned here)."""
-    from regrasp_jax.geometry import load_object
+    from regrasp_jax.geometry.mesh import load_object
 
     touch = 1e-9  # m: "resting on" means touching to round-off
     task = load_task(TASKS_DIR / "l_bracket_fig1.yaml")

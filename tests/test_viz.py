@@ -12,8 +12,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import maps, viz
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.apps import viz
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 

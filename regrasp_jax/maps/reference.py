@@ -25,10 +25,10 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.grasps import T_object_hand
-from regrasp_jax.ik import ik_kernel
+from regrasp_jax.geometry.grasps import T_object_hand
+from regrasp_jax.kinematics.ik import ik_kernel
 from regrasp_jax.model import Model
-from regrasp_jax.sdf import box_box_separation, sdf_box
+from regrasp_jax.geometry.sdf import box_box_separation, sdf_box
 from regrasp_jax.task import Box
 
 REJECTED_BY_NAMES = (

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from regrasp_jax.verify import CLEARANCE_TOL, CONTACT_TOL, POSE_TOL, Check, PlanChecker, VerificationError
+from regrasp_jax.verify.checks import CLEARANCE_TOL, CONTACT_TOL, POSE_TOL, Check, PlanChecker, VerificationError
 
 PLAN_SCHEMA = "regrasp-plan/1"
 
@@ -170,7 +170,7 @@ def verify_plan(plan: Plan, model: Any) -> list[Check]:
         ),
     )
     for s, g in enumerate(plan.grasps):
-        from regrasp_jax.grasps import T_object_flange as class_flange
+        from regrasp_jax.geometry.grasps import T_object_flange as class_flange
 
         expected = np.asarray(class_flange(gc, g.cls, g.theta), dtype=np.float64)
         add(
@@ -251,7 +251,7 @@ def require_verified(plan: Plan, model: Any) -> list[Check]:
 
 def write_plan(plan: Plan, model: Any, path: Path) -> list[Check]:
     """Verify, then write the plan JSON atomically; returns the checks."""
-    from regrasp_jax.cache import atomic_write_text
+    from regrasp_jax.files import atomic_write_text
 
     checks = require_verified(plan, model)
     atomic_write_text(Path(path), plan.dumps())

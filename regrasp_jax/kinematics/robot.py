@@ -27,7 +27,9 @@ from regrasp_jax._typing import ArrayLike
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import pose_matrix
 
-ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+from regrasp_jax.resources import robots_dir
+
+ROBOTS_DIR = robots_dir()  # built-in URDFs (package data)
 BUILTIN_ROBOTS = {"puma560": "puma560.urdf", "irb120": "irb120.urdf"}
 
 # Limits given to a `continuous` joint: one turn either way, as UR-style arms state theirs.
@@ -255,7 +257,7 @@ class Robot:
         return self._ik_full(T_root_flange)[2]
 
     def _ik_full(self, T: Float[ArrayLike, "*batch 4 4"]):
-        from regrasp_jax import ik as _ik
+        from regrasp_jax.kinematics import ik as _ik
 
         if "ik" not in self._jit:
             self._jit["ik"] = jax.jit(functools.partial(_ik.ik_batched, self.ik_params))
@@ -447,7 +449,7 @@ def load_robot(path_or_builtin: str | Path) -> Robot:
     """
     import pytorch_kinematics as pk
 
-    from regrasp_jax import ik as _ik
+    from regrasp_jax.kinematics import ik as _ik
 
     path = _resolve(path_or_builtin)
     xml_root, data = _read_xml(path)

@@ -42,13 +42,13 @@ def _print_json(obj: Any) -> None:
 def cmd_inspect(args: argparse.Namespace) -> int:
     """``regrasp inspect TASK [--json] [--pictures DIR]``."""
     from regrasp_jax.model import load_model
-    from regrasp_jax.report import inspect_report
+    from regrasp_jax.apps.report import inspect_report
 
     task = _load_task(args)
     model = load_model(task, with_robot=False, check_classes=False)
     report = inspect_report(model)
     if args.pictures:
-        from regrasp_jax import viz
+        from regrasp_jax.apps import viz
 
         out = Path(args.pictures)
         viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
@@ -81,10 +81,10 @@ def _print_inspect_text(report: dict[str, Any]) -> None:
 
 def cmd_map(args: argparse.Namespace) -> int:
     """``regrasp map TASK --out DIR [--json] [--pair I,J]``."""
-    from regrasp_jax import viz
-    from regrasp_jax.cache import atomic_save_npz
+    from regrasp_jax.apps import viz
+    from regrasp_jax.files import atomic_save_npz
     from regrasp_jax.model import write_part_files
-    from regrasp_jax.pipeline import map_report, prepare
+    from regrasp_jax.planning.pipeline import map_report, prepare
 
     task = _load_task(args)
     out = Path(args.out).resolve()
@@ -129,7 +129,7 @@ def _parse_pair(text: str, n_grasp: int, n_place: int) -> tuple[int, int]:
 
 def cmd_layout(args: argparse.Namespace) -> int:
     """``regrasp layout TASK [--json] [--pictures DIR] [--params x,y] [--grid N]``."""
-    from regrasp_jax.layout import layout_figures, layout_report
+    from regrasp_jax.layout.optimise import layout_figures, layout_report
     from regrasp_jax.task import load_task
 
     task = load_task(args.task, table_point=args.table_point)
@@ -145,8 +145,9 @@ def cmd_layout(args: argparse.Namespace) -> int:
         )
     report = layout_report(task, params, resolution, grid=args.grid)
     if args.pictures:
-        from regrasp_jax import feasibility as F
-        from regrasp_jax import maps, viz
+        from regrasp_jax.maps import reference as F
+        from regrasp_jax.maps import fused as maps
+        from regrasp_jax.apps import viz
         from regrasp_jax.model import load_model
 
         out = Path(args.pictures).resolve()
@@ -177,13 +178,15 @@ def cmd_layout(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-REPO = Path(__file__).resolve().parent.parent
-DEMO_TASK = REPO / "scripts" / "tasks" / "l_bracket_fig1.yaml"
+def _demo_task() -> Path:
+    from regrasp_jax.resources import demo_task
+
+    return demo_task()
 
 
 def _draw_plan(plan, model, out: Path) -> dict[str, str]:
     """The plan's pictures: one page with every step, and one picture per put-down."""
-    from regrasp_jax import viz
+    from regrasp_jax.apps import viz
 
     data = plan.to_json()
     files = {"overview": str(viz.save(viz.plan_overview_figure(data, model), out / "plan_overview.png"))}
@@ -217,9 +220,9 @@ def _plan_and_write(
     progress: bool,
     object_dir: Path | None,
 ):
-    from regrasp_jax.cache import atomic_write_text
+    from regrasp_jax.files import atomic_write_text
     from regrasp_jax.model import write_part_files
-    from regrasp_jax.pipeline import solve
+    from regrasp_jax.planning.pipeline import solve
 
     prep, _result, plan, checks = solve(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
     write_part_files()  # the plan is verified: its part's STL, then the outputs
@@ -251,7 +254,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     """``regrasp show plan.json [--out DIR]``: the pictures of a written plan."""
     from regrasp_jax.model import load_model
-    from regrasp_jax.plan import Plan
+    from regrasp_jax.planning.plan import Plan
     from regrasp_jax.task import task_from_resolved
 
     path = Path(args.plan)
@@ -285,18 +288,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """``regrasp demo [--out DIR]``: the paper's Figure 1 scene end to end (map, plan, pictures)."""
     import time
 
-    from regrasp_jax import viz
-    from regrasp_jax.cache import atomic_save_npz, atomic_write_text
-    from regrasp_jax.report import inspect_report
+    from regrasp_jax.apps import viz
+    from regrasp_jax.files import atomic_save_npz, atomic_write_text
+    from regrasp_jax.apps.report import inspect_report
     from regrasp_jax.task import load_task
 
     t0 = time.perf_counter()
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     print(
-        f"regrasp demo: the L-bracket of the paper's Figure 1 ({DEMO_TASK.name}), PUMA 560, parallel jaw -> {out}"
+        f"regrasp demo: the L-bracket of the paper's Figure 1 ({_demo_task().name}), PUMA 560, parallel jaw -> {out}"
     )
-    task = load_task(DEMO_TASK)
+    task = load_task(_demo_task())
     if args.resolution:
         task = task.with_overrides(resolution=args.resolution)
     prep, plan, checks, files = _plan_and_write(
@@ -387,7 +390,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
     if args.__dict__.get("no_cache"):
         os.environ["REGRASP_NO_CACHE"] = "1"
-    from regrasp_jax.cache import enable_compilation_cache
+    from regrasp_jax.files import enable_compilation_cache
 
     enable_compilation_cache()  # compiled kernels persist across runs (off with --no-cache)
     handler = COMMANDS[args.command][0]

@@ -10,10 +10,10 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax import feasibility as F
-from regrasp_jax.cache import enable_compilation_cache
-from regrasp_jax.feasibility import Layout, MapModel
-from regrasp_jax.maps import FeasibilityMap, Rows, SituationMap, cached_map, compute_rows, situation_map
+from regrasp_jax.maps import reference as F
+from regrasp_jax.files import enable_compilation_cache
+from regrasp_jax.maps.reference import Layout, MapModel
+from regrasp_jax.maps.fused import FeasibilityMap, Rows, SituationMap, cached_map, compute_rows, situation_map
 from regrasp_jax.model import Model, load_model
 from regrasp_jax.task import Task
 
@@ -122,7 +122,7 @@ def map_report(prep: Prepared, files: dict[str, str]) -> dict[str, Any]:
 
 def grasp_rows(prep: Prepared) -> Any:
     """The search's ``GraspRows``: the grid plus the exact-angle rows."""
-    from regrasp_jax.search import GraspRows
+    from regrasp_jax.planning.search import GraspRows
 
     wanted = exact_rows_wanted(prep.model.task)
     n_phi = len(prep.fmap.phi)
@@ -137,8 +137,8 @@ def grasp_rows(prep: Prepared) -> Any:
 
 def endpoints(prep: Prepared, rows: Any) -> tuple[Any, Any]:
     """The task's start and goal as search ``Endpoint``s."""
-    from regrasp_jax.intervals import IntervalSet
-    from regrasp_jax.search import Endpoint
+    from regrasp_jax.planning.intervals import IntervalSet
+    from regrasp_jax.planning.search import Endpoint
 
     task = prep.model.task
     if task.start.pick is not None:
@@ -208,8 +208,8 @@ def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
     """A verified ``Plan`` for a search result (or the infeasible answer), and its checks."""
     import jax
 
-    from regrasp_jax.plan import Plan, choose_angles, verify_plan
-    from regrasp_jax.verify import VerificationError
+    from regrasp_jax.planning.plan import Plan, choose_angles, verify_plan
+    from regrasp_jax.verify.checks import VerificationError
 
     model = prep.model
     base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
@@ -241,7 +241,7 @@ class _NoBranch(RuntimeError):
 
 def _concrete_plan(prep, layout, path, cands, phis, base, info):
     """Poses and joint vectors for chosen angles (float64); _NoBranch when no clear IK branch exists."""
-    from regrasp_jax.plan import GraspStep, PlacementStep, Plan
+    from regrasp_jax.planning.plan import GraspStep, PlacementStep, Plan
 
     mm, fmap, model = prep.mm, prep.fmap, prep.model
     gc = model.grasps
@@ -303,12 +303,12 @@ def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> n
 
 def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_dir: Path | None = None):
     """Map, search and plan a task: (prepared, search result, verified plan, checks)."""
-    from regrasp_jax.search import search
+    from regrasp_jax.planning.search import search
 
     prep = prepare(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
-        from regrasp_jax.plan import Plan, verify_plan
+        from regrasp_jax.planning.plan import Plan, verify_plan
 
         diagnosis = prep.model.grasps.diagnosis or "the part has no stable placement on a table"
         plan = Plan(

@@ -16,7 +16,7 @@ from shapely.geometry import Point
 
 from regrasp_jax._typing import ArrayLike, Scalar
 from regrasp_jax.frames import rot_z, rotation_between
-from regrasp_jax.geometry import Facet, ObjectGeometry
+from regrasp_jax.geometry.mesh import Facet, ObjectGeometry
 
 _DOWN = np.array([0.0, 0.0, -1.0])
 

@@ -24,7 +24,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.geometry import Facet, ObjectGeometry
+from regrasp_jax.geometry.mesh import Facet, ObjectGeometry
 from regrasp_jax.gripper import Gripper
 
 KINDS = ("face-face", "face-edge", "face-vertex")

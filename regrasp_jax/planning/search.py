@@ -21,7 +21,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.intervals import TAU, IntervalSet, RowIntervals, grid_angles, grid_to_intervals
+from regrasp_jax.planning.intervals import TAU, IntervalSet, RowIntervals, grid_angles, grid_to_intervals
 
 #: Exact predicate for refinement: (class (m,), placement (m,), ϑ (m,) rad, φ (m,) rad) → bool (m,).
 CellPredicate = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Any]

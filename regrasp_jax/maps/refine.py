@@ -53,11 +53,11 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 from tqdm.auto import tqdm
 
-from regrasp_jax import feasibility as F
-from regrasp_jax import ik as IK
-from regrasp_jax import maps
-from regrasp_jax import robot as RB
-from regrasp_jax.feasibility import Layout, MapModel
+from regrasp_jax.maps import reference as F
+from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.maps import fused as maps
+from regrasp_jax.kinematics import robot as RB
+from regrasp_jax.maps.reference import Layout, MapModel
 
 FEASIBLE, UNKNOWN, INFEASIBLE = 1, 0, -1
 DEFAULT_STEPS = (8, 1)

@@ -42,7 +42,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.robot import Chain, chain_frames
+from regrasp_jax.kinematics.robot import Chain, chain_frames
 
 # float64: what "FK(q) = T" means; the solver reaches ~1e-12 away from singular points, 1e-8 near them.
 POS_TOL = 1e-6  # m

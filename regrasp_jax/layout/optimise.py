@@ -43,10 +43,10 @@ import numpy as np
 import optax
 from jaxtyping import Array, Bool, Float
 
-from regrasp_jax import feasibility as F
-from regrasp_jax.feasibility import Layout, MapModel
-from regrasp_jax.grasps import AREA_ROUNDOFF
-from regrasp_jax.maps import compute_map, grid_angles
+from regrasp_jax.maps import reference as F
+from regrasp_jax.maps.reference import Layout, MapModel
+from regrasp_jax.geometry.grasps import AREA_ROUNDOFF
+from regrasp_jax.maps.fused import compute_map, grid_angles
 from regrasp_jax.model import Model
 from regrasp_jax.task import Task
 

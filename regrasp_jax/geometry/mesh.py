@@ -184,7 +184,7 @@ def load_object(
         )
     text = str(source)
     if text.startswith("builtin:"):
-        from regrasp_jax.parts import builtin_part
+        from regrasp_jax.geometry.parts import builtin_part
 
         mesh = builtin_part(text.removeprefix("builtin:"))
         return _build(

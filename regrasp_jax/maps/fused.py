@@ -24,9 +24,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
-from regrasp_jax import feasibility as F
-from regrasp_jax.cache import cache_dir, content_hash, load_npz, save_npz
-from regrasp_jax.feasibility import Layout, MapModel
+from regrasp_jax.maps import reference as F
+from regrasp_jax.files import cache_dir, content_hash, load_npz, save_npz
+from regrasp_jax.maps.reference import Layout, MapModel
 
 MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (the peak is a few of these)
 _BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `_cells` (float32, 8 branches)
@@ -390,8 +390,8 @@ def _cells(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin, check_ha
     (cos, sin) pairs (``ik.opw_trig``); link capsules that only the shoulder and elbow move are placed
     once per (shoulder, elbow) pair, wrist points that no wrist joint moves once per cell.
     """
-    from regrasp_jax import ik as IK
-    from regrasp_jax import robot as RB
+    from regrasp_jax.kinematics import ik as IK
+    from regrasp_jax.kinematics import robot as RB
 
     dtype = layout.table_point.dtype
     robot = mm.model.robot
@@ -559,7 +559,7 @@ def _hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, ha
     out per cell on (R, Φ) arrays: each box's pose in the rest frame once per row, turned by φ per cell;
     the 15 SAT axes of a box and an axis-aligned box in closed form (no batched 4x4 products).
     """
-    from regrasp_jax.sdf import PARALLEL_EDGE_EPS
+    from regrasp_jax.geometry.sdf import PARALLEL_EDGE_EPS
 
     dtype = layout.table_point.dtype
     H = layout.table_point

@@ -1,0 +1,45 @@
+"""The package's own data (built-in robots, grippers, example tasks, JSON Schemas), found through
+``importlib.resources`` so that an installed wheel works exactly like a checkout.
+
+Layout of ``regrasp_jax/data/``: ``robots/*.urdf`` (with their ``README.md`` of sources),
+``robots/grippers/*.yaml``, ``tasks/*.yaml`` (the demo and the examples), ``schemas/*.schema.json``.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+
+def data_dir(*parts: str) -> Path:
+    """A folder or file under ``regrasp_jax/data`` as a real path on disk."""
+    root = importlib.resources.files("regrasp_jax").joinpath("data", *parts)
+    path = Path(str(root))
+    if not isinstance(root, Path) and not path.exists():  # pragma: no cover - zipped installs only
+        raise RuntimeError(f"regrasp_jax's data is not on disk ({root}); install the package unzipped")
+    return path
+
+
+def robots_dir() -> Path:
+    """The built-in URDFs."""
+    return data_dir("robots")
+
+
+def grippers_dir() -> Path:
+    """The built-in gripper files."""
+    return data_dir("robots", "grippers")
+
+
+def tasks_dir() -> Path:
+    """The demo and example task files."""
+    return data_dir("tasks")
+
+
+def schema_path(name: str) -> Path:
+    """The JSON Schema of one output, e.g. ``schema_path("plan")`` for ``regrasp-plan/1``."""
+    return data_dir("schemas", f"{name}.schema.json")
+
+
+def demo_task() -> Path:
+    """The task ``regrasp demo`` runs: the paper's Figure 1 scene."""
+    return tasks_dir() / "l_bracket_fig1.yaml"
