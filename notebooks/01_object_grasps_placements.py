@@ -21,10 +21,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from regrasp_jax.apps import viz
-from regrasp_jax.geometry.mesh import load_object
 from regrasp_jax.geometry.grasps import grasp_classes
-from regrasp_jax.gripper import load_gripper
+from regrasp_jax.geometry.mesh import load_object
 from regrasp_jax.geometry.placements import placement_classes
+from regrasp_jax.gripper import load_gripper
 
 part = load_object("builtin:l_bracket")
 gripper = load_gripper("builtin:parallel_jaw")

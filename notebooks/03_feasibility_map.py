@@ -22,18 +22,18 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
 from regrasp_jax.apps import viz
-from regrasp_jax.planning.intervals import grid_to_intervals
+from regrasp_jax.maps import grid
+from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
+from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.task import load_task
 
 RESOLUTION = 72  # samples of ϑ and of φ (5°); the demo uses 360
 task = load_task("../scripts/tasks/l_bracket_grasp.yaml").with_overrides(resolution=(RESOLUTION, RESOLUTION))
 model = load_model(task)
-mm = F.map_model(model)
-fmap = maps.compute_map(mm, F.layout_of(model), RESOLUTION, RESOLUTION, progress=False)
+mm = mtypes.map_model(model)
+fmap = grid.compute_map(mm, mtypes.layout_of(model), RESOLUTION, RESOLUTION, progress=False)
 print(f"{fmap.shape} cells, {100 * fmap.grid.mean():.1f} % feasible, {fmap.seconds:.1f} s")
 
 # %% [markdown]
@@ -69,8 +69,8 @@ print(
 # %%
 for x in (0.35, 0.55, 0.75, 0.95):
     moved = task.with_overrides(table_point=[x, 0.0, 0.35])
-    mm_x = F.map_model(load_model(moved))
-    fm = maps.compute_map(mm_x, F.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
-    counts = np.bincount(fm.rejected_by.ravel(), minlength=len(F.REJECTED_BY_NAMES)) / fm.rejected_by.size
-    top = ", ".join(f"{F.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
+    mm_x = mtypes.map_model(load_model(moved))
+    fm = grid.compute_map(mm_x, mtypes.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
+    counts = np.bincount(fm.rejected_by.ravel(), minlength=len(mtypes.REJECTED_BY_NAMES)) / fm.rejected_by.size
+    top = ", ".join(f"{mtypes.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
     print(f"H = ({x:.2f}, 0, 0.35): {100 * fm.grid.mean():5.1f} % feasible — {top}")

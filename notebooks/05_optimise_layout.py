@@ -34,8 +34,8 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.maps import reference as F
 from regrasp_jax.layout import optimise as L
+from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 
@@ -63,7 +63,7 @@ print(
 
 # %%
 RES = (16, 16)
-mm = F.map_model(model)
+mm = mtypes.map_model(model)
 params = L.layout_params(model, ("x", "y"))
 obj = L.objective(mm, params, RES)
 x0 = params.initial()
@@ -119,8 +119,8 @@ fig.tight_layout()
 t = task.with_overrides(table_point=opt["table_point"])
 m = load_model(t)
 with jax.numpy_rank_promotion("allow"):
-    from regrasp_jax.maps.fused import compute_map
+    from regrasp_jax.maps.grid import compute_map
 
-    fresh = compute_map(F.map_model(m), F.layout_of(m, jnp.float64), *RES, progress=False)
+    fresh = compute_map(mtypes.map_model(m), mtypes.layout_of(m, jnp.float64), *RES, progress=False)
 assert L.exact_metric_of_grid(fresh.grid) == opt["metric"]
 print("reproduced:", L.exact_metric_of_grid(fresh.grid))

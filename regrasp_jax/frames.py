@@ -1,10 +1,12 @@
-"""Small SE(3) helpers: rotations, 4x4 transforms, written for jnp and numpy inputs alike.
+"""Small SE(3) helpers and the angle grid: rotations, 4x4 transforms, for jnp and numpy inputs alike.
 
-Convention (URDF): ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``. Transforms are 4x4, row-major.
+Convention (URDF): ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``. Transforms are 4x4, row-major. The maps'
+sample angles are ``grid_angles``: ϑ_a = 2π·a/n_theta, φ_b = 2π·b/n_phi.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import jax.numpy as jnp
@@ -13,6 +15,13 @@ from jaxtyping import Array, Float
 
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.errors import RegraspInputError
+
+TAU = 2.0 * math.pi
+
+
+def grid_angles(n: int) -> Float[np.ndarray, " n"]:
+    """The n sample angles 2π·a/n (rad) of a grid row; the exact values membership is tested at."""
+    return TAU * np.arange(n) / n
 
 
 def rot_x(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:

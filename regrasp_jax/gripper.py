@@ -17,7 +17,6 @@ import yaml
 
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import finite_vector, pose_from_spec
-
 from regrasp_jax.resources import grippers_dir
 
 GRIPPER_DIR = grippers_dir()  # built-in gripper files (package data)

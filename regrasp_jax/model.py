@@ -11,11 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from regrasp_jax.files import atomic_write_bytes, cache_dir
-from regrasp_jax.geometry.mesh import ObjectGeometry, load_object, mesh_stl_bytes
 from regrasp_jax.geometry.grasps import GraspClasses, grasp_classes
-from regrasp_jax.gripper import Gripper, load_gripper
+from regrasp_jax.geometry.mesh import ObjectGeometry, load_object, mesh_stl_bytes
 from regrasp_jax.geometry.parts import builtin_part
 from regrasp_jax.geometry.placements import PlacementClasses, placement_classes
+from regrasp_jax.gripper import Gripper, load_gripper
 from regrasp_jax.kinematics.robot import Robot, load_robot
 from regrasp_jax.task import Task
 

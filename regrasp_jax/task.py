@@ -31,7 +31,6 @@ import yaml
 
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import finite_vector, pose_from_spec
-
 from regrasp_jax.resources import grippers_dir, robots_dir
 
 ROBOTS_DIR = robots_dir()  # built-in URDFs (package data)

@@ -17,24 +17,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.kinematics.ik import ik_kernel
 from regrasp_jax.geometry.sdf import box_box_separation
+from regrasp_jax.kinematics.ik import ik_kernel
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
 
 CELLS_PER_CALL = 4096  # fixed shape: one compile
 
 
-def naive_cell(mm: F.MapModel, layout: F.Layout, i, j, theta, phi):
+def naive_cell(mm: mtypes.MapModel, layout: mtypes.Layout, i, j, theta, phi):
     """Code (uint8, the map's codes but hand-object/contact-area) and branch (int8) of ONE cell."""
     dtype = layout.table_point.dtype
     robot = mm.model.robot
     assert robot is not None
-    T_world_flange = F.T_world_object_at(mm, j, phi, layout.table_point) @ F.T_object_flange_at(
+    T_world_flange = ref.T_world_object_at(mm, j, phi, layout.table_point) @ ref.T_object_flange_at(
         mm, i, theta, dtype
     )
-    center, half = F.table_box(layout, mm)
+    center, half = ref.table_box(layout, mm)
     T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
-    T_boxes, halves = F.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
+    T_boxes, halves = ref.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
     sep = jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_table, half))(
         T_boxes, halves
     )
@@ -45,31 +46,31 @@ def naive_cell(mm: F.MapModel, layout: F.Layout, i, j, theta, phi):
     ones = jnp.ones((*a_root.shape[:-1], 1), dtype=dtype)
     a_world = (jnp.concatenate([a_root, ones], -1) @ layout.T_world_root.T)[..., :3]
     b_world = (jnp.concatenate([b_root, ones], -1) @ layout.T_world_root.T)[..., :3]
-    seg = jax.vmap(jax.vmap(F.segment_aabb_separation, (0, 0, None, None)), (0, 0, None, None))
+    seg = jax.vmap(jax.vmap(ref.segment_aabb_separation, (0, 0, None, None)), (0, 0, None, None))
     radii = jnp.asarray(robot.capsule_radii, dtype=dtype)
     arm_margin = jnp.min(seg(a_world, b_world, center, half) - radii[None, :], axis=1) - mm.clearance
     ik_ok = ik_margin > 0
     arm_ok = ik_ok & (arm_margin > 0)
     branch = jnp.where(jnp.any(arm_ok), jnp.argmax(arm_ok), -1).astype(jnp.int8)
     code = jnp.where(
-        ~hand_ok, F.HAND_TABLE, jnp.where(~jnp.any(ik_ok), F.IK, jnp.where(~jnp.any(arm_ok), F.ARM_TABLE, 0))
+        ~hand_ok, mtypes.HAND_TABLE, jnp.where(~jnp.any(ik_ok), mtypes.IK, jnp.where(~jnp.any(arm_ok), mtypes.ARM_TABLE, 0))
     ).astype(jnp.uint8)
     return code, jnp.where(code == 0, branch, -1).astype(jnp.int8)
 
 
-def part_codes(mm: F.MapModel, theta: np.ndarray, dtype) -> np.ndarray:
+def part_codes(mm: mtypes.MapModel, theta: np.ndarray, dtype) -> np.ndarray:
     """(n_grasp, n_theta) uint8: hand-object / contact-area codes on their own axis (0 = passes)."""
     ii, tt = np.meshgrid(np.arange(mm.n_grasp), theta, indexing="ij")
-    ho = jax.jit(jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)))
+    ho = jax.jit(jax.vmap(lambda a, t: ref.hand_object_margin(mm, a, t, dtype)))
     hand = np.asarray(ho(jnp.asarray(ii.ravel()), jnp.asarray(tt.ravel(), dtype=dtype))).reshape(ii.shape) > 0
-    area = F.contact_area_margin(mm, np.asarray(theta, dtype=np.float64)) >= 0
-    return np.where(~hand, F.HAND_OBJECT, np.where(~area, F.CONTACT_AREA, 0)).astype(np.uint8)
+    area = ref.contact_area_margin(mm, np.asarray(theta, dtype=np.float64)) >= 0
+    return np.where(~hand, mtypes.HAND_OBJECT, np.where(~area, mtypes.CONTACT_AREA, 0)).astype(np.uint8)
 
 
 class NaiveKernel:
     """``jit(vmap(naive_cell))`` over flat cells (i, j, a, b), in calls of ``CELLS_PER_CALL``."""
 
-    def __init__(self, mm: F.MapModel, layout: F.Layout):
+    def __init__(self, mm: mtypes.MapModel, layout: mtypes.Layout):
         self.mm, self.layout = mm, layout
         self.fn = jax.jit(
             jax.vmap(lambda a, b, t, p, lay: naive_cell(mm, lay, a, b, t, p), (0, 0, 0, 0, None))
@@ -99,7 +100,7 @@ class NaiveKernel:
         return codes, branch
 
 
-def naive_map(mm: F.MapModel, layout: F.Layout, n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
+def naive_map(mm: mtypes.MapModel, layout: mtypes.Layout, n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
     """The full map, every cell through the naive kernel: rejected_by and branch (n_grasp, n_place, n_θ, n_φ)."""
     theta = 2.0 * np.pi * np.arange(n_theta) / n_theta
     phi = 2.0 * np.pi * np.arange(n_phi) / n_phi

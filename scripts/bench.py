@@ -1,7 +1,7 @@
 """Benchmark of the feasibility map kernel, one run, one table (issue 7).
 
 The demo task's full map (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360) through
-- ``fast f32`` / ``fast f64``: ``maps.compute_map`` (the product), whole map, cold (compile) then warm,
+- ``fast f32`` / ``fast f64``: ``grid.compute_map`` (the product), whole map, cold (compile) then warm,
   twice, each in a fresh process sharing one new persistent compilation cache folder: the first compiles
   from nothing (``compile cold``), the second finds the compiled kernels on disk (``compile warm``);
 - ``naive JAX``: scripts/_naive_kernel.py, ``jit(vmap(cell))`` on a random sample of cells, extrapolated;
@@ -56,13 +56,13 @@ def _setup(x64: bool):
     jax.config.update("jax_enable_x64", x64)
     import jax.numpy as jnp
 
-    from regrasp_jax.maps import reference as F
+    from regrasp_jax.maps import types as mtypes
     from regrasp_jax.model import load_model
     from regrasp_jax.task import load_task
 
     model = load_model(load_task(TASK))
-    mm = F.map_model(model)
-    return model, mm, F.layout_of(model, jnp.float64 if x64 else jnp.float32)
+    mm = mtypes.map_model(model)
+    return model, mm, mtypes.layout_of(model, jnp.float64 if x64 else jnp.float32)
 
 
 def _sample_cells(mm, n: int, seed: int = 0):
@@ -83,8 +83,7 @@ def _root_poses(mm, layout, cells):
     """(n, 4, 4) float64 T_root_flange of cells (numpy)."""
     import numpy as np
 
-    from regrasp_jax.maps import reference as F
-    from regrasp_jax.geometry.grasps import _hand_frame
+    from regrasp_jax.geometry.grasps import hand_frame
 
     i, j, th, ph = cells
     T_go = np.asarray(mm.T_object_grasp)
@@ -92,14 +91,13 @@ def _root_poses(mm, layout, cells):
     H = np.asarray(layout.table_point, dtype=np.float64)
     T_root_world = np.linalg.inv(np.asarray(layout.T_world_root, dtype=np.float64))
     for n in range(len(i)):
-        T_of = _hand_frame(np, T_go[i[n]], th[n]) @ mm.T_hand_flange
+        T_of = hand_frame(np, T_go[i[n]], th[n]) @ mm.T_hand_flange
         c, s = np.cos(ph[n]), np.sin(ph[n])
         Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
         T_wo = np.eye(4)
         T_wo[:3, :3] = Rz @ mm.R_rest[j[n]]
         T_wo[:3, 3] = H - T_wo[:3, :3] @ mm.H_object[j[n]]
         out[n] = T_root_world @ T_wo @ T_of
-    del F
     return out
 
 
@@ -141,19 +139,19 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
 
     cells_total = None
     if name in ("fast32", "fast64"):
-        from regrasp_jax.maps import fused as maps
         from regrasp_jax.files import enable_compilation_cache
+        from regrasp_jax.maps import grid
 
         model, mm, layout = _setup(name == "fast64")
         enable_compilation_cache()  # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)
         log = _compile_log()
         t0 = time.perf_counter()
-        maps.compute_map(mm, layout, N, N, progress=False)
+        grid.compute_map(mm, layout, N, N, progress=False)
         cold = time.perf_counter() - t0
         warm = []
         for _ in range(2):
             t0 = time.perf_counter()
-            fmap = maps.compute_map(mm, layout, N, N, progress=False)
+            fmap = grid.compute_map(mm, layout, N, N, progress=False)
             warm.append(time.perf_counter() - t0)
         t = min(warm)
         cells_total = fmap.rejected_by.size
@@ -232,7 +230,7 @@ def _extrapolated(per_cell: float, cells_total: int, n: int, agree: float) -> di
 
 
 LABELS = {
-    "fast32": "fast kernel, float32 (maps.compute_map)",
+    "fast32": "fast kernel, float32 (grid.compute_map)",
     "fast64": "fast kernel, float64",
     "naive": "naive JAX jit(vmap(cell)), float64",
     "numpy_ik": "numpy OPW IK only, float64",

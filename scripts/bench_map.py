@@ -1,12 +1,12 @@
 """Map benchmark (issue 4 item 7): the demo map at 360 x 360 against a per-cell numpy predicate; memory check.
 
-1. ``maps.compute_map`` on scripts/tasks/l_bracket_fig1.yaml (all pairs, 360 x 360, float32): cells/s,
+1. ``grid.compute_map`` on scripts/tasks/l_bracket_fig1.yaml (all pairs, 360 x 360, float32): cells/s,
    compile time, peak RSS (own subprocess);
 2. the same predicate written straightforwardly in numpy, one cell at a time (hand-object SDF on the
    surface samples, pad area, hand-table box SAT, OPW IK, link capsules vs the table), on a random
    sample of cells, extrapolated; its verdicts against the map's;
 3. memory: a 40-class x 12-placement x 720 x 720 map (the demo's classes replicated: 249 M cells) in a
-   subprocess with ``maps.MEMORY_BUDGET``; its peak RSS must stay under 2 GB. ``--rows-fraction f`` runs
+   subprocess with ``driver.MEMORY_BUDGET``; its peak RSS must stay under 2 GB. ``--rows-fraction f`` runs
    only that fraction of the rows (same chunk shape) and extrapolates the time.
 Run: ``python scripts/bench_map.py [--sample N] [--rows-fraction f]``.
 """
@@ -58,11 +58,11 @@ def numpy_cell(mm, layout, i, j, theta, phi) -> int:
     """The map's code of ONE cell, in plain numpy."""
     import _numpy_ik as NI
 
-    from regrasp_jax.maps import reference as F
-    from regrasp_jax.geometry.grasps import _hand_frame
-    from regrasp_jax.kinematics.ik import _axis_angle, chain_fk_numpy
+    from regrasp_jax.geometry.grasps import hand_frame
+    from regrasp_jax.kinematics.chain import axis_angle, chain_fk_numpy
+    from regrasp_jax.maps import types as mtypes
 
-    T_of = _hand_frame(np, mm.T_object_grasp[i], theta) @ mm.T_hand_flange
+    T_of = hand_frame(np, mm.T_object_grasp[i], theta) @ mm.T_hand_flange
     w = mm.widths[i]
     # (1) hand vs part: box SDF of every surface sample, jaw closed
     worst = np.inf
@@ -74,10 +74,10 @@ def numpy_cell(mm, layout, i, j, theta, phi) -> int:
         sdf = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
         worst = min(worst, sdf.min())
     if worst + mm.contact_tol <= 0:
-        return F.HAND_OBJECT
+        return mtypes.HAND_OBJECT
     gc = mm.model.grasps
     if gc.contact_area(int(i), np.array([theta]))[0] < gc.min_contact_area:
-        return F.CONTACT_AREA
+        return mtypes.CONTACT_AREA
     # (3) hand vs table, three hand states
     H = np.asarray(layout.table_point, dtype=np.float64)
     c, s = np.cos(phi), np.sin(phi)
@@ -94,21 +94,21 @@ def numpy_cell(mm, layout, i, j, theta, phi) -> int:
             T_fb[:3, 3] += 0.5 * width * mm.box_open_sign[b] * mm.hand_k - back * mm.hand_i
             T = T_wf @ T_fb
             if _sat_box_box(T[:3, :3], T[:3, 3], mm.box_half[b], np.eye(3), center, half) - mm.clearance <= 0:
-                return F.HAND_TABLE
+                return mtypes.HAND_TABLE
     # (4) IK, (5) arm vs table
     robot = mm.model.robot
     T_wr = np.asarray(layout.T_world_root, dtype=np.float64)
     T_rf = np.linalg.inv(T_wr) @ T_wf
     qs, valid = NI.opw_solve(robot.ik_params, T_rf[None, :3, :3], T_rf[None, :3, 3])
     if not valid.any():
-        return F.IK
+        return mtypes.IK
     for br in np.flatnonzero(valid[0]):
         q = qs[0, br]
         joint_frames, _ = chain_fk_numpy(robot.chain, q)
         frames = []
         for k, Jf in enumerate(joint_frames):
             Rk = np.eye(4)
-            Rk[:3, :3] = _axis_angle(robot.chain.axes[k], q[k])
+            Rk[:3, :3] = axis_angle(robot.chain.axes[k], q[k])
             frames.append(T_wr @ Jf @ Rk)
         ok = True
         for cap in range(robot.n_capsule):
@@ -121,7 +121,7 @@ def numpy_cell(mm, layout, i, j, theta, phi) -> int:
                 break
         if ok:
             return 0
-    return F.ARM_TABLE
+    return mtypes.ARM_TABLE
 
 
 class _ReplicatedGrasps:
@@ -148,7 +148,8 @@ class _ReplicatedModel:
 
 def memory_check(n_grasp: int, n_place: int, n: int, rows_fraction: float) -> dict:
     """Peak RSS and time of an n_grasp x n_place x n x n map built from the demo's classes (this process)."""
-    from regrasp_jax.maps import fused as maps
+    from regrasp_jax import frames
+    from regrasp_jax.maps import driver, grid
 
     model, mm, layout = bench._setup(False)
     gi = np.arange(n_grasp) % mm.n_grasp
@@ -164,7 +165,7 @@ def memory_check(n_grasp: int, n_place: int, n: int, rows_fraction: float) -> di
     )
     t0 = time.perf_counter()
     if rows_fraction >= 1.0:
-        fmap = maps.compute_map(big, layout, n, n, progress=False)
+        fmap = grid.compute_map(big, layout, n, n, progress=False)
         cells = fmap.rejected_by.size
     else:
         ii, jj, aa = (
@@ -178,13 +179,13 @@ def memory_check(n_grasp: int, n_place: int, n: int, rows_fraction: float) -> di
         )
         _[0][...] = 1  # touch the full-size outputs, as compute_map holds them
         _[1][...] = 1
-        maps.compute_rows(
+        driver.compute_rows(
             big,
             layout,
             ii[keep],
             jj[keep],
-            maps.grid_angles(n)[aa[keep]],
-            maps.grid_angles(n),
+            frames.grid_angles(n)[aa[keep]],
+            frames.grid_angles(n),
             progress=False,
         )
         cells = int(keep.sum()) * n

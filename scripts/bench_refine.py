@@ -1,7 +1,7 @@
 """Certified coarse-to-fine maps against the dense map, one run, one table (issue 7, item 3).
 
 The demo task (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360, float32): the dense map
-(``maps.compute_map``) and ``refine.refined_map`` for several level schedules. Reports the cells the map
+(``grid.compute_map``) and ``refine.refined_map`` for several level schedules. Reports the cells the map
 kernel evaluates (the dense map's cell stage vs the refined map's samples), the certificate's own
 samples, spans proved per level, cells that differ from the dense grid and the interval error (the
 measure of the symmetric difference of the rows' interval sets, degrees), and warm wall times.
@@ -17,11 +17,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
-from regrasp_jax.maps import refine
-from regrasp_jax.planning.intervals import grid_to_intervals
+from regrasp_jax.maps import grid, refine
+from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
+from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.task import load_task
 
 TASK = Path(__file__).resolve().parent / "tasks" / "l_bracket_fig1.yaml"
@@ -41,14 +40,14 @@ def main() -> None:
     ap.add_argument("--steps", nargs="+", default=["8,1", "12,4,1", "24,8,1"])
     args = ap.parse_args()
     model = load_model(load_task(TASK))
-    mm = F.map_model(model)
-    layout = F.layout_of(model, jnp.float32)
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, jnp.float32)
     n = args.n
     t0 = time.perf_counter()
-    maps.compute_map(mm, layout, n, n, progress=False)
+    grid.compute_map(mm, layout, n, n, progress=False)
     cold = time.perf_counter() - t0
     t0 = time.perf_counter()
-    dense = maps.compute_map(mm, layout, n, n, progress=False)
+    dense = grid.compute_map(mm, layout, n, n, progress=False)
     warm = time.perf_counter() - t0
     print(f"demo map {mm.n_grasp} x {mm.n_place} classes, {n} x {n}, float32")
     print(f"dense: {warm:.2f} s warm ({cold:.1f} s cold)")

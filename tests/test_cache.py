@@ -18,11 +18,11 @@ _WRITER = """
 import sys, numpy as np, jax.numpy as jnp
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps import store
 model = load_model(load_task(sys.argv[1]))
-mm = F.map_model(model)
-fmap, hit = maps.cached_map(mm, F.layout_of(model, jnp.float32), 12, 12, use_cache=True, progress=False)
+mm = mtypes.map_model(model)
+fmap, hit = store.cached_map(mm, mtypes.layout_of(model, jnp.float32), 12, 12, use_cache=True, progress=False)
 np.save(sys.argv[2], fmap.rejected_by, allow_pickle=False)
 """
 

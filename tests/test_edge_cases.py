@@ -113,8 +113,8 @@ def test_task_paths_are_never_executed_or_expanded() -> None:
 def test_hand_frame_at_0_and_2pi_is_the_same() -> None:
     import jax.numpy as jnp
 
-    from regrasp_jax.geometry.mesh import load_object
     from regrasp_jax.geometry.grasps import T_object_flange, grasp_classes
+    from regrasp_jax.geometry.mesh import load_object
     from regrasp_jax.gripper import load_gripper
 
     gc = grasp_classes(load_object("builtin:wedge"), load_gripper("builtin:parallel_jaw"))
@@ -127,10 +127,10 @@ def test_hand_frame_at_0_and_2pi_is_the_same() -> None:
 def test_parallel_faces_whose_projections_only_touch_give_no_class() -> None:
     """A Z profile: the outer left face (z in [0, 10] mm) and the outer right face (z in [10, 20] mm)
     are parallel but their projections share only the line z = 10: a zero-area overlap, not a grasp."""
-    from regrasp_jax.geometry.mesh import object_from_mesh
     from regrasp_jax.geometry.grasps import grasp_classes
-    from regrasp_jax.gripper import load_gripper
+    from regrasp_jax.geometry.mesh import object_from_mesh
     from regrasp_jax.geometry.parts import _extrude_xz
+    from regrasp_jax.gripper import load_gripper
 
     mesh = _extrude_xz([(0, 0), (30, 0), (30, 10), (50, 10), (50, 20), (20, 20), (20, 10), (0, 10)], 30)
     geometry = object_from_mesh(mesh)

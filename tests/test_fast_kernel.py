@@ -15,9 +15,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax.maps import reference as F
+from regrasp_jax import frames
 from regrasp_jax.kinematics import ik as IK
-from regrasp_jax.maps import fused as maps
+from regrasp_jax.maps import grid
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 
@@ -37,7 +39,7 @@ def _near_zero(mm, layout, cells) -> np.ndarray:
     i, j, th, ph = cells
 
     def one(a, b, t, p):
-        m = F.cell_margins(mm, layout, a, b, t, p)
+        m = ref.cell_margins(mm, layout, a, b, t, p)
         return jnp.min(jnp.abs(jnp.concatenate([m["hand_table"][None], m["ik"], m["arm_table"]])))
 
     dtype = layout.table_point.dtype
@@ -45,18 +47,18 @@ def _near_zero(mm, layout, cells) -> np.ndarray:
     near = np.asarray(
         fn(jnp.asarray(i), jnp.asarray(j), jnp.asarray(th, dtype=dtype), jnp.asarray(ph, dtype=dtype))
     )
-    ho = jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype))(
+    ho = jax.vmap(lambda a, t: ref.hand_object_margin(mm, a, t, dtype))(
         jnp.asarray(i), jnp.asarray(th, dtype=dtype)
     )
     return np.minimum(near, np.abs(np.asarray(ho)))
 
 
 def _compare(mm, layout, n):
-    fmap = maps.compute_map(mm, layout, n, n, progress=False)
+    fmap = grid.compute_map(mm, layout, n, n, progress=False)
     codes, branch = NK.naive_map(mm, layout, n, n)
     differ = (fmap.rejected_by != codes) | (fmap.branch != branch)
     idx = np.argwhere(differ)
-    theta, phi = maps.grid_angles(n), maps.grid_angles(n)
+    theta, phi = frames.grid_angles(n), frames.grid_angles(n)
     near = (
         _near_zero(mm, layout, (idx[:, 0], idx[:, 1], theta[idx[:, 2]], phi[idx[:, 3]])) if len(idx) else []
     )
@@ -74,24 +76,24 @@ def _compare(mm, layout, n):
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
 def test_fast_map_equals_naive_on_the_demo(dtype):
     model = load_model(load_task(DEMO))
-    mm = F.map_model(model)
-    _, codes = _compare(mm, F.layout_of(model, dtype), N_DEMO)
+    mm = mtypes.map_model(model)
+    _, codes = _compare(mm, mtypes.layout_of(model, dtype), N_DEMO)
     # every constraint decides some cells
-    assert {0, F.HAND_OBJECT, F.HAND_TABLE, F.IK, F.ARM_TABLE} <= set(np.unique(codes).tolist())
+    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
 
 
 @pytest.mark.parametrize(("task", "seed"), [("t_part.yaml", 1), ("u_channel.yaml", 2), ("wedge.yaml", 3)])
 def test_fast_map_equals_naive_on_random_tasks(task, seed):
     """A built-in part with the table point at a random place on the table top (rows left undecided)."""
     model = load_model(load_task(TASKS / task))
-    mm = F.map_model(model)
+    mm = mtypes.map_model(model)
     rng = np.random.default_rng(seed)
-    base = F.layout_of(model, jnp.float64)
+    base = mtypes.layout_of(model, jnp.float64)
     half = 0.5 * np.asarray(model.task.table.size) - 0.05
     H = np.asarray(model.task.table.point, dtype=np.float64).copy()
     H[:2] = np.asarray(base.table_center) + rng.uniform(-half, half)
     H[2] = rng.uniform(0.25, 0.5)
-    layout = F.Layout(jnp.asarray(H), base.table_center, base.T_world_root)
+    layout = mtypes.Layout(jnp.asarray(H), base.table_center, base.T_world_root)
     _compare(mm, layout, N_RANDOM)
 
 

@@ -21,9 +21,10 @@ import pytest
 import trimesh
 from scipy.optimize import least_squares
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
-from regrasp_jax.kinematics.ik import chain_fk_numpy
+from regrasp_jax.kinematics.chain import chain_fk_numpy
+from regrasp_jax.maps import grid
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
 
 TASK = "scripts/tasks/l_bracket_grasp.yaml"
 N_THETA = N_PHI = 36
@@ -43,7 +44,7 @@ IK_RESIDUAL_TOL = 1e-5  # |12-vector pose error| below this = "a solution": 10×
 
 @pytest.fixture(scope="module")
 def fmap(mm, layout):
-    return maps.compute_map(mm, layout, N_THETA, N_PHI, progress=False)
+    return grid.compute_map(mm, layout, N_THETA, N_PHI, progress=False)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -260,9 +261,9 @@ def test_hand_object_verdicts_match_trimesh(model, mm, fmap, part_points):
     points = np.concatenate([surface, interior])
     tol = mm.contact_tol
     g = model.gripper
-    rejected = fmap.rejected_by[:, 0, :, 0] == F.HAND_OBJECT
+    rejected = fmap.rejected_by[:, 0, :, 0] == mtypes.HAND_OBJECT
     # hand-object depends on (i, ϑ) only: the same verdict in every placement and φ
-    assert np.all((fmap.rejected_by == F.HAND_OBJECT) == rejected[:, None, :, None])
+    assert np.all((fmap.rejected_by == mtypes.HAND_OBJECT) == rejected[:, None, :, None])
     missed, false = [], []
     for i in range(fmap.shape[0]):
         for a in range(N_THETA):
@@ -292,7 +293,7 @@ def test_hand_table_verdicts_match_numpy_sat_and_sampling(model, mm, fmap):
     sampling error BOX_SAMPLE_SPACING/√2 (a point of the inflated box is within √3·clearance).
     """
     rng = np.random.default_rng(SEED + 1)
-    cells = _cells(fmap, [F.HAND_TABLE, F.IK, F.ARM_TABLE, 0], 300, rng)
+    cells = _cells(fmap, [mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE, 0], 300, rng)
     center, half = table_aabb(model)
     T_table = np.eye(4)
     T_table[:3, 3] = center
@@ -307,7 +308,7 @@ def test_hand_table_verdicts_match_numpy_sat_and_sampling(model, mm, fmap):
             point_aabb_distance(box_surface_points(T, h, BOX_SAMPLE_SPACING), center, half).min()
             for T, h in boxes
         )
-        rejected = fmap.rejected_by[i, j, a, b] == F.HAND_TABLE
+        rejected = fmap.rejected_by[i, j, a, b] == mtypes.HAND_TABLE
         n_rej += rejected
         if abs(gap) < SAT_EPS:
             skipped += 1
@@ -338,7 +339,7 @@ def test_arm_table_verdicts_match_sampled_capsules(model, mm, fmap):
     c = mm.clearance
     length = np.linalg.norm(robot.capsule_b_local - robot.capsule_a_local, axis=1).max()
     step = 0.5 * length / (SEGMENT_SAMPLES - 1) + 1e-12  # + round-off: some links sit exactly at c
-    for codes, n in (([0], 150), ([F.ARM_TABLE], 200)):
+    for codes, n in (([0], 150), ([mtypes.ARM_TABLE], 200)):
         cells = _cells(fmap, codes, n, rng)
         assert len(cells) >= 50
         targets = np.stack([root_flange(model, fmap, *cell) for cell in cells])
@@ -384,7 +385,7 @@ def _multi_start_ik(robot, T_target, rng) -> float:
 def test_ik_infeasible_cells_have_no_numeric_solution(model, fmap):
     """20 random `ik` cells: no bounded multi-start least-squares solution (residual > IK_RESIDUAL_TOL)."""
     rng = np.random.default_rng(SEED + 3)
-    cells = _cells(fmap, [F.IK], 20, rng)
+    cells = _cells(fmap, [mtypes.IK], 20, rng)
     assert len(cells) == 20
     found = []
     for cell in cells:
@@ -408,9 +409,9 @@ def test_multi_start_ik_finds_feasible_cells(model, fmap):
 def test_cell_codes_agree_with_map(mm, layout, fmap):
     """`cell_codes` of ONE cell (hand-table, ik, arm-table) = the map's code where the part checks passed."""
     rng = np.random.default_rng(SEED + 5)
-    cells = _cells(fmap, [F.HAND_TABLE, F.IK, F.ARM_TABLE, 0], 300, rng)
+    cells = _cells(fmap, [mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE, 0], 300, rng)
     arr = np.array(cells)
-    fn = jax.jit(jax.vmap(lambda i, j, t, p: F.cell_codes(mm, layout, i, j, t, p)))
+    fn = jax.jit(jax.vmap(lambda i, j, t, p: ref.cell_codes(mm, layout, i, j, t, p)))
     code, branch = fn(
         jnp.asarray(arr[:, 0]),
         jnp.asarray(arr[:, 1]),
@@ -434,7 +435,7 @@ def test_segment_aabb_separation_sign_matches_dense_sampling():
     a = rng.uniform(-0.5, 0.7, size=(400, 3))
     b = a + rng.normal(scale=0.5, size=(400, 3))
     b[:20] = a[:20] + np.array([0.5, 0.0, 0.0])  # axis-parallel segments: the cross axes drop out
-    fn = jax.jit(jax.vmap(F.segment_aabb_separation, in_axes=(0, 0, None, None)))
+    fn = jax.jit(jax.vmap(ref.segment_aabb_separation, in_axes=(0, 0, None, None)))
     m = np.asarray(fn(jnp.asarray(a), jnp.asarray(b), jnp.asarray(center), jnp.asarray(half)))
     t = np.linspace(0.0, 1.0, 20001)[None, :, None]
     pts = a[:, None] + t * (b - a)[:, None]
@@ -449,7 +450,7 @@ def test_segment_aabb_separation_sign_matches_dense_sampling():
 
 
 def test_table_box_matches_design(model, mm, layout):
-    center, half = (np.asarray(x) for x in F.table_box(layout, mm))
+    center, half = (np.asarray(x) for x in ref.table_box(layout, mm))
     c_ref, h_ref = table_aabb(model)
     np.testing.assert_allclose(center, c_ref, atol=1e-15)
     np.testing.assert_allclose(half, h_ref, atol=1e-15)
@@ -458,14 +459,14 @@ def test_table_box_matches_design(model, mm, layout):
 def test_hand_boxes_match_gripper_states(model, mm):
     for i in (0, 1):
         w = float(model.grasps.widths[i])
-        T, h = (np.asarray(x) for x in F.hand_boxes(mm, jnp.asarray(w), jnp.float64))
-        ref = hand_states(model, w, mm.retreat)
-        np.testing.assert_allclose(T, np.stack([r[0] for r in ref]), atol=1e-15)
-        np.testing.assert_allclose(h, np.stack([r[1] for r in ref]), atol=1e-15)
+        T, h = (np.asarray(x) for x in ref.hand_boxes(mm, jnp.asarray(w), jnp.float64))
+        expected = hand_states(model, w, mm.retreat)
+        np.testing.assert_allclose(T, np.stack([r[0] for r in expected]), atol=1e-15)
+        np.testing.assert_allclose(h, np.stack([r[1] for r in expected]), atol=1e-15)
 
 
 def test_rejected_by_names_contract():
-    assert F.REJECTED_BY_NAMES[:6] == (
+    assert mtypes.REJECTED_BY_NAMES[:6] == (
         "feasible",
         "hand-object",
         "contact-area",
@@ -473,9 +474,9 @@ def test_rejected_by_names_contract():
         "ik",
         "arm-table",
     )
-    assert (F.HAND_OBJECT, F.CONTACT_AREA, F.HAND_TABLE, F.IK, F.ARM_TABLE) == (1, 2, 3, 4, 5)
+    assert (mtypes.HAND_OBJECT, mtypes.CONTACT_AREA, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE) == (1, 2, 3, 4, 5)
 
 
 def test_map_model_rejects_a_model_without_robot(model):
     with pytest.raises(ValueError, match="robot"):
-        F.map_model(dataclasses.replace(model, robot=None))
+        mtypes.map_model(dataclasses.replace(model, robot=None))

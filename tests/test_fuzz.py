@@ -51,10 +51,10 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.geometry.mesh import mesh_stl_bytes, object_from_mesh
 from regrasp_jax.geometry.grasps import grasp_classes
-from regrasp_jax.gripper import load_gripper
+from regrasp_jax.geometry.mesh import mesh_stl_bytes, object_from_mesh
 from regrasp_jax.geometry.placements import placement_classes
+from regrasp_jax.gripper import load_gripper
 from regrasp_jax.planning.plan import verify_plan
 from regrasp_jax.task import load_task, task_from_dict
 

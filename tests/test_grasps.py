@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
-from regrasp_jax.geometry.mesh import load_object, object_from_mesh
 from regrasp_jax.geometry.grasps import KINDS, T_object_flange, T_object_hand, grasp_classes
-from regrasp_jax.gripper import load_gripper
+from regrasp_jax.geometry.mesh import load_object, object_from_mesh
 from regrasp_jax.geometry.parts import _extrude_xz
+from regrasp_jax.gripper import load_gripper
 
 EXACT = 1e-9  # m: values computed from mesh coordinates that are exact in binary up to round-off
 GRIPPER = load_gripper("builtin:parallel_jaw")

@@ -13,9 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax.maps import reference as F
 from regrasp_jax.layout import optimise as L
-from regrasp_jax.maps.fused import compute_map
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 
@@ -40,7 +41,7 @@ def model(task):
 
 @pytest.fixture(scope="module")
 def mm(model):
-    return F.map_model(model)
+    return mtypes.map_model(model)
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +114,7 @@ def test_finite_where_a_margin_crosses_zero_and_out_of_the_workspace(obj4, mm, m
     def best_ik(x, i, theta):
         v = jnp.asarray(x0).at[0].set(x)
         with jax.numpy_rank_promotion("allow"):
-            return jnp.max(F.cell_margins(mm, p.layout(v), i, 0, theta, 0.0)["ik"])
+            return jnp.max(ref.cell_margins(mm, p.layout(v), i, 0, theta, 0.0)["ik"])
 
     for i, theta in zip(obj4.rows_i, obj4.rows_theta, strict=True):
         if best_ik(x0[0], i, theta) > 0:
@@ -181,7 +182,7 @@ def test_reported_metrics_are_reproducible_with_a_fresh_map(report, task) -> Non
         t = task.with_overrides(table_point=e["table_point"])
         m = load_model(t)
         with jax.numpy_rank_promotion("allow"):
-            fmap = compute_map(F.map_model(m), F.layout_of(m, jnp.float64), *RES, progress=False)
+            fmap = compute_map(mtypes.map_model(m), mtypes.layout_of(m, jnp.float64), *RES, progress=False)
         assert L.exact_metric_of_grid(fmap.grid) == e["metric"], key
 
 
@@ -210,7 +211,7 @@ def test_layout_of_parameters_matches_task_overrides(model) -> None:
     lp = L.layout_params(model, ("x", "y", "z", "yaw"))
     v = np.array([0.5, -0.1, 0.3, 0.4])
     lay = lp.layout(jnp.asarray(v))
-    ref = F.layout_of(load_model(lp.task_at(v)), jnp.float64)
+    ref = mtypes.layout_of(load_model(lp.task_at(v)), jnp.float64)
     for a, b in zip(jax.tree_util.tree_leaves(lay), jax.tree_util.tree_leaves(ref), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-15)
 

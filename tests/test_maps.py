@@ -24,11 +24,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
+from regrasp_jax import frames
 from regrasp_jax.files import load_npz
-from regrasp_jax.planning.intervals import grid_to_intervals
+from regrasp_jax.geometry.sdf import box_box_separation
 from regrasp_jax.kinematics.robot import load_robot
+from regrasp_jax.maps import driver, fused, grid, store
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.task import Box, load_task
 
 REPO = Path(__file__).resolve().parent.parent
@@ -51,19 +54,19 @@ F32_MARGIN_TOL = 1e-5
 @pytest.fixture(scope="module")
 def fmap(mm, layout):
     assert len(jax.devices()) == 1
-    return maps.compute_map(mm, layout, N, N, progress=False)
+    return grid.compute_map(mm, layout, N, N, progress=False)
 
 
 @pytest.fixture(scope="module")
 def shifted_layout(layout):
-    return F.Layout(
+    return mtypes.Layout(
         layout.table_point, layout.table_center + jnp.asarray(SHIFTED_CENTRE), layout.T_world_root
     )
 
 
 def _rows(mm, n=N):
     ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n), indexing="ij")
-    return ii.ravel(), jj.ravel(), maps.grid_angles(n)[aa.ravel()]
+    return ii.ravel(), jj.ravel(), frames.grid_angles(n)[aa.ravel()]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -87,23 +90,23 @@ def test_wider_joint_limits_never_remove_a_feasible_cell(model, fmap, layout, tm
     wide = load_robot(_widened_urdf(Path(model.robot.source), tmp_path / "wide.urdf", WIDEN))
     np.testing.assert_allclose(wide.lower, model.robot.lower - WIDEN)
     np.testing.assert_allclose(wide.upper, model.robot.upper + WIDEN)
-    mm_wide = F.map_model(dataclasses.replace(model, robot=wide))
-    wider = maps.compute_map(mm_wide, layout, N, N, progress=False)
+    mm_wide = mtypes.map_model(dataclasses.replace(model, robot=wide))
+    wider = grid.compute_map(mm_wide, layout, N, N, progress=False)
     lost = fmap.grid & ~wider.grid
     assert not lost.any(), np.argwhere(lost)[:5]
     assert (wider.grid & ~fmap.grid).sum() > 0  # the wider arm does reach more
     # only the arm's constraints can change: the hand verdicts are the same cells
-    for code in (F.HAND_OBJECT, F.CONTACT_AREA, F.HAND_TABLE):
+    for code in (mtypes.HAND_OBJECT, mtypes.CONTACT_AREA, mtypes.HAND_TABLE):
         np.testing.assert_array_equal(wider.rejected_by == code, fmap.rejected_by == code)
 
 
 def test_raising_the_clearance_never_adds_a_feasible_cell(model, fmap, layout):
-    mm_clear = F.map_model(model, clearance=RAISED_CLEARANCE)
-    strict = maps.compute_map(mm_clear, layout, N, N, progress=False)
+    mm_clear = mtypes.map_model(model, clearance=RAISED_CLEARANCE)
+    strict = grid.compute_map(mm_clear, layout, N, N, progress=False)
     added = strict.grid & ~fmap.grid
     assert not added.any(), np.argwhere(added)[:5]
     assert (fmap.grid & ~strict.grid).sum() > 0  # 2 cm does cost cells
-    assert (strict.rejected_by == F.HAND_TABLE).sum() >= (fmap.rejected_by == F.HAND_TABLE).sum()
+    assert (strict.rejected_by == mtypes.HAND_TABLE).sum() >= (fmap.rejected_by == mtypes.HAND_TABLE).sum()
 
 
 def _moved(box: Box, dz: float) -> Box:
@@ -120,13 +123,13 @@ def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout):
     FAR away, which is checked to change nothing against `situation_map` itself.
     """
     task = load_task(FIG1_TASK)
-    theta = maps.grid_angles(N)
+    theta = frames.grid_angles(N)
     i_flat = np.repeat(np.arange(mm.n_grasp), N).astype(np.int32)
     t_flat = np.tile(theta, mm.n_grasp)
     T_root = layout.T_world_root
     fn = jax.jit(
         jax.vmap(
-            lambda a, t, T_wo, T_o, h_o: F.situation_codes(mm, T_root, T_wo, T_o, h_o, a, t)[0],
+            lambda a, t, T_wo, T_o, h_o: ref.situation_codes(mm, T_root, T_wo, T_o, h_o, a, t)[0],
             (0, 0, None, None, None),
         )
     )
@@ -134,16 +137,16 @@ def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout):
     far_box.T_world_box[:3, 3] = (0.0, 0.0, FAR)
     total_gain = 0
     for situation in (task.start.pick, task.goal.place):
-        base = maps.situation_map(mm, layout, situation, theta)
+        base = grid.situation_map(mm, layout, situation, theta)
         # the table plays no part at a situation (DESIGN.md): no hand-table / arm-table verdicts
-        assert not np.isin(base.codes, [F.HAND_TABLE, F.ARM_TABLE]).any()
+        assert not np.isin(base.codes, [mtypes.HAND_TABLE, mtypes.ARM_TABLE]).any()
         assert base.ok.sum() > 0
         np.testing.assert_array_equal(base.branch[~base.ok], -1)
-        part_ok = ~np.isin(base.codes, [F.HAND_OBJECT, F.CONTACT_AREA])
+        part_ok = ~np.isin(base.codes, [mtypes.HAND_OBJECT, mtypes.CONTACT_AREA])
 
         def codes(obstacles, situation=situation, base=base, part_ok=part_ok):
             obstacles = (*obstacles, *[far_box] * (3 - len(obstacles)))
-            T_o, h_o = F.obstacle_arrays(obstacles, jnp.float64)
+            T_o, h_o = ref.obstacle_arrays(obstacles, jnp.float64)
             T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
             c = np.asarray(fn(jnp.asarray(i_flat), jnp.asarray(t_flat), T_wo, T_o, h_o)).reshape(
                 base.codes.shape
@@ -169,21 +172,21 @@ def test_moving_an_obstacle_away_never_removes_a_feasible_grasp(mm, layout):
 def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layout, where):
     lay = layout if where == "task" else shifted_layout
     i, j, t = _rows(mm)
-    phi = maps.grid_angles(N)
+    phi = frames.grid_angles(N)
     status = np.asarray(
-        jax.jit(jax.vmap(lambda a, b, th: maps._row_hand_table(mm, lay, a, b, th)))(
+        jax.jit(jax.vmap(lambda a, b, th: fused.row_hand_table(mm, lay, a, b, th)))(
             jnp.asarray(i), jnp.asarray(j), jnp.asarray(t)
         )
     )
-    center, half = F.table_box(lay, mm)
+    center, half = ref.table_box(lay, mm)
     T_table = jnp.eye(4, dtype=jnp.float64).at[:3, 3].set(center)
 
     def per_cell(a, b, th, p):
-        m = F.cell_margins(mm, lay, a, b, th, p)["hand_table"]
+        m = ref.cell_margins(mm, lay, a, b, th, p)["hand_table"]
         # the direct test: every hand box against the table box grown by the clearance
-        T_wf = F.T_world_object_at(mm, b, p, lay.table_point) @ F.T_object_flange_at(mm, a, th, jnp.float64)
-        T_boxes, halves = F.hand_boxes(mm, jnp.asarray(mm.widths)[a], jnp.float64)
-        sep = jax.vmap(lambda T, h: F.box_box_separation(T_wf @ T, h, T_table, half + mm.clearance))(
+        T_wf = ref.T_world_object_at(mm, b, p, lay.table_point) @ ref.T_object_flange_at(mm, a, th, jnp.float64)
+        T_boxes, halves = ref.hand_boxes(mm, jnp.asarray(mm.widths)[a], jnp.float64)
+        sep = jax.vmap(lambda T, h: box_box_separation(T_wf @ T, h, T_table, half + mm.clearance))(
             T_boxes, halves
         )
         return m, jnp.min(sep)
@@ -192,23 +195,23 @@ def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layo
     margin, sep = (
         np.asarray(x) for x in fn(jnp.asarray(i), jnp.asarray(j), jnp.asarray(t), jnp.asarray(phi))
     )
-    clear, blocked = status == maps.ROW_CLEAR, status == maps.ROW_BLOCKED
+    clear, blocked = status == fused.ROW_CLEAR, status == fused.ROW_BLOCKED
     assert clear.sum() > 0 and blocked.sum() > 0
     if where == "shifted":
-        assert (status == maps.ROW_UNDECIDED).sum() > 0
+        assert (status == fused.ROW_UNDECIDED).sum() > 0
     assert np.all(margin[clear] > 0) and np.all(sep[clear] > 0)
     assert np.all(margin[blocked] <= 0) and np.all(sep[blocked] <= 0)
 
 
 def test_map_codes_agree_with_cell_codes_where_the_table_is_off_centre(mm, shifted_layout):
     """Undecided rows go through the per-cell hand-table test: map codes = `cell_codes` cell by cell."""
-    fm = maps.compute_map(mm, shifted_layout, N, N, progress=False)
+    fm = grid.compute_map(mm, shifted_layout, N, N, progress=False)
     i, j, t = _rows(mm)
-    phi = maps.grid_angles(N)
+    phi = frames.grid_angles(N)
 
     def one(a, b, th, p):
-        code, _ = F.cell_codes(mm, shifted_layout, a, b, th, p)
-        m = F.cell_margins(mm, shifted_layout, a, b, th, p)
+        code, _ = ref.cell_codes(mm, shifted_layout, a, b, th, p)
+        m = ref.cell_margins(mm, shifted_layout, a, b, th, p)
         near = jnp.minimum(
             jnp.abs(m["hand_table"]), jnp.min(jnp.abs(jnp.concatenate([m["ik"], m["arm_table"]])))
         )
@@ -217,13 +220,13 @@ def test_map_codes_agree_with_cell_codes_where_the_table_is_off_centre(mm, shift
     fn = jax.jit(jax.vmap(jax.vmap(one, (None, None, None, 0)), (0, 0, 0, None)))
     code, near = (np.asarray(x) for x in fn(jnp.asarray(i), jnp.asarray(j), jnp.asarray(t), jnp.asarray(phi)))
     got = fm.rejected_by.reshape(-1, N)
-    part_ok = ~np.isin(got, [F.HAND_OBJECT, F.CONTACT_AREA])
+    part_ok = ~np.isin(got, [mtypes.HAND_OBJECT, mtypes.CONTACT_AREA])
     differ = part_ok & (got != code)
     assert np.all(near[differ] < ZERO_MARGIN_TOL), [
         (r, c, got[r, c], code[r, c]) for r, c in np.argwhere(differ)[:5]
     ]
     assert differ.sum() <= 3
-    assert (got == F.HAND_TABLE).any() and (got == 0).any()
+    assert (got == mtypes.HAND_TABLE).any() and (got == 0).any()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -272,14 +275,19 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 import jax.numpy as jnp, numpy as np
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
+from regrasp_jax.maps import driver
+from regrasp_jax import frames
+from regrasp_jax.maps import fused
+from regrasp_jax.maps import grid
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import store
 assert len(jax.devices()) == 2, jax.devices()
 model = load_model(load_task(sys.argv[1]))
-mm = F.map_model(model)
-m = maps.compute_map(mm, F.layout_of(model, jnp.float64), {n}, {n}, progress=False)
+mm = mtypes.map_model(model)
+m = grid.compute_map(mm, mtypes.layout_of(model, jnp.float64), {n}, {n}, progress=False)
 np.savez(sys.argv[2], rejected_by=m.rejected_by, branch=m.branch, n_devices=len(jax.devices()),
-         chunk=maps.rows_chunk({n}))
+         chunk=driver.rows_chunk({n}))
 """
 
 
@@ -303,9 +311,9 @@ def test_sharded_map_equals_unsharded(fmap, mm, tmp_path):
     # is a rounding error from zero (some wrist capsules sit exactly at the clearance here) may change.
     differ = np.argwhere((sharded_codes != fmap.rejected_by) | (sharded_branch != fmap.branch))
     assert len(differ) <= TIE_CELLS_MAX, len(differ)
-    lay = F.layout_of(mm.model, jnp.float64)
+    lay = mtypes.layout_of(mm.model, jnp.float64)
     for i, j, a, b in differ:
-        m = F.cell_margins_jit(mm, lay, int(i), int(j), float(fmap.theta[a]), float(fmap.phi[b]))
+        m = ref.cell_margins_jit(mm, lay, int(i), int(j), float(fmap.theta[a]), float(fmap.phi[b]))
         reached = np.asarray(m["ik"]) > 0
         margins = [abs(float(m["hand_table"])), *np.abs(np.asarray(m["arm_table"])[reached]).tolist()]
         closest = min(margins)
@@ -315,11 +323,11 @@ def test_sharded_map_equals_unsharded(fmap, mm, tmp_path):
 def test_rows_chunk_is_a_multiple_of_the_devices():
     for n_dev in (1, 2, 3, 8):
         for n_phi in (1, 24, 360, 7200):
-            c = maps.rows_chunk(n_phi, n_dev)
+            c = driver.rows_chunk(n_phi, n_dev)
             assert c >= n_dev and c % n_dev == 0
             if c > n_dev:  # more than the minimum only when the budget allows it
-                assert c * n_phi * maps._BYTES_PER_CELL <= maps.MEMORY_BUDGET
-    assert maps.rows_chunk(360, 1, budget=2 * maps.MEMORY_BUDGET) >= 2 * maps.rows_chunk(360, 1) - 1
+                assert c * n_phi * driver.BYTES_PER_CELL <= driver.MEMORY_BUDGET
+    assert driver.rows_chunk(360, 1, budget=2 * driver.MEMORY_BUDGET) >= 2 * driver.rows_chunk(360, 1) - 1
 
 
 # --------------------------------------------------------------------------------------------------
@@ -339,17 +347,17 @@ def test_float32_and_float64_maps_differ_only_next_to_a_boundary(model, mm, layo
     """36 × 36: a differing cell has a neighbour of the other verdict, or a float64 margin within
     F32_MARGIN_TOL of zero (at 36 × 36 some link capsules sit exactly at the clearance, whole rows)."""
     n = N_F32
-    fmap = maps.compute_map(mm, layout, n, n, progress=False)
-    f32 = maps.compute_map(mm, F.layout_of(model, jnp.float32), n, n, progress=False)
+    fmap = grid.compute_map(mm, layout, n, n, progress=False)
+    f32 = grid.compute_map(mm, mtypes.layout_of(model, jnp.float32), n, n, progress=False)
     differ = f32.grid != fmap.grid
     code_differ = f32.rejected_by != fmap.rejected_by
     boundary = _on_boundary(fmap.grid) | _on_boundary(f32.grid)
     odd = np.argwhere(differ & ~boundary)
     near = []
-    lay = F.layout_of(model, jnp.float64)
+    lay = mtypes.layout_of(model, jnp.float64)
     for i, j, a, b in odd:
-        m = F.cell_margins(mm, lay, int(i), int(j), fmap.theta[a], fmap.phi[b])
-        ho = F.hand_object_margin(mm, int(i), fmap.theta[a], jnp.float64)
+        m = ref.cell_margins(mm, lay, int(i), int(j), fmap.theta[a], fmap.phi[b])
+        ho = ref.hand_object_margin(mm, int(i), fmap.theta[a], jnp.float64)
         ik = np.asarray(m["ik"])
         arm = np.asarray(m["arm_table"])[ik > -F32_MARGIN_TOL]
         smallest = min(abs(float(m["hand_table"])), np.min(np.abs(ik)), abs(float(ho)), *np.abs(arm))
@@ -374,7 +382,7 @@ def cache_env(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _same(a: maps.FeasibilityMap, b: maps.FeasibilityMap) -> None:
+def _same(a: grid.FeasibilityMap, b: grid.FeasibilityMap) -> None:
     for name, x in a.arrays().items():
         np.testing.assert_array_equal(b.arrays()[name], x, err_msg=name)
 
@@ -386,8 +394,8 @@ def _entry(cache_root: Path) -> Path:
 
 
 def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env):
-    first, hit1 = maps.cached_map(mm, layout, N, N, progress=False)
-    second, hit2 = maps.cached_map(mm, layout, N, N, progress=False)
+    first, hit1 = store.cached_map(mm, layout, N, N, progress=False)
+    second, hit2 = store.cached_map(mm, layout, N, N, progress=False)
     assert (hit1, hit2) == (False, True)
     _same(first, second)
     _same(fmap, second)
@@ -398,31 +406,31 @@ def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env):
     assert arrays["grid"].dtype == bool and arrays["grid"].shape == (n_g, n_p, N, N)
     assert arrays["rejected_by"].dtype == np.uint8
     assert arrays["rejected_by_names"].dtype.kind == "U"
-    assert tuple(arrays["rejected_by_names"]) == F.REJECTED_BY_NAMES
+    assert tuple(arrays["rejected_by_names"]) == mtypes.REJECTED_BY_NAMES
     assert arrays["T_object_flange"].shape == (n_g, N, 4, 4)
     assert arrays["T_world_object"].shape == (n_p, N, 4, 4)
     assert arrays["width"].shape == (n_g,)
     np.testing.assert_array_equal(arrays["grid"], arrays["rejected_by"] == 0)
     assert not list((cache_env / "maps").glob(".*"))  # no temporary left behind
     # a different clearance, table point or resolution is a different entry
-    key = maps.map_key(mm, layout, N, N, "float64")
-    assert maps.map_key(F.map_model(mm.model, clearance=0.0015), layout, N, N, "float64") != key
+    key = store.map_key(mm, layout, N, N, "float64")
+    assert store.map_key(mtypes.map_model(mm.model, clearance=0.0015), layout, N, N, "float64") != key
     moved = dataclasses.replace(layout, table_point=layout.table_point + jnp.asarray([0.0, 0.0, 1e-3]))
-    assert maps.map_key(mm, moved, N, N, "float64") != key
-    assert maps.map_key(mm, layout, N, N + 1, "float64") != key
-    assert maps.map_key(mm, layout, N, N, "float32") != key
+    assert store.map_key(mm, moved, N, N, "float64") != key
+    assert store.map_key(mm, layout, N, N + 1, "float64") != key
+    assert store.map_key(mm, layout, N, N, "float32") != key
 
 
 def test_cached_map_recomputes_a_truncated_entry(mm, layout, fmap, cache_env):
-    maps.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
     data = path.read_bytes()
     for cut in (len(data) // 2, 10):
         path.write_bytes(data[:cut])
-        again, hit = maps.cached_map(mm, layout, N, N, progress=False)
+        again, hit = store.cached_map(mm, layout, N, N, progress=False)
         assert not hit
         _same(fmap, again)
-        assert maps.cached_map(mm, layout, N, N, progress=False)[1]  # rewritten whole
+        assert store.cached_map(mm, layout, N, N, progress=False)[1]  # rewritten whole
 
 
 def _flip(path: Path, pos: int) -> None:
@@ -443,16 +451,16 @@ def _member_data_offset(path: Path, name: str) -> tuple[int, int]:
 
 def test_cached_map_recomputes_a_tampered_array(mm, layout, fmap, cache_env):
     """One bit of `rejected_by` flipped in an otherwise valid npz: the checksum refuses it."""
-    maps.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
     with np.load(path, allow_pickle=False) as d:
         arrays = {k: d[k] for k in d.files}
     arrays["rejected_by"].reshape(-1)[123] ^= 1
     np.savez_compressed(path, **arrays)
-    again, hit = maps.cached_map(mm, layout, N, N, progress=False)
+    again, hit = store.cached_map(mm, layout, N, N, progress=False)
     assert not hit
     _same(fmap, again)
-    assert maps.cached_map(mm, layout, N, N, progress=False)[1]
+    assert store.cached_map(mm, layout, N, N, progress=False)[1]
 
 
 def _zlib_breaking_position(path: Path, name: str) -> int:
@@ -470,19 +478,19 @@ def _zlib_breaking_position(path: Path, name: str) -> int:
 
 
 def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, fmap, cache_env):
-    maps.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
     _flip(path, _zlib_breaking_position(path, "rejected_by.npy"))
-    again, hit = maps.cached_map(mm, layout, N, N, progress=False)
+    again, hit = store.cached_map(mm, layout, N, N, progress=False)
     assert not hit
     _same(fmap, again)
 
 
 def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env):
     """Every 1/200 of the file flipped: load_npz returns None or exactly the stored arrays."""
-    maps.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, progress=False)
     path = _entry(cache_env)
-    key = maps.map_key(mm, layout, N, N, "float64")
+    key = store.map_key(mm, layout, N, N, "float64")
     original = load_npz(path, key=key)
     data = path.read_bytes()
     raised = []

@@ -2,7 +2,7 @@
 
 The bounds are checked against finite differences of the margins along densely sampled rows (a bound
 L on |m'| over a span means |m(x) − m(y)| ≤ L·|x − y| for every two samples in it); the refined map
-against ``maps.compute_map`` cell by cell, on the task's layout and at random table points.
+against ``grid.compute_map`` cell by cell, on the task's layout and at random table points.
 """
 
 from __future__ import annotations
@@ -12,9 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
-from regrasp_jax.maps import refine
+from regrasp_jax.maps import grid, refine
+from regrasp_jax.maps import types as mtypes
 
 N_THETA, N_PHI = 12, 144  # small maps; steps (12, 4, 1) divide N_PHI, three levels
 STEPS = (12, 4, 1)
@@ -25,7 +24,7 @@ ROUND_OFF = 1e-9
 
 @pytest.fixture(scope="module")
 def dense(mm, layout):
-    return maps.compute_map(mm, layout, N_THETA, N_PHI, progress=False)
+    return grid.compute_map(mm, layout, N_THETA, N_PHI, progress=False)
 
 
 def _samples(mm, layout, rows, phis):
@@ -110,8 +109,8 @@ def test_refined_map_is_the_dense_map_at_random_table_points(mm, layout, seed):
     half = 0.5 * np.asarray(mm.table_size) - 0.05
     H[:2] = np.asarray(layout.table_center) + rng.uniform(-half, half)
     H[2] = rng.uniform(0.2, 0.5)
-    moved = F.Layout(jnp.asarray(H), layout.table_center, layout.T_world_root)
-    fmap = maps.compute_map(mm, moved, N_THETA, N_PHI, progress=False)
+    moved = mtypes.Layout(jnp.asarray(H), layout.table_center, layout.T_world_root)
+    fmap = grid.compute_map(mm, moved, N_THETA, N_PHI, progress=False)
     _check(refine.refined_map(mm, moved, N_THETA, N_PHI, STEPS, progress=False), fmap)
 
 

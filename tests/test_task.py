@@ -113,8 +113,8 @@ def test_example_loads_and_round_trips(path: Path) -> None:
 
 def test_example_classes_exist() -> None:
     """The examples' class indices exist for the built-in gripper (computed, not assumed)."""
-    from regrasp_jax.geometry.mesh import load_object
     from regrasp_jax.geometry.grasps import grasp_classes
+    from regrasp_jax.geometry.mesh import load_object
     from regrasp_jax.gripper import load_gripper
 
     gripper = load_gripper("builtin:parallel_jaw")

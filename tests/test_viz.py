@@ -12,9 +12,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps import fused as maps
 from regrasp_jax.apps import viz
+from regrasp_jax.maps import grid
+from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
 
@@ -29,10 +29,10 @@ def model():
 
 @pytest.fixture(scope="module")
 def fmap(model):
-    mm = F.map_model(model)
+    mm = mtypes.map_model(model)
     # The map kernels broadcast implicitly (see tests/test_feasibility.py); the pictures do not.
     with jax.numpy_rank_promotion("allow"):
-        return maps.compute_map(mm, F.layout_of(model, jnp.float32), 36, 36, progress=False)
+        return grid.compute_map(mm, mtypes.layout_of(model, jnp.float32), 36, 36, progress=False)
 
 
 def _q(model, T_world_flange: np.ndarray) -> list[float] | None:
@@ -100,10 +100,10 @@ def _n_axes(fig) -> int:
 
 
 def test_feasible_colour_differs_from_every_other_code():
-    colours = viz.code_colours(len(F.REJECTED_BY_NAMES))
-    assert len(colours) == len(F.REJECTED_BY_NAMES)
+    colours = viz.code_colours(len(mtypes.REJECTED_BY_NAMES))
+    assert len(colours) == len(mtypes.REJECTED_BY_NAMES)
     for c in range(1, len(colours)):
-        assert not np.allclose(colours[0], colours[c]), F.REJECTED_BY_NAMES[c]
+        assert not np.allclose(colours[0], colours[c]), mtypes.REJECTED_BY_NAMES[c]
     # Codes this module does not know still get a colour (a newer map file must not crash the picture).
     assert viz.code_colours(12).shape == (12, 4)
     assert mcolors.to_hex(colours[0]) == viz.REJECTED_BY_COLOURS[0]
@@ -144,7 +144,7 @@ def test_map_summary_figure(fmap, tmp_path):
 
 
 def test_map_with_no_feasible_cell_still_draws(fmap, tmp_path):
-    blocked = dataclasses.replace(fmap, rejected_by=np.full_like(fmap.rejected_by, F.IK))
+    blocked = dataclasses.replace(fmap, rejected_by=np.full_like(fmap.rejected_by, mtypes.IK))
     assert not blocked.grid.any()
     _saved(viz.map_table_figure(blocked), tmp_path, "table_none.png")
     _saved(viz.pair_heatmap_figure(blocked, 0, 0), tmp_path, "pair_none.png")

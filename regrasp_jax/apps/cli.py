@@ -41,8 +41,8 @@ def _print_json(obj: Any) -> None:
 
 def cmd_inspect(args: argparse.Namespace) -> int:
     """``regrasp inspect TASK [--json] [--pictures DIR]``."""
-    from regrasp_jax.model import load_model
     from regrasp_jax.apps.report import inspect_report
+    from regrasp_jax.model import load_model
 
     task = _load_task(args)
     model = load_model(task, with_robot=False, check_classes=False)
@@ -145,9 +145,9 @@ def cmd_layout(args: argparse.Namespace) -> int:
         )
     report = layout_report(task, params, resolution, grid=args.grid)
     if args.pictures:
-        from regrasp_jax.maps import reference as F
-        from regrasp_jax.maps import fused as maps
         from regrasp_jax.apps import viz
+        from regrasp_jax.maps import grid
+        from regrasp_jax.maps import types as mtypes
         from regrasp_jax.model import load_model
 
         out = Path(args.pictures).resolve()
@@ -157,8 +157,8 @@ def cmd_layout(args: argparse.Namespace) -> int:
         }
         for label in ("initial", "optimised"):
             moved = task.with_overrides(table_point=report[label]["table_point"])
-            mm = F.map_model(load_model(moved, object_dir=out))
-            fmap = maps.compute_map(mm, F.layout_of(mm.model), *resolution, progress=False)
+            mm = mtypes.map_model(load_model(moved, object_dir=out))
+            fmap = grid.compute_map(mm, mtypes.layout_of(mm.model), *resolution, progress=False)
             fig = viz.map_table_figure(fmap, mm.model.grasps, mm.model.placements)
             files[f"table_{label}"] = str(viz.save(fig, out / f"layout_table_{label}.png"))
         report["files"] = files
@@ -289,8 +289,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     import time
 
     from regrasp_jax.apps import viz
-    from regrasp_jax.files import atomic_save_npz, atomic_write_text
     from regrasp_jax.apps.report import inspect_report
+    from regrasp_jax.files import atomic_save_npz, atomic_write_text
     from regrasp_jax.task import load_task
 
     t0 = time.perf_counter()

@@ -24,12 +24,12 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from regrasp_jax.maps.reference import REJECTED_BY_NAMES
-from regrasp_jax.geometry.mesh import ObjectGeometry
 from regrasp_jax.geometry.grasps import GraspClasses
-from regrasp_jax.maps.fused import FeasibilityMap
-from regrasp_jax.model import Model
+from regrasp_jax.geometry.mesh import ObjectGeometry
 from regrasp_jax.geometry.placements import PlacementClasses
+from regrasp_jax.maps.grid import FeasibilityMap
+from regrasp_jax.maps.types import REJECTED_BY_NAMES
+from regrasp_jax.model import Model
 
 PART_COLOUR = "#b8c4d6"
 CONTACT_COLOUR = "#e4572e"

@@ -100,11 +100,11 @@ def T_object_hand(
     T_object_grasp: Float[ArrayLike, "4 4"], theta: Float[ArrayLike, ""] | float
 ) -> Float[Array, "4 4"]:
     """Hand frame [i, k×i, k | C] for one class frame and angle ϑ (rad)."""
-    return _hand_frame(jnp, jnp.asarray(T_object_grasp), theta)
+    return hand_frame(jnp, jnp.asarray(T_object_grasp), theta)
 
 
-def _hand_frame(xp, T, theta):
-    # Shared by the JAX kernel and the float64 numpy construction code (xp = jnp or np).
+def hand_frame(xp, T, theta):
+    """Hand frame (4, 4) of class frame ``T`` at ϑ (rad), in ``xp`` (jnp for kernels, np for float64 code)."""
     c, s = xp.cos(theta), xp.sin(theta)
     u, v, w, C = T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3]
     i = c * u + s * v

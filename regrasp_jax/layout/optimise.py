@@ -5,7 +5,7 @@ pairs (start class a, goal class b), a ≠ b, of grasp classes joined by at most
 ∃ placement j, φ, ϑ_a, ϑ_b with (ϑ_a, φ) ∈ q_aj and (ϑ_b, φ) ∈ q_bj (PAPER.md, "Transitions"). A layout
 scoring 1 turns every grasp into every other with a single regrasp, whatever grasp the part arrives in and
 whatever grasp the assembly needs. The exact metric is this definition on the boolean map of
-``maps.compute_map`` (no smoothing), on a coarse grid of (ϑ, φ); higher is better.
+``grid.compute_map`` (no smoothing), on a coarse grid of (ϑ, φ); higher is better.
 
 **The smooth objective** follows the same formula with soft logic. Per cell a margin in rad-like units
 (metres divided by ``LENGTH_SCALE``, as the IK margin divides reach slack by the arm's link length) gives
@@ -43,10 +43,12 @@ import numpy as np
 import optax
 from jaxtyping import Array, Bool, Float
 
-from regrasp_jax.maps import reference as F
-from regrasp_jax.maps.reference import Layout, MapModel
+from regrasp_jax.frames import grid_angles
 from regrasp_jax.geometry.grasps import AREA_ROUNDOFF
-from regrasp_jax.maps.fused import compute_map, grid_angles
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.grid import compute_map
+from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model
 from regrasp_jax.task import Task
 
@@ -359,7 +361,7 @@ class Objective:
         """The exact ``FeasibilityMap`` at ``vec``: the model's task with H and yaw overridden."""
         task = self.params.task_at(vec)
         model = replace(self.mm.model, task=task)
-        layout = F.layout_of(model, self.dtype)
+        layout = mtypes.layout_of(model, self.dtype)
         self.counter["exact"] += 1
         with jax.numpy_rank_promotion("allow"):
             return compute_map(self.mm, layout, self.n_theta, self.n_phi, progress=False)
@@ -384,7 +386,7 @@ def cell_margin(mm: MapModel, layout: Layout, i, j, theta, phi, t) -> Array:
 
     smin(hand_table / L, smax_b smin(ik_b, arm_table_b / L)) with L = ``LENGTH_SCALE``.
     """
-    m = F.cell_margins(mm, layout, i, j, theta, phi)
+    m = ref.cell_margins(mm, layout, i, j, theta, phi)
     branch = smooth_min(m["ik"], m["arm_table"] / LENGTH_SCALE, t)
     return smooth_min(m["hand_table"] / LENGTH_SCALE, smooth_max(branch, t, axis=0), t)
 
@@ -393,12 +395,12 @@ def alive_rows(mm: MapModel, n_theta: int, dtype: Any = jnp.float64) -> tuple[np
     """(class, ϑ index) of the rows that pass hand-object and pad area (they do not depend on the layout)."""
     theta = grid_angles(n_theta)
     ii, tt = np.meshgrid(np.arange(mm.n_grasp), theta, indexing="ij")
-    ho = jax.jit(jax.vmap(lambda a, t: F.hand_object_margin(mm, a, t, dtype)))
+    ho = jax.jit(jax.vmap(lambda a, t: ref.hand_object_margin(mm, a, t, dtype)))
     with jax.numpy_rank_promotion("allow"):
         hand_ok = np.asarray(
             ho(jnp.asarray(ii.ravel(), dtype=jnp.int32), jnp.asarray(tt.ravel(), dtype=dtype))
         )
-    ok = (hand_ok.reshape(ii.shape) > 0) & (F.contact_area_margin(mm, theta) >= -AREA_ROUNDOFF)
+    ok = (hand_ok.reshape(ii.shape) > 0) & (ref.contact_area_margin(mm, theta) >= -AREA_ROUNDOFF)
     aa = np.broadcast_to(np.arange(n_theta), ii.shape)
     return ii[ok].astype(np.int32), aa[ok].astype(np.int32)
 
@@ -573,7 +575,7 @@ def layout_report(
     model = model if model is not None else load_model(task)
     if model.task is not task:
         model = replace(model, task=task)
-    mm = F.map_model(model)
+    mm = mtypes.map_model(model)
     lp = layout_params(model, tuple(params), margin=margin)
     obj = objective(mm, lp, resolution)
     x0 = lp.project(lp.initial())

@@ -1,4 +1,4 @@
-"""Feasibility of (grasp class, ϑ) × (placement class, φ): the constraints of PAPER.md, one sample each.
+"""Feasibility of (grasp class, ϑ) × (placement class, φ): ONE definition of every constraint, one sample each.
 
 The model (``MapModel``: part, classes, gripper, robot) is static and closed over; the query
 (``Layout``: table point H, table centre, robot base) is a pytree, so maps can be differentiated with
@@ -16,9 +16,6 @@ and at the pick / destination situations 6 ``hand-obstacle``, 7 ``arm-obstacle``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,124 +23,11 @@ from jaxtyping import Array, Float, Int
 
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.geometry.grasps import T_object_hand
-from regrasp_jax.kinematics.ik import ik_kernel
-from regrasp_jax.model import Model
 from regrasp_jax.geometry.sdf import box_box_separation, sdf_box
+from regrasp_jax.kinematics.ik import ik_kernel
+from regrasp_jax.maps.types import ARM_OBSTACLE, ARM_TABLE, HAND_OBSTACLE, HAND_TABLE, IK, Layout, MapModel
 from regrasp_jax.task import Box
-
-REJECTED_BY_NAMES = (
-    "feasible",
-    "hand-object",
-    "contact-area",
-    "hand-table",
-    "ik",
-    "arm-table",
-    "hand-obstacle",
-    "arm-obstacle",
-)
-HAND_OBJECT, CONTACT_AREA, HAND_TABLE, IK, ARM_TABLE, HAND_OBSTACLE, ARM_OBSTACLE = range(1, 8)
-
-CONTACT_TOL = 5e-4  # m: a pad touching its feature may sit this deep (DESIGN.md plan tolerance "contact")
-CLEARANCE = 1e-3  # m: hand and arm keep this far from the table and obstacles ("clearance")
-RETREAT = 0.01  # m: the jaw opens by 2·RETREAT to let go, and the hand backs off RETREAT along −i
-N_OBJECT_POINTS = 3000  # surface samples of the part for the hand-object test (vertices, edges, faces)
-_AXIS_EPS = 1e-9  # |d × e| below this: segment parallel to a box axis, that cross axis is dropped
-
-
-@dataclass(frozen=True)
-class Layout:
-    """The query: where the table point is, where the table and the robot stand (a pytree)."""
-
-    table_point: Float[Array, "3"]  # H, m, on the table's top face
-    table_center: Float[Array, "2"]  # m, footprint centre (x, y)
-    T_world_root: Float[Array, "4 4"]  # the robot's URDF root in the cell
-
-
-jax.tree_util.register_dataclass(
-    Layout, data_fields=["table_point", "table_center", "T_world_root"], meta_fields=[]
-)
-
-
-def layout_of(model: Model, dtype: Any = jnp.float32) -> Layout:
-    """The task's own layout, as arrays of ``dtype``."""
-    t = model.task
-    return Layout(
-        jnp.asarray(t.table.point, dtype=dtype),
-        jnp.asarray(t.table.center, dtype=dtype),
-        jnp.asarray(t.T_world_root, dtype=dtype),
-    )
-
-
-@dataclass(frozen=True, eq=False)
-class MapModel:
-    """Static arrays of a model, ready to be closed over by the kernels (numpy, float64)."""
-
-    model: Model
-    T_object_grasp: np.ndarray  # (n_grasp, 4, 4)
-    T_hand_flange: np.ndarray  # (4, 4)
-    widths: np.ndarray  # (n_grasp,)
-    R_rest: np.ndarray  # (n_place, 3, 3)
-    H_object: np.ndarray  # (n_place, 3)
-    box_half: np.ndarray  # (n_box, 3) hand boxes
-    T_flange_box: np.ndarray  # (n_box, 4, 4) jaw closed
-    box_open_sign: np.ndarray  # (n_box,) +1 finger+, −1 finger−, 0 fixed parts
-    hand_i: np.ndarray  # (3,) flange frame
-    hand_k: np.ndarray  # (3,) flange frame
-    max_opening: float
-    table_size: np.ndarray  # (2,)
-    object_points: np.ndarray  # (n_point, 3) object frame
-    contact_tol: float = CONTACT_TOL
-    clearance: float = CLEARANCE
-    retreat: float = RETREAT
-    _cache: dict = field(default_factory=dict, repr=False)
-
-    @property
-    def n_grasp(self) -> int:
-        """Number of grasp classes."""
-        return len(self.widths)
-
-    @property
-    def n_place(self) -> int:
-        """Number of placement classes."""
-        return len(self.H_object)
-
-
-def map_model(
-    model: Model,
-    *,
-    contact_tol: float = CONTACT_TOL,
-    clearance: float = CLEARANCE,
-    retreat: float = RETREAT,
-    n_object_points: int = N_OBJECT_POINTS,
-) -> MapModel:
-    """Collect the static arrays the kernels need from a loaded ``Model``."""
-    if model.robot is None:
-        raise ValueError("map_model needs a model loaded with its robot")
-    g = model.gripper
-    boxes = g.boxes
-    return MapModel(
-        model=model,
-        T_object_grasp=np.asarray(model.grasps.T_object_grasp, dtype=np.float64).reshape(-1, 4, 4),
-        T_hand_flange=np.asarray(model.grasps.T_hand_flange, dtype=np.float64),
-        widths=np.asarray(model.grasps.widths, dtype=np.float64),
-        R_rest=np.asarray(model.placements.R_rest, dtype=np.float64).reshape(-1, 3, 3),
-        H_object=np.asarray(model.placements.H_object, dtype=np.float64).reshape(-1, 3),
-        box_half=np.array([b.half_extents for b in boxes], dtype=np.float64),
-        T_flange_box=np.array([b.T_flange_box for b in boxes], dtype=np.float64),
-        box_open_sign=np.array([{"finger+": 1.0, "finger-": -1.0}.get(b.name, 0.0) for b in boxes]),
-        hand_i=np.asarray(g.hand_i, dtype=np.float64),
-        hand_k=np.asarray(g.hand_k, dtype=np.float64),
-        max_opening=float(g.max_opening),
-        table_size=np.asarray(model.task.table.size, dtype=np.float64),
-        object_points=np.asarray(model.geometry.surface_samples(n_object_points), dtype=np.float64),
-        contact_tol=contact_tol,
-        clearance=clearance,
-        retreat=retreat,
-    )
-
-
-# --------------------------------------------------------------------------------------------------
-# Geometry of one sample.
+from regrasp_jax.tolerances import PARALLEL_EDGE_EPS
 
 
 def T_object_flange_at(mm: MapModel, i: Int[ArrayLike, ""], theta: Float[ArrayLike, ""], dtype) -> Array:
@@ -195,7 +79,7 @@ def segment_aabb_separation(a: Array, b: Array, center: Array, half: Array) -> A
     e = jnp.eye(3, dtype=a.dtype)
     cross = jnp.cross(h[None, :], e)  # (3, 3), rows h × e_k
     sq = jnp.sum(cross * cross, axis=1)
-    ok = sq > _AXIS_EPS**2 * jnp.maximum(jnp.sum(h * h), 1e-30)
+    ok = sq > PARALLEL_EDGE_EPS**2 * jnp.maximum(jnp.sum(h * h), 1e-30)
     n = cross / jnp.sqrt(jnp.where(ok, sq, 1.0))[:, None]
     cross_gap = jnp.abs(n @ m) - jnp.abs(n) @ half
     return jnp.maximum(jnp.max(face_gap), jnp.max(jnp.where(ok, cross_gap, -jnp.inf)))
@@ -209,10 +93,6 @@ def table_box(layout: Layout, mm: MapModel) -> tuple[Array, Array]:
     center = jnp.concatenate([layout.table_center, 0.5 * H[2:3]])
     half = jnp.concatenate([half_xy, 0.5 * H[2:3]])
     return center, half
-
-
-# --------------------------------------------------------------------------------------------------
-# Constraints on their own axes.
 
 
 def hand_object_margin(mm: MapModel, i: Int[ArrayLike, ""], theta: Float[ArrayLike, ""], dtype) -> Array:
@@ -266,7 +146,7 @@ def cell_margins(
         T_boxes, halves
     )
     hand_table = jnp.min(sep) - mm.clearance
-    q, valid, ik_margin, arm_table = _arm(mm, layout.T_world_root, T_world_flange, center, half)
+    q, valid, ik_margin, arm_table = arm(mm, layout.T_world_root, T_world_flange, center, half)
     del valid
     return {"hand_table": hand_table, "ik": ik_margin, "arm_table": arm_table, "q": q}
 
@@ -274,7 +154,7 @@ def cell_margins(
 cell_margins_jit = jax.jit(cell_margins, static_argnums=0)
 
 
-def _arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array, half: Array):
+def arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array, half: Array):
     """IK at the flange pose and, per branch, the arm's clearance from one axis-aligned box."""
     robot = mm.model.robot
     assert robot is not None
@@ -304,10 +184,6 @@ def cell_codes(mm: MapModel, layout: Layout, i, j, theta, phi) -> tuple[Array, A
         jnp.where(~jnp.any(ik_ok), IK, jnp.where(~jnp.any(arm_ok), ARM_TABLE, 0)),
     ).astype(jnp.uint8)
     return code, branch
-
-
-# --------------------------------------------------------------------------------------------------
-# Situations: the pick (start) and destination (goal) poses with their obstacle boxes.
 
 
 def situation_codes(
@@ -370,23 +246,3 @@ def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:
     T = np.array([b.T_world_box for b in obstacles], dtype=np.float64).reshape(-1, 4, 4)
     half = np.array([0.5 * np.asarray(b.size) for b in obstacles], dtype=np.float64).reshape(-1, 3)
     return jnp.asarray(T, dtype=dtype), jnp.asarray(half, dtype=dtype)
-
-
-__all__ = [
-    "CLEARANCE",
-    "CONTACT_TOL",
-    "REJECTED_BY_NAMES",
-    "RETREAT",
-    "Layout",
-    "MapModel",
-    "cell_codes",
-    "cell_margins",
-    "contact_area_margin",
-    "hand_boxes",
-    "hand_object_margin",
-    "layout_of",
-    "map_model",
-    "segment_aabb_separation",
-    "situation_codes",
-    "table_box",
-]

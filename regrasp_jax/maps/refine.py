@@ -36,7 +36,7 @@ arm-table, per branch and capsule
 A span is feasible when the hand is clear and some branch is alive (every IK and capsule margin proved
 positive), infeasible when the hand is blocked or every branch is dead (some margin proved negative);
 the others are refined. Every verdict at a sample comes from the map kernel itself
-(``maps.compute_rows`` at the same φ values as the dense grid), so sampled cells equal the dense map's.
+(``maps.driver.compute_rows`` at the same φ values as the dense grid), so sampled cells equal the dense map's.
 """
 
 from __future__ import annotations
@@ -53,11 +53,15 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 from tqdm.auto import tqdm
 
+from regrasp_jax.frames import grid_angles
+from regrasp_jax.kinematics.chain import chain_frames
+from regrasp_jax.kinematics.opw import OPWConstants, opw_branches
+from regrasp_jax.kinematics.terms import rot_apply, vadd
 from regrasp_jax.maps import reference as F
-from regrasp_jax.kinematics import ik as IK
-from regrasp_jax.maps import fused as maps
-from regrasp_jax.kinematics import robot as RB
-from regrasp_jax.maps.reference import Layout, MapModel
+from regrasp_jax.maps.driver import BYTES_PER_CELL, compute_rows, kernels_for, row_stage
+from regrasp_jax.maps.fused import ROW_UNDECIDED
+from regrasp_jax.maps.types import Layout, MapModel
+from regrasp_jax.tolerances import ik_tolerances
 
 FEASIBLE, UNKNOWN, INFEASIBLE = 1, 0, -1
 DEFAULT_STEPS = (8, 1)
@@ -104,15 +108,15 @@ class _Constants:
 def _constants(mm: MapModel, dtype: Any) -> _Constants:
     robot = mm.model.robot
     assert robot is not None
-    K = IK.OPWConstants.of(robot.ik_params)
-    _, _, sing_eps = IK._tolerances(dtype)
+    K = OPWConstants.of(robot.ik_params)
+    _, _, sing_eps = ik_tolerances(dtype)
     return _Constants(
         b=K.b,
         c2=K.c2,
         k=math.hypot(K.a2, K.c3),
         limited=np.array(K.limited, dtype=bool),
         capsule_frame=np.asarray(robot.capsule_frame, dtype=np.int64),
-        flange_fixed=np.array([entry[0] == "flange" for entry in maps._capsule_plan(robot)], dtype=bool),
+        flange_fixed=np.array([entry[0] == "flange" for entry in kernels_for(mm).tables.capsules], dtype=bool),
         sing_eps=float(sing_eps),
         eps=CERT_EPS[jnp.dtype(dtype).name],
     )
@@ -173,7 +177,7 @@ def sample_margins(
     R_wr, p_wr = layout.T_world_root[:3, :3], layout.T_world_root[:3, 3]
     R_rf = R_wr.T @ T_wf[:3, :3]
     p_rf = R_wr.T @ (T_wf[:3, 3] - p_wr)
-    br = IK.opw_branches(P, R_rf, p_rf)
+    br = opw_branches(P, R_rf, p_rf)
     Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
     R_bt = Rb.T @ R_rf @ Rt.T
     p_bt = Rb.T @ (p_rf - pb) - R_bt @ pt
@@ -187,8 +191,8 @@ def sample_margins(
 
     # capsule ends and their distances from the joint axes, as scalar terms per branch (8,): XLA
     # fuses these into one loop, where stacked (8, C, 3) arrays and tiny matmuls would not
-    frames = RB.chain_frames(robot.chain, br["q"])[:6]  # after joints 0..5, root frame
-    axis_terms = [RB._rot_apply(R, robot.chain.axes[m]) for m, (R, _) in enumerate(frames)]
+    frames = chain_frames(robot.chain, br["q"])[:6]  # after joints 0..5, root frame
+    axis_terms = [rot_apply(R, robot.chain.axes[m]) for m, (R, _) in enumerate(frames)]
     ident: Any = (((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 0.0))
     ends_w: list[list[Any]] = [[], []]
     dist: list[Any] = []
@@ -198,7 +202,7 @@ def sample_margins(
         per_end = []
         for e, local in enumerate((robot.capsule_a_local[cap], robot.capsule_b_local[cap])):
             v: Any = tuple(float(x) for x in local)
-            x = RB._vadd(RB._rot_apply(R_k, v), p_k)  # root frame
+            x = vadd(rot_apply(R_k, v), p_k)  # root frame
             ends_w[e].append([sum(R_wr[r, m] * x[m] for m in range(3)) + p_wr[r] for r in range(3)])
             row = []
             for m in range(6):
@@ -377,22 +381,21 @@ def _kernels(mm: MapModel, C: _Constants, m: int):
 
     Two functions, not one nested vmap: XLA compiles the pair about five times faster.
     """
-    if ("refine", "samples") not in mm._cache:
-        mm._cache[("refine", "samples")] = jax.jit(
-            jax.vmap(lambda lay, a, b, t, p: sample_margins(mm, lay, a, b, t, p), (None, 0, 0, 0, 0))
-        )
-    if ("refine", m) not in mm._cache:
-        n_seg = _CERT_SAMPLES // m
+    kc = kernels_for(mm)
+    samples = kc.jitted(
+        "refine_samples",
+        jax.vmap(lambda lay, a, b, t, p: sample_margins(mm, lay, a, b, t, p), (None, 0, 0, 0, 0)),
+    )
+    n_seg = _CERT_SAMPLES // m
 
-        def spans(S, h, undecided):
-            S = {k: v[: n_seg * m].reshape(n_seg, m, *v.shape[1:]) for k, v in S.items()}
-            A = {k: v[:, :-1] for k, v in S.items()}
-            B = {k: v[:, 1:] for k, v in S.items()}
-            one = lambda a, b, u: certify_span(C, a, b, h, u)  # noqa: E731
-            return jax.vmap(jax.vmap(one, (0, 0, None)), (0, 0, 0))(A, B, undecided)
+    def spans(S, h, undecided):
+        S = {k: v[: n_seg * m].reshape(n_seg, m, *v.shape[1:]) for k, v in S.items()}
+        A = {k: v[:, :-1] for k, v in S.items()}
+        B = {k: v[:, 1:] for k, v in S.items()}
+        one = lambda a, b, u: certify_span(C, a, b, h, u)  # noqa: E731
+        return jax.vmap(jax.vmap(one, (0, 0, None)), (0, 0, 0))(A, B, undecided)
 
-        mm._cache[("refine", m)] = jax.jit(spans)
-    return mm._cache[("refine", "samples")], mm._cache[("refine", m)]
+    return samples, kc.jitted(f"refine_spans_{m}_{C.eps:g}", spans)
 
 
 def _certify(mm, C, layout, i, j, theta, phis, h, undecided, bar) -> np.ndarray:
@@ -427,14 +430,14 @@ def _verdicts(mm, layout, rows, i, j, theta, stage, columns, phi, grid, evaluate
     """Map-kernel verdicts of ``rows`` (indices into i, j, ϑ, stage) at grid ``columns`` (w,), into grid."""
     if len(rows) == 0 or len(columns) == 0:
         return 0
-    out = maps.compute_rows(
+    out = compute_rows(
         mm,
         layout,
         i[rows],
         j[rows],
         theta[rows],
         phi[columns],
-        budget=_VERDICT_ROWS * maps._BYTES_PER_CELL * len(columns),
+        budget=_VERDICT_ROWS * BYTES_PER_CELL * len(columns),
         progress=False,
         stage=(stage[0][rows], stage[1][rows]),
     )
@@ -477,12 +480,12 @@ def refined_map(
     shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
     grid = np.zeros((int(np.prod(shape[:3])), n_phi), dtype=bool)
     evaluated = np.zeros_like(grid)
-    theta, phi = maps.grid_angles(n_theta), maps.grid_angles(n_phi)
+    theta, phi = grid_angles(n_theta), grid_angles(n_phi)
     ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n_theta), indexing="ij")
     i_all, j_all, th_all = ii.ravel().astype(np.int32), jj.ravel().astype(np.int32), theta[aa.ravel()]
-    stage = maps.row_stage(mm, layout, i_all, j_all, th_all)
+    stage = row_stage(mm, layout, i_all, j_all, th_all)
     rows = np.flatnonzero(stage[0] == 0)  # the rows the dense map sends to its cell stage
-    undecided = stage[1] == maps.ROW_UNDECIDED
+    undecided = stage[1] == ROW_UNDECIDED
     n_cells = n_cert = contradicted = 0
     spans = np.zeros((len(steps) - 1, 3), dtype=np.int64)
     # segments (row, first column) of width seg_width, sampled every `step` columns on each level;

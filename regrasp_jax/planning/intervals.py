@@ -19,8 +19,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from regrasp_jax.errors import RegraspInputError
-
-TAU = 2.0 * math.pi
+from regrasp_jax.frames import TAU, grid_angles
 
 #: One float below 2π: where a refined lower end that reached 2π itself is put, to keep lo < 2π.
 _BELOW_TAU = float(np.nextafter(TAU, 0.0))
@@ -29,11 +28,6 @@ _BELOW_TAU = float(np.nextafter(TAU, 0.0))
 AnglePredicate = Callable[[np.ndarray], Any]
 #: A predicate over many rows: flat row indices (m,), angles (m,) → bool (m,).
 RowPredicate = Callable[[np.ndarray, np.ndarray], Any]
-
-
-def grid_angles(n: int) -> Float[np.ndarray, " n"]:
-    """The n sample angles 2π·a/n (rad) of a grid row; the exact values membership is tested at."""
-    return TAU * np.arange(n) / n
 
 
 def _unwrapped_sample(index: np.ndarray, n: int) -> np.ndarray:

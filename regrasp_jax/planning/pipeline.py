@@ -10,10 +10,13 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.maps import reference as F
 from regrasp_jax.files import enable_compilation_cache
-from regrasp_jax.maps.reference import Layout, MapModel
-from regrasp_jax.maps.fused import FeasibilityMap, Rows, SituationMap, cached_map, compute_rows, situation_map
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.driver import Rows, compute_rows
+from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, situation_map
+from regrasp_jax.maps.store import cached_map
+from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model, load_model
 from regrasp_jax.task import Task
 
@@ -70,8 +73,8 @@ def prepare(
     if use_cache:
         enable_compilation_cache()  # a later process loads the compiled kernels instead of compiling
     model = load_model(task, object_dir=object_dir)
-    mm = F.map_model(model)
-    layout = F.layout_of(model, dtype)
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, dtype)
     t1 = time.perf_counter()
     fmap, from_cache = cached_map(
         mm, layout, task.n_theta, task.n_phi, use_cache=use_cache, progress=progress
@@ -169,7 +172,7 @@ def endpoints(prep: Prepared, rows: Any) -> tuple[Any, Any]:
 
 def map_diagnosis(prep: Prepared) -> str:
     """Which constraint blocks the regrasp place, the pick and the destination, in words."""
-    names = F.REJECTED_BY_NAMES
+    names = mtypes.REJECTED_BY_NAMES
     H = np.round(prep.fmap.table_point, 3).tolist()
     parts = []
     if prep.model.grasps.n_grasp == 0:
@@ -178,11 +181,11 @@ def map_diagnosis(prep: Prepared) -> str:
     if not np.any(codes == 0):
         counts = np.bincount(codes.ravel(), minlength=len(names))
         # the regrasp map holds codes up to arm-table only (obstacle codes belong to situations)
-        if counts[F.IK] and not counts[F.ARM_TABLE]:
+        if counts[mtypes.IK] and not counts[mtypes.ARM_TABLE]:
             parts.append(f"H = {H} is out of reach for every grasp: IK fails for all φ")
-        elif counts[F.ARM_TABLE]:
+        elif counts[mtypes.ARM_TABLE]:
             parts.append(f"at H = {H} the arm hits the table wherever IK reaches the part")
-        elif counts[F.HAND_TABLE]:
+        elif counts[mtypes.HAND_TABLE]:
             parts.append(f"at H = {H} every grasp's hand hits the table")
         else:
             parts.append("no grasp class is clear of the part")
@@ -221,7 +224,7 @@ def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
     fmap = prep.fmap
     failures = []
     with jax.enable_x64(True):
-        layout = F.layout_of(model, jnp.float64)
+        layout = mtypes.layout_of(model, jnp.float64)
         for cands, phis in choose_angles(result.path, fmap.grid, rows, fmap.theta):
             try:
                 plan = _concrete_plan(prep, layout, result.path, cands, phis, base, info)
@@ -247,14 +250,14 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     gc = model.grasps
     grasps = []
     for c in cands:
-        T_of = np.asarray(F.T_object_flange_at(mm, c.cls, c.theta, jnp.float64))
+        T_of = np.asarray(ref.T_object_flange_at(mm, c.cls, c.theta, jnp.float64))
         grasps.append(GraspStep(c.cls, gc.kinds[c.cls], float(c.theta), float(gc.widths[c.cls]), T_of))
     placements = []
     for s, b in enumerate(phis):
         j = int(path[2 * s + 1].cls)
         phi = float(fmap.phi[b])
-        m_a = F.cell_margins_jit(mm, layout, cands[s].cls, j, cands[s].theta, phi)
-        m_b = F.cell_margins_jit(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
+        m_a = ref.cell_margins_jit(mm, layout, cands[s].cls, j, cands[s].theta, phi)
+        m_b = ref.cell_margins_jit(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
         ok_a = (
             (np.asarray(m_a["ik"]) > 0) & (np.asarray(m_a["arm_table"]) > 0) & (float(m_a["hand_table"]) > 0)
         )
@@ -265,7 +268,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
             raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
         qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
         ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
-        T_wo = np.asarray(F.T_world_object_at(mm, jnp.asarray(j), jnp.asarray(phi), layout.table_point))
+        T_wo = np.asarray(ref.T_world_object_at(mm, jnp.asarray(j), jnp.asarray(phi), layout.table_point))
         placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb]))
     task = model.task
     q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
@@ -284,15 +287,15 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
 
 def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> np.ndarray:
     mm = prep.mm
-    T_obs, half_obs = F.obstacle_arrays(situation.obstacles, jnp.float64)
+    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, jnp.float64)
     T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
-    code, branch = F.situation_codes(mm, layout.T_world_root, T_wo, T_obs, half_obs, cand.cls, cand.theta)
+    code, branch = ref.situation_codes(mm, layout.T_world_root, T_wo, T_obs, half_obs, cand.cls, cand.theta)
     if int(code) != 0:
         raise _NoBranch(
-            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({F.REJECTED_BY_NAMES[int(code)]})"
+            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({mtypes.REJECTED_BY_NAMES[int(code)]})"
         )
     T_world_flange = np.asarray(T_wo) @ np.asarray(
-        F.T_object_flange_at(mm, cand.cls, cand.theta, jnp.float64)
+        ref.T_object_flange_at(mm, cand.cls, cand.theta, jnp.float64)
     )
     T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
     robot = prep.model.robot

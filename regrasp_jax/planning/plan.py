@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from regrasp_jax.verify.checks import CLEARANCE_TOL, CONTACT_TOL, POSE_TOL, Check, PlanChecker, VerificationError
+from regrasp_jax.verify.checks import (
+    CLEARANCE_TOL,
+    CONTACT_TOL,
+    POSE_TOL,
+    Check,
+    PlanChecker,
+    VerificationError,
+)
 
 PLAN_SCHEMA = "regrasp-plan/1"
 

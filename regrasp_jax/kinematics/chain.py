@@ -1,0 +1,91 @@
+"""``Chain``: the constant kinematics of a 6R serial chain, and its forward kinematics (JAX terms and numpy)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from regrasp_jax._typing import ArrayLike
+from regrasp_jax.kinematics.terms import (
+    Rot,
+    Vec,
+    axis_rot,
+    const_frame,
+    rot_apply,
+    rot_mul,
+    snap,
+    terms_to_matrix,
+    vadd,
+)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Hashable kinematic constants of a 6R chain (static data for jit; floats only).
+
+    ``T_prev_joint[k]``: from the frame after joint k-1's rotation (the root for k = 0) to joint k's
+    frame, as a 4x4 nested tuple; ``axes[k]``: joint k's unit axis in its own frame;
+    ``T_last_flange``: from the frame after joint 5 to the flange.
+    """
+
+    T_prev_joint: tuple[tuple[tuple[float, ...], ...], ...]
+    axes: tuple[tuple[float, float, float], ...]
+    T_last_flange: tuple[tuple[float, ...], ...]
+
+    @staticmethod
+    def from_arrays(
+        T_prev_joint: Sequence[np.ndarray], axes: Sequence[np.ndarray], T_last_flange: np.ndarray
+    ):
+        """Build from numpy 4x4 transforms and axes."""
+        tup = lambda T: tuple(tuple(float(v) for v in row) for row in np.asarray(T, dtype=np.float64))  # noqa: E731
+        ax = tuple(tuple(snap(v) for v in np.asarray(a, dtype=np.float64)) for a in axes)
+        return Chain(tuple(tup(T) for T in T_prev_joint), ax, tup(T_last_flange))  # type: ignore[arg-type]
+
+
+def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> list[tuple[Rot, Vec]]:
+    """Root-frame poses as scalar terms: [frame after joint 0, ..., after joint 5, flange] (7 entries)."""
+    q = jnp.asarray(q)
+    frames: list[tuple[Rot, Vec]] = []
+    R: Rot = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    p: Vec = (0.0, 0.0, 0.0)
+    for k in range(6):
+        Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
+        p = vadd(rot_apply(R, pc), p)
+        R = rot_mul(R, Rc)
+        R = rot_mul(R, axis_rot(chain.axes[k], jnp.cos(q[..., k]), jnp.sin(q[..., k])))
+        frames.append((R, p))
+    Rc, pc = const_frame(np.asarray(chain.T_last_flange))
+    frames.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
+    return frames
+
+
+def chain_fk(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> Float[Array, "*batch 4 4"]:
+    """T_root_flange (..., 4, 4) for q (..., 6) rad."""
+    q = jnp.asarray(q)
+    if not jnp.issubdtype(q.dtype, jnp.floating):
+        q = q.astype(jnp.result_type(float))
+    R, p = chain_frames(chain, q)[-1]
+    return terms_to_matrix(R, p, q.shape[:-1], q.dtype)
+
+
+def axis_angle(u, t):
+    u = np.asarray(u, dtype=np.float64)
+    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
+
+
+def chain_fk_numpy(chain: Chain, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """float64 numpy FK of one q (6,): (joint frames before each rotation [6 x 4x4], T_root_flange)."""
+    T = np.eye(4)
+    joint_frames = []
+    for k in range(6):
+        T = T @ np.asarray(chain.T_prev_joint[k])
+        joint_frames.append(T.copy())
+        Rk = np.eye(4)
+        Rk[:3, :3] = axis_angle(chain.axes[k], q[k])
+        T = T @ Rk
+    return joint_frames, T @ np.asarray(chain.T_last_flange)

@@ -1,0 +1,181 @@
+"""What every IK family shares: the parameters pytree, the validity rule of a branch, and safe math.
+
+A branch is valid iff it is reachable, inside the joint limits and FK(q) matches the target (the
+tolerances of `regrasp_jax.tolerances`); its margin (rad) is > 0 exactly where it is valid. A family
+(`kinematics.opw`, `kinematics.numeric`, …) is an `IKFamily`: a builder that derives its parameters from
+a chain (or says why it does not apply) and a kernel for ONE pose, batched with ``vmap``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from regrasp_jax.kinematics.chain import Chain, chain_frames
+from regrasp_jax.tolerances import ik_tolerances
+
+TINY = 1e-30
+
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class IKParams:
+    """IK constants for one arm (a pytree: arrays are leaves; chain, flags and scales are static).
+
+    OPW: ``a1 a2 b c1 c2 c3 c4`` m (0-d), ``offsets`` (6,) rad, ``signs`` (6,) ±1, ``R_root_base`` (3, 3),
+    ``p_root_base`` (3,), ``R_tool_flange`` (3, 3), ``p_tool_flange`` (3,) m; ``lower``/``upper`` (6,)
+    rad; ``seeds`` (8, 6) rad for the numeric fallback; ``reach_scale`` m turns reach slack into rad.
+    """
+
+    a1: Array
+    a2: Array
+    b: Array
+    c1: Array
+    c2: Array
+    c3: Array
+    c4: Array
+    offsets: Array
+    signs: Array
+    lower: Array
+    upper: Array
+    R_root_base: Array
+    p_root_base: Array
+    R_tool_flange: Array
+    p_tool_flange: Array
+    seeds: Array
+    chain: Chain
+    family: str  # the `IKFamily` name: "opw", "numeric"
+    reach_scale: float
+
+    @property
+    def is_opw(self) -> bool:
+        """Whether the arm has the OPW closed form."""
+        return self.family == "opw"
+
+    def describe(self) -> dict[str, Any]:
+        """The OPW parameters as plain floats (for reports)."""
+        out: dict[str, Any] = {k: float(getattr(self, k)) for k in ("a1", "a2", "b", "c1", "c2", "c3", "c4")}
+        out["offsets"] = [float(v) for v in np.asarray(self.offsets)]
+        out["signs"] = [int(v) for v in np.asarray(self.signs)]
+        return out
+
+
+_DATA_FIELDS = [
+    "a1", "a2", "b", "c1", "c2", "c3", "c4", "offsets", "signs", "lower", "upper",
+    "R_root_base", "p_root_base", "R_tool_flange", "p_tool_flange", "seeds",
+]  # fmt: skip
+
+
+jax.tree_util.register_dataclass(
+    IKParams, data_fields=_DATA_FIELDS, meta_fields=["chain", "family", "reach_scale"]
+)
+
+
+Kernel = Callable[[IKParams, Any, Any], tuple[Array, Array, Array]]
+
+
+@dataclass(frozen=True)
+class IKFamily:
+    """One family of arms: ``build(chain, lower, upper)`` → (params or None, why not); ``kernel``.
+
+    ``kernel(params, R_root_flange (3, 3), p_root_flange (3,))`` → q (n_branch, 6) rad, valid
+    (n_branch,), margin (n_branch,) rad; written for one pose.
+    """
+
+    name: str
+    n_branch: int
+    build: Callable[[Chain, np.ndarray, np.ndarray], tuple[IKParams | None, str]]
+    kernel: Kernel
+
+
+def safe_sqrt(x):
+    return jnp.sqrt(jnp.where(x > TINY, x, TINY))
+
+
+def safe_atan2(y, x, default):
+    """atan2 with a finite gradient everywhere; ``default`` where (x, y) = (0, 0)."""
+    ok = x * x + y * y > TINY
+    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), default)
+
+
+def safe_acos(a):
+    a = jnp.clip(a, -1.0, 1.0)
+    return jnp.arctan2(safe_sqrt(1.0 - a * a), a)
+
+
+def wrap_to_limits(q, lower, upper):
+    """The representative q + 2πk nearest the centre of each joint's range."""
+    c = jnp.broadcast_to(0.5 * (lower + upper), q.shape)
+    d = q - c
+    return c + d - TWO_PI * jnp.round(d / TWO_PI)
+
+
+def fk_errors(chain: Chain, q, R_t, p_t):
+    """Largest position (m) and rotation-entry errors of FK(q) against the target; q (..., 6)."""
+    R, p = chain_frames(chain, q)[-1]
+    ep = jnp.max(jnp.stack([jnp.abs(p[i] - p_t[i]) for i in range(3)], axis=-1), axis=-1)
+    er = jnp.max(
+        jnp.stack([jnp.abs(R[i][j] - R_t[i, j]) for i in range(3) for j in range(3)], axis=-1), axis=-1
+    )
+    return ep, er
+
+
+def finish(P: IKParams, q, margin_raw, R_t, p_t):
+    """valid and margin (> 0 exactly where valid) from branch joints and their raw slack."""
+    pos_tol, rot_tol, _ = ik_tolerances(q.dtype)
+    ep, er = fk_errors(P.chain, q, R_t, p_t)
+    fk_ok = (ep <= pos_tol) & (er <= rot_tol)
+    finite = jnp.all(jnp.isfinite(q), axis=-1) & jnp.isfinite(margin_raw)
+    valid = (margin_raw > 0) & fk_ok & finite
+    margin = jnp.where(fk_ok & finite, margin_raw, jnp.minimum(margin_raw, -pos_tol))
+    margin = jnp.where(jnp.isfinite(margin), margin, -1.0)
+    return jnp.where(jnp.isfinite(q), q, 0.0), valid, margin
+
+
+def numeric_seeds(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """8 fixed seeds: joints 1, 3, 5 at centre ± min(range/4, π/2), the others at their centre."""
+    c = 0.5 * (lower + upper)
+    d = np.minimum(0.25 * (upper - lower), 0.5 * np.pi)
+    out = np.tile(c, (8, 1))
+    for i in range(8):
+        for bit, j in enumerate((0, 2, 4)):
+            out[i, j] += d[j] if (i >> bit) & 1 else -d[j]
+    return out
+
+
+def make_params(
+    p: dict[str, Any], chain: Chain, lower: np.ndarray, upper: np.ndarray, family: str, reach_scale: float
+) -> IKParams:
+    """An ``IKParams`` from a dict of OPW-style constants (``a1 … c4``, ``offsets``, ``signs``,
+    ``T_root_base``, ``T_tool_flange``); families without such constants pass placeholders."""
+    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    return IKParams(
+        a1=f(p["a1"]),
+        a2=f(p["a2"]),
+        b=f(p["b"]),
+        c1=f(p["c1"]),
+        c2=f(p["c2"]),
+        c3=f(p["c3"]),
+        c4=f(p["c4"]),
+        offsets=f(p["offsets"]),
+        signs=f(p["signs"]),
+        lower=f(lower),
+        upper=f(upper),
+        R_root_base=f(p["T_root_base"][:3, :3]),
+        p_root_base=f(p["T_root_base"][:3, 3]),
+        R_tool_flange=f(p["T_tool_flange"][:3, :3]),
+        p_tool_flange=f(p["T_tool_flange"][:3, 3]),
+        seeds=f(numeric_seeds(lower, upper)),
+        chain=chain,
+        family=family,
+        reach_scale=reach_scale,
+    )

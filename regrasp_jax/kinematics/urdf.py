@@ -1,0 +1,320 @@
+"""URDF intake: the file validated as XML (defusedxml, no entity expansion), the serial chain read in
+float64 from our own parse and cross-checked with pytorch-kinematics (the parser of record), collision
+primitives turned into conservative capsules."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import defusedxml
+import defusedxml.ElementTree as DET
+import numpy as np
+
+from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.frames import pose_matrix
+from regrasp_jax.kinematics.chain import Chain
+
+# Limits given to a `continuous` joint: one turn either way, as UR-style arms state theirs.
+CONTINUOUS_LIMIT = 2.0 * math.pi
+
+
+def _floats(text: str | None, n: int, default: Sequence[float], file: Path, what: str) -> np.ndarray:
+    if text is None:
+        return np.asarray(default, dtype=np.float64)
+    try:
+        vals = np.asarray([float(v) for v in text.split()], dtype=np.float64)
+    except ValueError:
+        raise RegraspInputError(
+            f"{what}: {text!r} is not {n} numbers", file=file, fix="write plain numbers"
+        ) from None
+    if vals.shape != (n,) or not np.all(np.isfinite(vals)):
+        raise RegraspInputError(f"{what}: {text!r} is not {n} finite numbers", file=file)
+    return vals
+
+
+def _origin(el: Any, file: Path, what: str) -> np.ndarray:
+    o = el.find("origin")
+    if o is None:
+        return np.eye(4)
+    xyz = _floats(o.get("xyz"), 3, (0, 0, 0), file, f"{what} origin xyz")
+    rpy = _floats(o.get("rpy"), 3, (0, 0, 0), file, f"{what} origin rpy")
+    return pose_matrix(xyz, rpy)
+
+
+def _read_xml(path: Path) -> tuple[Any, str]:
+    if not path.is_file():
+        raise RegraspInputError(
+            "URDF file not found", file=path, fix="give an existing .urdf path or builtin:NAME"
+        )
+    data = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        root = DET.fromstring(data)
+    except defusedxml.DefusedXmlException as e:
+        raise RegraspInputError(
+            f"URDF refused: it declares XML entities or a DTD ({type(e).__name__})",
+            file=path,
+            fix="remove the <!DOCTYPE>/<!ENTITY> declarations; URDFs need none",
+        ) from None
+    except DET.ParseError as e:
+        raise RegraspInputError(f"malformed XML ({e})", file=path, fix="fix the XML syntax") from None
+    if root.tag != "robot":
+        raise RegraspInputError(f"root element is <{root.tag}>, not <robot>", file=path)
+    return root, data
+
+
+def _parse_tree(root: Any, path: Path):
+    links: dict[str, Any] = {}
+    for el in root.findall("link"):
+        name = el.get("name")
+        if not name:
+            raise RegraspInputError("a <link> has no name", file=path)
+        if name in links:
+            raise RegraspInputError(f"link {name!r} is defined twice", file=path)
+        links[name] = el
+    joints: dict[str, Any] = {}
+    parent_of: dict[str, str] = {}
+    children: dict[str, list[str]] = {n: [] for n in links}
+    for el in root.findall("joint"):
+        name = el.get("name") or "?"
+        p_el, c_el = el.find("parent"), el.find("child")
+        parent = None if p_el is None else p_el.get("link")
+        child = None if c_el is None else c_el.get("link")
+        if parent not in links or child not in links:
+            raise RegraspInputError(
+                f"joint {name!r} names a parent {parent!r} or child {child!r} that is not a <link>", file=path
+            )
+        if child in parent_of:
+            raise RegraspInputError(
+                f"link {child!r} is the child of two joints ({joints[parent_of[child]].get('name')!r} and "
+                f"{name!r}): the links form a cycle or a merge, not a tree",
+                file=path,
+            )
+        joints[child] = el
+        parent_of[child] = parent
+        children[parent].append(child)
+    roots = [n for n in links if n not in parent_of]
+    if len(roots) != 1:
+        what = "no root link (the joints form a cycle)" if not roots else f"{len(roots)} root links {roots}"
+        raise RegraspInputError(f"the URDF has {what}; a serial arm has exactly one", file=path)
+    seen, stack = set(), [roots[0]]
+    while stack:
+        n = stack.pop()
+        seen.add(n)
+        stack.extend(children[n])
+    if len(seen) != len(links):
+        missing = sorted(set(links) - seen)
+        raise RegraspInputError(
+            f"links {missing} are not reachable from the root: the joints form a cycle", file=path
+        )
+    return links, joints, parent_of, children, roots[0]
+
+
+def _path_to(link: str, parent_of: dict[str, str]) -> list[str]:
+    out = [link]
+    while out[-1] in parent_of:
+        out.append(parent_of[out[-1]])
+    return out[::-1]
+
+
+def _moving(el: Any) -> bool:
+    return el.get("type") != "fixed"
+
+
+def _choose_flange(links, joints, parent_of, children) -> str:
+    if "tool0" in links:
+        return "tool0"
+    leaves = [n for n in links if not children[n]]
+
+    def score(n: str) -> tuple[int, int]:
+        path = _path_to(n, parent_of)
+        return sum(_moving(joints[c]) for c in path[1:]), len(path)
+
+    return max(leaves, key=score)
+
+
+def _capsules_of(link_el: Any, file: Path) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Collision primitives of one link as capsules (a, b, r) in the link frame (conservative bounds)."""
+    out = []
+    for col in link_el.findall("collision"):
+        T = _origin(col, file, f"link {link_el.get('name')!r} collision")
+        geom = col.find("geometry")
+        if geom is None or len(geom) == 0:
+            continue
+        g = geom[0]
+        name = link_el.get("name")
+        if g.tag in ("cylinder", "capsule"):
+            r = float(_floats(g.get("radius"), 1, (0,), file, f"link {name!r} {g.tag} radius")[0])
+            L = float(_floats(g.get("length"), 1, (0,), file, f"link {name!r} {g.tag} length")[0])
+            a_loc, b_loc = np.array([0, 0, -L / 2]), np.array([0, 0, L / 2])
+        elif g.tag == "sphere":
+            r = float(_floats(g.get("radius"), 1, (0,), file, f"link {name!r} sphere radius")[0])
+            a_loc = b_loc = np.zeros(3)
+        elif g.tag == "box":
+            size = _floats(g.get("size"), 3, (0, 0, 0), file, f"link {name!r} box size")
+            k = int(np.argmax(size))
+            others = np.delete(size, k)
+            # the capsule around the box's long axis whose radius reaches the cross-section's corners
+            r = 0.5 * float(np.hypot(*others))
+            a_loc, b_loc = np.zeros(3), np.zeros(3)
+            a_loc[k], b_loc[k] = -size[k] / 2, size[k] / 2
+        else:
+            # Mesh files are never opened (collisions are primitives); a missing one is only reported.
+            filename = g.get("filename") if g.tag == "mesh" else None
+            missing = ""
+            if filename and "://" not in filename:
+                mesh_path = Path(filename) if Path(filename).is_absolute() else file.parent / filename
+                if not mesh_path.is_file():
+                    missing = f"; its file {filename!r} does not exist either"
+            warnings.warn(
+                f"{file}: link {name!r} has <{g.tag}> collision geometry, which is not turned into a capsule "
+                f"(use cylinder, sphere or box){missing}",
+                stacklevel=3,
+            )
+            continue
+        if r <= 0:
+            raise RegraspInputError(f"link {name!r} collision {g.tag} has radius {r} <= 0", file=file)
+        out.append(((T[:3, :3] @ a_loc + T[:3, 3]), (T[:3, :3] @ b_loc + T[:3, 3]), r))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ArmDescription:
+    """What a URDF says about a 6R arm: the chain, joint limits and collision capsules (numpy, SI units).
+
+    Capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m in the frame after joint
+    ``capsule_frame`` (−1 = root), radii ``capsule_radii`` (n_capsule,) m.
+    """
+
+    name: str
+    source: str
+    root_link: str
+    flange_link: str
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    chain: Chain
+    capsule_links: tuple[str, ...]
+    capsule_frame: np.ndarray
+    capsule_a_local: np.ndarray
+    capsule_b_local: np.ndarray
+    capsule_radii: np.ndarray
+
+
+def read_arm(path: Path) -> ArmDescription:
+    """Read and validate a URDF's root-to-flange chain (pytorch-kinematics checks the joints it reads).
+
+    Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity declarations, a
+    non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain, missing limits.
+    """
+    import pytorch_kinematics as pk
+
+    xml_root, data = _read_xml(path)
+    links, joints, parent_of, children, root_link = _parse_tree(xml_root, path)
+    flange = _choose_flange(links, joints, parent_of, children)
+    path_links = _path_to(flange, parent_of)
+    moving = [c for c in path_links[1:] if _moving(joints[c])]
+    for c in moving:
+        el = joints[c]
+        jtype = el.get("type")
+        if jtype not in ("revolute", "continuous"):
+            raise RegraspInputError(
+                f"joint {el.get('name')!r} on the arm's chain is {jtype!r}; only revolute joints are supported",
+                file=path,
+                fix="model a 6R arm (a linear track or gripper joint belongs off the root-to-flange chain)",
+            )
+    if len(moving) != 6:
+        raise RegraspInputError(
+            f"the chain {root_link!r} → {flange!r} has {len(moving)} revolute joints; only 6-joint arms are "
+            "supported",
+            file=path,
+            fix="give a 6-joint serial arm (redundant arms are not supported yet)",
+        )
+    lower, upper, axes = [], [], []
+    for c in moving:
+        el = joints[c]
+        jname = el.get("name")
+        ax_el = el.find("axis")
+        if ax_el is None or ax_el.get("xyz") is None:
+            raise RegraspInputError(
+                f"joint {jname!r} has no <axis xyz>",
+                file=path,
+                fix="state the axis (tools disagree on the default)",
+            )
+        ax = _floats(ax_el.get("xyz"), 3, (1, 0, 0), file=path, what=f"joint {jname!r} axis")
+        if np.linalg.norm(ax) < 1e-9:
+            raise RegraspInputError(f"joint {jname!r} has a zero axis", file=path)
+        axes.append(ax / np.linalg.norm(ax))
+        if el.get("type") == "continuous":
+            lower.append(-CONTINUOUS_LIMIT)
+            upper.append(CONTINUOUS_LIMIT)
+            continue
+        lim = el.find("limit")
+        if lim is None or lim.get("lower") is None or lim.get("upper") is None:
+            raise RegraspInputError(
+                f"revolute joint {jname!r} has no <limit lower=... upper=...>",
+                file=path,
+                fix="add the joint's range in rad, or declare it continuous",
+            )
+        lo = float(_floats(lim.get("lower"), 1, (0,), path, f"joint {jname!r} lower")[0])
+        hi = float(_floats(lim.get("upper"), 1, (0,), path, f"joint {jname!r} upper")[0])
+        if not lo < hi:
+            raise RegraspInputError(f"joint {jname!r} has lower {lo} >= upper {hi}", file=path)
+        lower.append(lo)
+        upper.append(hi)
+
+    try:
+        pk_chain = pk.build_serial_chain_from_urdf(data, flange)
+    except Exception as e:  # the parser's own errors are not ours to expose raw
+        raise RegraspInputError(f"pytorch-kinematics could not read the chain ({e})", file=path) from None
+    pk_names = list(pk_chain.get_joint_parameter_names())
+    our_names = [joints[c].get("name") for c in moving]
+    if pk_names != our_names:
+        raise RegraspInputError(
+            f"pytorch-kinematics reads the joints {pk_names}, this loader {our_names}", file=path
+        )
+
+    # Walk the chain in float64 from our own parse (pytorch-kinematics rounds origins through float32).
+    T_prev_joint: list[np.ndarray] = []
+    T_acc = np.eye(4)
+    k = -1
+    link_frames: list[tuple[str, int, np.ndarray]] = [(root_link, -1, np.eye(4))]
+    for c in path_links[1:]:
+        T_o = _origin(joints[c], path, f"joint {joints[c].get('name')!r}")
+        if _moving(joints[c]):
+            T_prev_joint.append(T_acc @ T_o)
+            T_acc = np.eye(4)
+            k += 1
+        else:
+            T_acc = T_acc @ T_o
+        link_frames.append((c, k, T_acc.copy()))
+    chain = Chain.from_arrays(T_prev_joint, axes, T_acc)
+
+    cap_links, cap_frame, cap_a, cap_b, cap_r = [], [], [], [], []
+    for lname, kk, T_frame_link in link_frames:
+        for a_l, b_l, r in _capsules_of(links[lname], path):
+            cap_links.append(lname)
+            cap_frame.append(kk)
+            cap_a.append(T_frame_link[:3, :3] @ a_l + T_frame_link[:3, 3])
+            cap_b.append(T_frame_link[:3, :3] @ b_l + T_frame_link[:3, 3])
+            cap_r.append(r)
+
+    return ArmDescription(
+        name=xml_root.get("name") or path.stem,
+        source=str(path),
+        root_link=root_link,
+        flange_link=flange,
+        joint_names=tuple(our_names),
+        lower=np.asarray(lower),
+        upper=np.asarray(upper),
+        chain=chain,
+        capsule_links=tuple(cap_links),
+        capsule_frame=np.asarray(cap_frame, dtype=np.int64),
+        capsule_a_local=np.asarray(cap_a, dtype=np.float64).reshape(-1, 3),
+        capsule_b_local=np.asarray(cap_b, dtype=np.float64).reshape(-1, 3),
+        capsule_radii=np.asarray(cap_r, dtype=np.float64),
+    )

@@ -1,0 +1,428 @@
+"""The map driver: which kernels run on which rows, in fixed-size chunks, on which devices.
+
+It owns everything with state: the jitted functions and device buffers of each model (a typed
+`KernelCache`, looked up by `kernels_for`), XLA's compiler options, sharding over the local devices,
+asynchronous dispatch, the background compile of the close-call path, and the close calls themselves.
+Kernels live in `maps.fused` (fast) and `maps.reference` (one definition of each constraint).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import math
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from tqdm.auto import tqdm
+
+from regrasp_jax.maps import fused
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED, FusedTables
+from regrasp_jax.maps.types import CONTACT_AREA, HAND_OBJECT, HAND_TABLE, Layout, MapModel
+
+MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (the peak is a few of these)
+
+
+BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` (float32, 8 branches)
+
+
+CLOSE_CALL_BATCH = 256  # cells per `cell_codes` call (fixed shape: one compile)
+
+
+IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
+
+
+HAND_OBJECT_CHUNK = 256  # (class, ϑ) pairs per call (fixed shape: one compile)
+
+
+# Compiles shorter than this are not written to the persistent compilation cache (eager one-op kernels
+# take ~5 ms to compile; reading an entry back costs about as much).
+XLA_CACHE_MIN_COMPILE_S = 0.1
+
+
+# XLA:CPU's YNNPACK library fusions (on by default in jaxlib 0.10) turn these kernels' broadcasts of
+# per-row scalars into materialised (rows, samples) arrays: up to 5x slower and slower to compile here.
+_CPU_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+
+
+def compiler_options() -> dict[str, Any] | None:
+    return dict(_CPU_COMPILER_OPTIONS) if jax.default_backend() == "cpu" else None
+
+
+class KernelCache:
+    """The compiled kernels of ONE ``MapModel``: fused tables, jitted functions, device buffers, compiles.
+
+    Kept apart from the frozen model (which holds no cache): `kernels_for` returns the one of a model
+    for as long as the model lives.
+    """
+
+    def __init__(self, mm: MapModel):
+        self.mm = mm
+        self._tables: FusedTables | None = None
+        self._jitted: dict[str, Callable[..., Any]] = {}
+        self._device: dict[str, jax.Array] = {}
+        self._compiles: dict[str, concurrent.futures.Future] = {}
+
+    @property
+    def tables(self) -> FusedTables:
+        """The model's `FusedTables` (built on first use)."""
+        if self._tables is None:
+            self._tables = fused.fused_tables(self.mm)
+        return self._tables
+
+    def jitted(self, name: str, fn: Callable[..., Any]) -> Any:
+        """``jax.jit(fn)`` once per name (with this module's XLA:CPU options), named in compile logs."""
+        if name not in self._jitted:
+
+            def named(*args):
+                return fn(*args)
+
+            named.__name__ = named.__qualname__ = name  # names it in JAX's compile logs and cache files
+            self._jitted[name] = jax.jit(named, compiler_options=compiler_options())
+        return self._jitted[name]
+
+    def device_array(self, name: str, make: Callable[[], np.ndarray]) -> jax.Array:
+        """A constant table on the device, transferred once per name."""
+        if name not in self._device:
+            self._device[name] = jax.device_put(make())
+        return self._device[name]
+
+    def compile_in_background(self, name: str, compile_: Callable[[], Any]) -> concurrent.futures.Future:
+        """``compile_()`` in the driver's compile thread, once per name (a Future of its result)."""
+        if name not in self._compiles:
+            self._compiles[name] = _compiler().submit(compile_)
+        return self._compiles[name]
+
+
+_KERNELS: weakref.WeakKeyDictionary[MapModel, KernelCache] = weakref.WeakKeyDictionary()
+
+
+def kernels_for(mm: MapModel) -> KernelCache:
+    """The `KernelCache` of ``mm`` (one per model: its kernels compile once)."""
+    cache = _KERNELS.get(mm)
+    if cache is None:
+        cache = _KERNELS[mm] = KernelCache(mm)
+    return cache
+
+
+@functools.cache
+def _compiler() -> concurrent.futures.ThreadPoolExecutor:
+    """One thread that compiles kernels while the map runs (XLA compiles without the GIL)."""
+    return concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="regrasp-compile")
+
+
+def enable_compilation_cache(folder: Path | None) -> Path | None:
+    """Keep JAX's compiled programs in ``folder`` (None: turn the persistent cache off); returns it.
+
+    A command line or a user calls this explicitly (it changes JAX's global configuration); a second
+    process then loads the map kernels instead of compiling them (the key covers the program, the
+    compiler options, the JAX version and the device). A folder the user gave JAX itself
+    (``JAX_COMPILATION_CACHE_DIR``) is left alone.
+    """
+    import os
+
+    from jax.experimental.compilation_cache import compilation_cache
+
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
+    want = None if folder is None else str(folder)
+    if getattr(jax.config, "jax_compilation_cache_dir", None) != want:
+        jax.config.update("jax_compilation_cache_dir", want)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", XLA_CACHE_MIN_COMPILE_S)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        compilation_cache.reset_cache()  # the next compile opens the folder now configured
+    return folder
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Per-cell results of a list of rows (class i, placement j, angle ϑ) over all φ."""
+
+    i: np.ndarray  # (n_row,) int
+    j: np.ndarray  # (n_row,) int
+    theta: np.ndarray  # (n_row,) rad
+    codes: np.ndarray  # (n_row, n_phi) uint8, REJECTED_BY_NAMES
+    branch: np.ndarray  # (n_row, n_phi) int8, the IK branch of a feasible cell, −1 elsewhere
+
+
+def host(x, dtype) -> np.ndarray:
+    """x as a numpy array of ``dtype`` (converted on the host: no one-op XLA kernel to compile)."""
+    return np.ascontiguousarray(x, dtype=jnp.dtype(dtype))
+
+
+def device_mesh() -> Mesh:
+    return Mesh(np.array(jax.devices()), ("rows",))
+
+
+def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BUDGET) -> int:
+    """Rows per chunk: the largest multiple of the device count whose temporaries fit the budget."""
+    n_dev = n_devices or len(jax.devices())
+    rows = max(1, budget // (BYTES_PER_CELL * max(n_phi, 1)))
+    return max(n_dev, (rows // n_dev) * n_dev)
+
+
+def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np.ndarray:
+    """(n,) bool: ``hand_object_margin(mm, i, ϑ) > 0``, close calls through that function itself."""
+    n = len(i)
+    chunk = HAND_OBJECT_CHUNK
+    name = jnp.dtype(dtype).name
+    kc = kernels_for(mm)
+    tables = kc.tables
+    fn = kc.jitted(
+        f"hand_object_fast_{name}",
+        lambda a, c, s, tab: fused.hand_object_verdicts(mm, tables, a, c, s, tab, dtype),
+    )
+    table = kc.device_array(f"hand_object_table_{name}", lambda: host(tables.hand_object_samples, dtype))
+    i = np.asarray(i, dtype=np.int32)
+    theta = np.asarray(theta, dtype=np.float64)
+    n_pad = -n % chunk
+    ip = np.concatenate([i, np.repeat(i[:1], n_pad)])
+    cp = np.cos(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
+    sp = np.sin(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
+    pending = [
+        fn(
+            host(ip[start : start + chunk], np.int32),
+            host(cp[start : start + chunk], dtype),
+            host(sp[start : start + chunk], dtype),
+            table,
+        )
+        for start in range(0, n, chunk)
+    ]  # dispatched asynchronously, read back below
+    ok = np.concatenate([np.asarray(o) for o, _ in pending])[:n] if pending else np.zeros(0, dtype=bool)
+    close = np.concatenate([np.asarray(c) for _, c in pending])[:n] if pending else np.zeros(0, dtype=bool)
+    idx = np.flatnonzero(close)
+    if len(idx):
+        ho = kernels_for(mm).jitted(
+            f"hand_object_{name}",
+            jax.vmap(lambda a, t: ref.hand_object_margin(mm, a, t, dtype)),
+        )
+        ok[idx] = np.asarray(ho(host(i[idx], np.int32), host(theta[idx], dtype))) > 0
+    return ok
+
+
+def grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """(1), (2) of (class, ϑ) pairs (n,): hand clear of the part, pad area reached (bool each).
+
+    Computed once per distinct pair (a map's rows repeat each (i, ϑ) for every placement).
+    """
+    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
+    hand_object = hand_object_ok(mm, pi, pt, dtype)
+    area_ok = np.empty(len(pairs), dtype=bool)
+    for cls in np.unique(pi):
+        sel = pi == cls
+        area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
+    return hand_object[inverse], area_ok[inverse]
+
+
+def row_stage(
+    mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tests of rows (i, j, ϑ) that do not depend on φ: row codes (n_row,) uint8 and hand-table status.
+
+    Codes: hand-object and contact area on the distinct (i, ϑ), then the hand against the table top
+    (``HAND_TABLE`` where the row test blocks every φ); 0 leaves the row to the cell stage. Status
+    (n_row,) uint8: ``ROW_CLEAR``, ``ROW_BLOCKED`` or ``ROW_UNDECIDED`` (checked per cell).
+    """
+    dtype = layout.table_point.dtype
+    i = np.asarray(i, dtype=np.int32)
+    theta = np.asarray(theta, dtype=np.float64)
+    codes = np.zeros(len(i), dtype=np.uint8)
+    if len(i) == 0:
+        return codes, codes.copy()
+    hand_object, area_ok = grasp_verdicts(mm, i, theta, dtype)
+    codes[~hand_object] = HAND_OBJECT
+    codes[hand_object & ~area_ok] = CONTACT_AREA
+    rh = kernels_for(mm).jitted(
+        "row_hand_table",
+        jax.vmap(lambda a, b, t, lay: fused.row_hand_table(mm, lay, a, b, t), (0, 0, 0, None)),
+    )
+    status = np.asarray(rh(host(i, np.int32), host(np.asarray(j), np.int32), host(theta, dtype), layout))
+    codes[(codes == 0) & (status == ROW_BLOCKED)] = HAND_TABLE
+    return codes, status
+
+
+def compute_rows(
+    mm: MapModel,
+    layout: Layout,
+    i: np.ndarray,
+    j: np.ndarray,
+    theta: np.ndarray,
+    phi: np.ndarray,
+    *,
+    budget: int = MEMORY_BUDGET,
+    progress: bool = True,
+    desc: str = "map",
+    stage: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Rows:
+    """Per-cell codes for arbitrary rows (i, j, ϑ) over the φ samples, all constraints applied.
+
+    ``stage``: these rows' ``row_stage`` when the caller has it already (it does not depend on φ).
+    """
+    dtype = layout.table_point.dtype
+    n_row, n_phi = len(i), len(phi)
+    i = np.asarray(i, dtype=np.int32)
+    j = np.asarray(j, dtype=np.int32)
+    theta = np.asarray(theta, dtype=np.float64)
+    codes = np.zeros((n_row, n_phi), dtype=np.uint8)
+    branch = np.full((n_row, n_phi), -1, dtype=np.int8)
+    if n_row == 0:
+        return Rows(i, j, theta, codes, branch)
+    close_fn = close_call_kernel(mm, layout)  # compiles in the background meanwhile
+    n_dev = len(jax.devices())
+    mesh = device_mesh()
+    rows_sharding = NamedSharding(mesh, PartitionSpec("rows"))
+
+    row_codes, status = row_stage(mm, layout, i, j, theta) if stage is None else stage
+    codes[:] = row_codes[:, None]
+    alive = row_codes == 0
+    c_phi = host(np.cos(phi), dtype)
+    s_phi = host(np.sin(phi), dtype)
+    chunk = rows_chunk(n_phi, n_dev, budget)
+    # IK and arm for every open row; the hand against the table per cell on the rows the row test left
+    # undecided, by a kernel of its own (compiled only for a map that has such rows)
+    todo = [
+        (np.flatnonzero(alive), False),
+        (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
+    ]
+    total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
+    bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
+    close_rows: list[np.ndarray] = []
+    close_phi: list[np.ndarray] = []
+    pending: list[tuple[np.ndarray, bool, Any]] = []
+
+    def collect(sel, hand: bool, out) -> None:
+        if hand:
+            clear, cl = (np.asarray(x)[: len(sel)] for x in out)
+            codes[sel] = np.where(clear, codes[sel], np.uint8(HAND_TABLE))
+            branch[sel] = np.where(codes[sel] == 0, branch[sel], np.int8(-1))
+        else:
+            c, br, cl = out
+            codes[sel] = np.asarray(c)[: len(sel)]
+            branch[sel] = np.asarray(br)[: len(sel)]
+            cl = np.asarray(cl)[: len(sel)]
+        rr, bb = np.nonzero(cl)
+        close_rows.append(sel[rr])
+        close_phi.append(bb)
+        bar.update(1)
+
+    kc = kernels_for(mm)
+    hand_fn = kc.jitted(
+        "hand_table_cells",
+        lambda a, b, t, lay, c, s: fused.hand_table_verdicts(mm, lay, a, b, t, c, s),
+    )
+    cell_fn = cells_kernel(mm)
+    for idx, hand in todo:
+        if hand:
+            fn = hand_fn
+            while pending:  # the IK codes of these rows first
+                collect(*pending.pop(0))
+        else:
+            fn = cell_fn
+        for start in range(0, len(idx), chunk):
+            sel = idx[start : start + chunk]
+            pad = chunk - len(sel)
+            padded = np.concatenate([sel, np.repeat(sel[:1], pad)])  # fixed shape: one compile
+            args = [
+                jax.device_put(host(i[padded], np.int32), rows_sharding),
+                jax.device_put(host(j[padded], np.int32), rows_sharding),
+                jax.device_put(host(theta[padded], dtype), rows_sharding),
+            ]
+            pending.append((sel, hand, fn(*args, layout, c_phi, s_phi)))  # dispatched, not waited for
+            if len(pending) > IN_FLIGHT:
+                collect(*pending.pop(0))
+    for item in pending:
+        collect(*item)
+    bar.close()
+    if close_rows:
+        recompute_close_calls(
+            close_fn,
+            layout,
+            i,
+            j,
+            theta,
+            phi,
+            np.concatenate(close_rows),
+            np.concatenate(close_phi),
+            codes,
+            branch,
+        )
+    return Rows(i, j, theta, codes, branch)
+
+
+def cells_kernel(mm: MapModel) -> Callable[..., Any]:
+    """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
+
+    The fused kernel for an OPW arm; for an arm of another IK family, the reference predicate per cell
+    (`maps.reference.cell_codes`, exact and slower), never a kernel that assumes a closed form it lacks.
+    """
+    kc = kernels_for(mm)
+    tables = kc.tables
+    if tables.opw is not None:
+        return kc.jitted("cells", lambda a, b, t, lay, c, s: fused.cells(mm, tables, lay, a, b, t, c, s))
+
+    def reference_rows(a, b, t, lay, c, s):
+        phi = jnp.arctan2(s, c)
+        one = lambda a_, b_, t_, p_: ref.cell_codes(mm, lay, a_, b_, t_, p_)  # noqa: E731
+        per_phi = jax.vmap(one, (None, None, None, 0))
+        code, branch = jax.vmap(per_phi, (0, 0, 0, None))(a, b, t, phi)
+        return code, branch, jnp.zeros(code.shape, dtype=bool)
+
+    return kc.jitted("cells_reference", reference_rows)
+
+
+def close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future:
+    """``cell_codes`` over ``CLOSE_CALL_BATCH`` cells, compiled in a background thread (a Future).
+
+    Whether a map has close calls is known only once its cells are computed; compiling the margin
+    path for them meanwhile (XLA compiles without the GIL, so on another core) takes it off the
+    critical path of a first map. Once per ``MapModel`` and dtype.
+    """
+    dtype = layout.table_point.dtype
+    kc = kernels_for(mm)
+    fn = kc.jitted(
+        "cell_codes",
+        jax.vmap(lambda a, b, t, p, lay: ref.cell_codes(mm, lay, a, b, t, p), (0, 0, 0, 0, None)),
+    )
+    n = CLOSE_CALL_BATCH
+    ints = jax.ShapeDtypeStruct((n,), jnp.int32)
+    reals = jax.ShapeDtypeStruct((n,), dtype)
+    lay = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), layout)
+    return kc.compile_in_background(
+        f"close_calls_{jnp.dtype(dtype).name}", lambda: fn.lower(ints, ints, reals, reals, lay).compile()
+    )
+
+
+def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
+    """Codes of close-call cells through ``feasibility.cell_codes`` (the margin path), in place."""
+    if len(rows) == 0:
+        return
+    dtype = layout.table_point.dtype
+    fn = close_fn.result()
+    n = CLOSE_CALL_BATCH
+    pending = []
+    for start in range(0, len(rows), n):
+        r, c = rows[start : start + n], cols[start : start + n]
+        pad = n - len(r)
+        rp, cp = np.concatenate([r, np.repeat(r[:1], pad)]), np.concatenate([c, np.repeat(c[:1], pad)])
+        out = fn(
+            host(i[rp], np.int32),
+            host(j[rp], np.int32),
+            host(theta[rp], dtype),
+            host(phi[cp], dtype),
+            layout,
+        )
+        pending.append((r, c, out))  # every batch dispatched before the first is read back
+    for r, c, (code, br) in pending:
+        code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
+        codes[r, c] = code
+        branch[r, c] = np.where(code == 0, br, -1)

@@ -1,0 +1,168 @@
+"""``FeasibilityMap``: the dense (ϑ, φ) grids of every (grasp class, placement class) pair, and the
+``SituationMap`` of every (class, ϑ) at the pick-up and destination poses (with their obstacle boxes)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from regrasp_jax.frames import grid_angles
+from regrasp_jax.maps import reference as ref
+from regrasp_jax.maps.driver import MEMORY_BUDGET, compute_rows, grasp_verdicts, host, kernels_for
+from regrasp_jax.maps.types import CONTACT_AREA, HAND_OBJECT, REJECTED_BY_NAMES, Layout, MapModel
+
+
+@dataclass(frozen=True)
+class FeasibilityMap:
+    """Dense feasibility of every (i, j, ϑ_a, φ_b), why each cell fails, and the poses behind it."""
+
+    theta: np.ndarray  # (n_theta,) rad, 2π·a/n_theta
+    phi: np.ndarray  # (n_phi,) rad
+    rejected_by: np.ndarray  # (n_grasp, n_place, n_theta, n_phi) uint8
+    branch: np.ndarray  # (n_grasp, n_place, n_theta, n_phi) int8
+    widths: np.ndarray  # (n_grasp,)
+    T_object_flange: np.ndarray  # (n_grasp, n_theta, 4, 4)
+    T_world_object: np.ndarray  # (n_place, n_phi, 4, 4)
+    table_point: np.ndarray  # (3,)
+    seconds: float = 0.0
+    extra: dict[str, np.ndarray] = field(
+        default_factory=dict
+    )  # exact-angle rows, situations (see `compute_map`)
+
+    @property
+    def grid(self) -> np.ndarray:
+        """(n_grasp, n_place, n_theta, n_phi) bool: the cell is feasible."""
+        return self.rejected_by == 0
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        """(n_grasp, n_place, n_theta, n_phi)."""
+        return self.rejected_by.shape
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The ``map.npz`` contract's arrays (plus the extras)."""
+        out = {
+            "grid": self.grid,
+            "theta": self.theta,
+            "phi": self.phi,
+            "rejected_by": self.rejected_by,
+            "rejected_by_names": np.array(REJECTED_BY_NAMES),
+            "branch": self.branch,
+            "width": self.widths,
+            "T_object_flange": self.T_object_flange,
+            "T_world_object": self.T_world_object,
+            "table_point": self.table_point,
+        }
+        out.update(self.extra)
+        return out
+
+
+def compute_map(
+    mm: MapModel,
+    layout: Layout,
+    n_theta: int,
+    n_phi: int,
+    *,
+    budget: int = MEMORY_BUDGET,
+    progress: bool = True,
+) -> FeasibilityMap:
+    """The dense map of every (i, j, ϑ_a, φ_b) at this layout."""
+    t0 = time.perf_counter()
+    theta, phi = grid_angles(n_theta), grid_angles(n_phi)
+    if mm.n_grasp == 0 or mm.n_place == 0:  # a part the gripper cannot hold, or that rests nowhere: no cells
+        shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
+        return FeasibilityMap(
+            theta=theta,
+            phi=phi,
+            rejected_by=np.zeros(shape, dtype=np.uint8),
+            branch=np.full(shape, -1, dtype=np.int8),
+            widths=mm.widths.copy(),
+            T_object_flange=np.zeros((mm.n_grasp, n_theta, 4, 4)),
+            T_world_object=np.zeros((mm.n_place, n_phi, 4, 4)),
+            table_point=np.asarray(layout.table_point, dtype=np.float64),
+        )
+    ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n_theta), indexing="ij")
+    rows = compute_rows(
+        mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
+    )
+    shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
+    # the pose arrays in float64 numpy (no eager JAX ops: each would compile a kernel of its own);
+    # T_object_hand as grasps.hand_frame builds it, for every (class, ϑ) at once (the same numbers)
+    T_og = mm.T_object_grasp[:, None]  # (n_grasp, 1, 4, 4)
+    ct, st = np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
+    u, v = T_og[..., :3, 0], T_og[..., :3, 1]
+    hand_i, hand_j = ct * u + st * v, ct * v - st * u
+    T_oh = np.zeros((mm.n_grasp, n_theta, 4, 4))
+    T_oh[..., :3, 0], T_oh[..., :3, 1] = hand_i, hand_j
+    T_oh[..., :3, 2], T_oh[..., :3, 3] = T_og[..., :3, 2], T_og[..., :3, 3]
+    T_oh[..., 3, 3] = 1.0
+    T_of = T_oh @ mm.T_hand_flange
+    H = np.asarray(layout.table_point, dtype=np.float64)
+    c, s = np.cos(phi), np.sin(phi)
+    Rz = np.zeros((n_phi, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    R = np.einsum("bik,jkl->jbil", Rz, mm.R_rest)  # (n_place, n_phi, 3, 3)
+    T_wo = np.zeros((mm.n_place, n_phi, 4, 4))
+    T_wo[..., :3, :3] = R
+    T_wo[..., :3, 3] = H - np.einsum("jbik,jk->jbi", R, mm.H_object)
+    T_wo[..., 3, 3] = 1.0
+    return FeasibilityMap(
+        theta=theta,
+        phi=phi,
+        rejected_by=rows.codes.reshape(shape),
+        branch=rows.branch.reshape(shape),
+        widths=mm.widths.copy(),
+        T_object_flange=np.asarray(T_of, dtype=np.float64).reshape(mm.n_grasp, n_theta, 4, 4),
+        T_world_object=np.asarray(T_wo, dtype=np.float64).reshape(mm.n_place, n_phi, 4, 4),
+        table_point=np.asarray(layout.table_point, dtype=np.float64),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+@dataclass(frozen=True)
+class SituationMap:
+    """Feasibility of every (i, ϑ_a) at one fixed object pose with its obstacle boxes."""
+
+    codes: np.ndarray  # (n_grasp, n_theta) uint8
+    branch: np.ndarray  # (n_grasp, n_theta) int8
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(n_grasp, n_theta) bool."""
+        return self.codes == 0
+
+
+def situation_map(
+    mm: MapModel, layout: Layout, situation: Any, theta: np.ndarray, classes: np.ndarray | None = None
+) -> SituationMap:
+    """Codes of (class, ϑ) pairs at a situation (``task.Situation``): for every class, or for ``classes``."""
+    dtype = layout.table_point.dtype
+    classes = np.arange(mm.n_grasp) if classes is None else np.asarray(classes)
+    if classes.size == 0:
+        empty = (0, len(theta))
+        return SituationMap(np.zeros(empty, dtype=np.uint8), np.full(empty, -1, dtype=np.int8))
+    ii, tt = np.meshgrid(classes, np.asarray(theta, dtype=np.float64), indexing="ij")
+    i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
+    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, dtype)
+    T_wo = host(situation.T_world_object, dtype)
+    # Obstacles are arguments, not constants: one compile serves every situation with as many boxes.
+    fn = kernels_for(mm).jitted(
+        f"situation_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
+        jax.vmap(
+            lambda a, t, T_root, T_o, T_ob, h_ob: ref.situation_codes(mm, T_root, T_o, T_ob, h_ob, a, t),
+            (0, 0, None, None, None, None),
+        ),
+    )
+    hand_object, area_ok = grasp_verdicts(mm, i_flat, t_flat, dtype)
+    codes, branch = (
+        np.asarray(x)
+        for x in fn(host(i_flat, np.int32), host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)
+    )
+    codes = np.where(~hand_object, HAND_OBJECT, np.where(~area_ok, CONTACT_AREA, codes)).astype(np.uint8)
+    branch = np.where(codes == 0, branch, -1).astype(np.int8)
+    return SituationMap(codes.reshape(ii.shape), branch.reshape(ii.shape))

@@ -1,0 +1,87 @@
+"""Every tolerance the planner and its checks share, named once, with the reason for its value.
+
+Lengths in m, angles in rad. The three a plan records (``tolerances`` in the plan JSON) are
+``POSE_TOL``, ``CONTACT_TOL`` and ``CLEARANCE``; the map, the plan builder and the verifier all read
+them from here, so "touching" and "clear" mean the same thing everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+# --- The contract: what "equal", "touching" and "clear" mean in a plan ---------------------------------
+POSE_TOL = 1e-6  # m and rotation-entry units: FK(q) must equal the planned flange pose (float64)
+CONTACT_TOL = 5e-4  # m: a pad "touches" what lies within this of its plane, and may sit this deep in it
+CLEARANCE = 1e-3  # m: hand and arm keep this far from the table and the obstacles
+RETREAT = 0.01  # m: the jaw opens by 2·RETREAT to let go, and the hand backs off RETREAT along −i
+
+# --- Geometry round-off -----------------------------------------------------------------------------
+ROUNDOFF = 1e-9  # m: lengths below this are float round-off (a rigid move of the mesh shifts ~1e-16 m)
+# m²: pad areas are clipped polygons whose round-off is ~1e-16 of the part's area; an overlap of exactly
+# the minimum contact area must not depend on the mesh frame
+AREA_ROUNDOFF = 1e-12
+# |d × e| below this (relative): a segment or box edge parallel to a box axis; that SAT cross axis is
+# dropped (its normal is undefined and a neighbouring face axis decides)
+PARALLEL_EDGE_EPS = 1e-9
+
+# --- Inverse kinematics: what "FK(q) = T" means for a branch ----------------------------------------
+# float64: the closed form reaches ~1e-12 away from singular points, 1e-8 near them
+IK_POS_TOL = 1e-6  # m
+IK_ROT_TOL = 1e-6  # rotation-matrix entries
+# float32: ~1e-7 relative rounding through ~50 operations, amplified near the wrist/elbow singularities
+IK_POS_TOL_F32 = 2e-4
+IK_ROT_TOL_F32 = 2e-4
+# sin θ5 below this is the wrist singularity (θ4 and θ6 computed separately would lose ~eps/sin θ5)
+WRIST_SING = 1e-8
+WRIST_SING_F32 = 1e-3
+# largest |URDF FK − analytic FK| entry accepted when a closed-form model is derived from a URDF
+FAMILY_VERIFY_TOL = 1e-9
+
+# --- Close calls of the fused map kernel --------------------------------------------------------------
+# A cell some fast test decides within this of its threshold (m, or cosine units for joint limits) is
+# recomputed through the reference margins, so the map and the margins agree wherever the two
+# computations' round-off could tell them apart: ~1e5 ulp of a metre-sized quantity in each precision.
+CLOSE_CALL_F64 = 1e-9
+CLOSE_CALL_F32 = 2e-5
+
+
+def is_f32(dtype: Any) -> bool:
+    """Whether ``dtype`` is single precision (numpy or JAX dtype, or its name)."""
+    return np.dtype(dtype) == np.float32
+
+
+def close_call_band(dtype: Any) -> float:
+    """The close-call band of a kernel computing in ``dtype``."""
+    return CLOSE_CALL_F32 if is_f32(dtype) else CLOSE_CALL_F64
+
+
+def ik_tolerances(dtype: Any) -> tuple[float, float, float]:
+    """(position m, rotation entries, wrist singularity) tolerances of IK in ``dtype``."""
+    if is_f32(dtype):
+        return IK_POS_TOL_F32, IK_ROT_TOL_F32, WRIST_SING_F32
+    return IK_POS_TOL, IK_ROT_TOL, WRIST_SING
+
+
+__all__ = [
+    "AREA_ROUNDOFF",
+    "CLEARANCE",
+    "CLOSE_CALL_F32",
+    "CLOSE_CALL_F64",
+    "CONTACT_TOL",
+    "FAMILY_VERIFY_TOL",
+    "IK_POS_TOL",
+    "IK_POS_TOL_F32",
+    "IK_ROT_TOL",
+    "IK_ROT_TOL_F32",
+    "PARALLEL_EDGE_EPS",
+    "POSE_TOL",
+    "RETREAT",
+    "ROUNDOFF",
+    "WRIST_SING",
+    "WRIST_SING_F32",
+    "close_call_band",
+    "ik_tolerances",
+    "is_f32",
+]
