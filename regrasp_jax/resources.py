@@ -2,7 +2,7 @@
 ``importlib.resources`` so that an installed wheel works exactly like a checkout.
 
 Layout of ``regrasp_jax/data/``: ``robots/*.urdf`` (with their ``README.md`` of sources),
-``robots/grippers/*.yaml``, ``tasks/*.yaml`` (the demo and the examples), ``schemas/*.schema.json``.
+``robots/grippers/*.yaml``, ``parts/*.stl``, ``tasks/*.yaml`` (the demo and the examples), ``schemas/*.schema.json``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,11 @@ def robots_dir() -> Path:
 def grippers_dir() -> Path:
     """The built-in gripper files."""
     return data_dir("robots", "grippers")
+
+
+def parts_dir() -> Path:
+    """The built-in parts as STL files (written by scripts/make_parts.py from `geometry.parts`)."""
+    return data_dir("parts")
 
 
 def tasks_dir() -> Path:

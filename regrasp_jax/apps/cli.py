@@ -1,7 +1,10 @@
-"""The ``regrasp`` command: demo, inspect, map, plan, show, layout.
+"""The ``regrasp`` command: demo, inspect, map, plan, show, layout (docs/cli.md).
 
 Exit codes: 0 success (an infeasible plan is a success), 2 bad input (one line on stderr naming the
-file and the problem), 1 internal error.
+file and the problem), 1 internal error, 130 interrupted. The command line owns what a library must
+not touch: the environment (``REGRASP_CACHE_DIR``, ``REGRASP_NO_CACHE``, ``REGRASP_DEBUG``), JAX's
+persistent compilation cache, matplotlib's backend, and which files are written. ``--help`` and
+``--version`` import no JAX.
 """
 
 from __future__ import annotations
@@ -19,7 +22,43 @@ from typing import Any
 
 from regrasp_jax.errors import RegraspInputError
 
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def default_cache_dir() -> Path:
+    """The cache folder: ``$REGRASP_CACHE_DIR``, else ``~/.cache/regrasp_jax``."""
+    root = os.environ.get("REGRASP_CACHE_DIR")
+    return Path(root) if root else Path.home() / ".cache" / "regrasp_jax"
+
+
+def cache_wanted(no_cache: bool = False) -> bool:
+    """Whether caches are used: not with ``--no-cache`` nor ``REGRASP_NO_CACHE=1``."""
+    return not no_cache and os.environ.get("REGRASP_NO_CACHE") != "1"
+
+
+def start_compilation_cache(no_cache: bool = False) -> Path | None:
+    """Keep JAX's compiled programs in ``default_cache_dir()/xla`` (off without caches); the folder."""
+    from regrasp_jax.maps.driver import enable_compilation_cache
+
+    return enable_compilation_cache(default_cache_dir() / "xla" if cache_wanted(no_cache) else None)
+
+
+def _cache_args(args: argparse.Namespace) -> dict[str, Any]:
+    """``cache_dir`` / ``use_cache`` for the library, from the command's options and the environment."""
+    return {
+        "cache_dir": default_cache_dir(),
+        "use_cache": cache_wanted(bool(getattr(args, "no_cache", False))),
+    }
+
+
+def _viz() -> Any:
+    """The pictures module, drawing off-screen."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from regrasp_jax.apps import viz
+
+    return viz
 
 
 def _add_task_options(p: argparse.ArgumentParser) -> None:
@@ -48,8 +87,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     model = load_model(task, with_robot=False, check_classes=False)
     report = inspect_report(model)
     if args.pictures:
-        from regrasp_jax.apps import viz
-
+        viz = _viz()
         out = Path(args.pictures)
         viz.save(viz.grasp_classes_figure(model.geometry, model.grasps), out / "grasps.png")
         viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
@@ -81,16 +119,16 @@ def _print_inspect_text(report: dict[str, Any]) -> None:
 
 def cmd_map(args: argparse.Namespace) -> int:
     """``regrasp map TASK --out DIR [--json] [--pair I,J]``."""
-    from regrasp_jax.apps import viz
     from regrasp_jax.files import atomic_save_npz
-    from regrasp_jax.model import write_part_files
+    from regrasp_jax.model import write_part_file
     from regrasp_jax.planning.pipeline import map_report, prepare
 
+    viz = _viz()
     task = _load_task(args)
     out = Path(args.out).resolve()
-    prep = prepare(task, use_cache=not args.no_cache, progress=not args.json, object_dir=out)
+    prep = prepare(task, progress=not args.json, object_dir=out, **_cache_args(args))
     pairs = [_parse_pair(pair, prep.mm.n_grasp, prep.mm.n_place) for pair in args.pair or []]
-    write_part_files()  # everything is computed and checked: the outputs follow
+    write_part_file(prep.model)  # everything is computed and checked: the outputs follow
     files = {"map": str(atomic_save_npz(out / "map.npz", prep.map_arrays()))}
     fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
     files["table"] = str(viz.save(fig, out / "map_table.png"))
@@ -145,10 +183,11 @@ def cmd_layout(args: argparse.Namespace) -> int:
         )
     report = layout_report(task, params, resolution, grid=args.grid)
     if args.pictures:
-        from regrasp_jax.apps import viz
         from regrasp_jax.maps import grid
         from regrasp_jax.maps import types as mtypes
         from regrasp_jax.model import load_model
+
+        viz = _viz()
 
         out = Path(args.pictures).resolve()
         files = {
@@ -186,7 +225,7 @@ def _demo_task() -> Path:
 
 def _draw_plan(plan, model, out: Path) -> dict[str, str]:
     """The plan's pictures: one page with every step, and one picture per put-down."""
-    from regrasp_jax.apps import viz
+    viz = _viz()
 
     data = plan.to_json()
     files = {"overview": str(viz.save(viz.plan_overview_figure(data, model), out / "plan_overview.png"))}
@@ -216,16 +255,17 @@ def _plan_and_write(
     out_json: Path | None,
     pictures: Path | None,
     *,
-    use_cache: bool,
+    cache: dict[str, Any],
     progress: bool,
     object_dir: Path | None,
 ):
     from regrasp_jax.files import atomic_write_text
-    from regrasp_jax.model import write_part_files
+    from regrasp_jax.model import write_part_file
     from regrasp_jax.planning.pipeline import solve
 
-    prep, _result, plan, checks = solve(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
-    write_part_files()  # the plan is verified: its part's STL, then the outputs
+    solution = solve(task, progress=progress, object_dir=object_dir, **cache)
+    prep, plan, checks = solution.prepared, solution.plan, solution.checks
+    write_part_file(prep.model)  # the plan is verified: its part's STL, then the outputs
     files: dict[str, str] = {}
     if out_json is not None:
         atomic_write_text(out_json, plan.dumps())  # verified inside solve(): nothing unverified is written
@@ -242,7 +282,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     pictures = Path(args.pictures).resolve() if args.pictures else None
     object_dir = (out.parent if out else pictures) if (out or pictures) else None
     _prep, plan, checks, files = _plan_and_write(
-        task, out, pictures, use_cache=not args.no_cache, progress=not args.json, object_dir=object_dir
+        task, out, pictures, cache=_cache_args(args), progress=not args.json, object_dir=object_dir
     )
     if args.json:
         _print_json(plan.to_json())
@@ -252,7 +292,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    """``regrasp show plan.json [--out DIR]``: the pictures of a written plan."""
+    """``regrasp show plan.json [--pictures DIR]``: the pictures of a written plan."""
     from regrasp_jax.model import load_model
     from regrasp_jax.planning.plan import Plan
     from regrasp_jax.task import task_from_resolved
@@ -277,7 +317,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         return EXIT_OK
     task = task_from_resolved(plan.task, file=path)
     model = load_model(task)
-    out = Path(args.out).resolve() if args.out else path.resolve().parent
+    out = Path(args.pictures).resolve() if args.pictures else path.resolve().parent
     files = _draw_plan(plan, model, out)
     for name, p in files.items():
         print(f"{name}: {p}")
@@ -288,11 +328,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """``regrasp demo [--out DIR]``: the paper's Figure 1 scene end to end (map, plan, pictures)."""
     import time
 
-    from regrasp_jax.apps import viz
     from regrasp_jax.apps.report import inspect_report
     from regrasp_jax.files import atomic_save_npz, atomic_write_text
     from regrasp_jax.task import load_task
 
+    viz = _viz()
     t0 = time.perf_counter()
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -303,7 +343,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.resolution:
         task = task.with_overrides(resolution=args.resolution)
     prep, plan, checks, files = _plan_and_write(
-        task, out / "plan.json", out, use_cache=not args.no_cache, progress=True, object_dir=out
+        task, out / "plan.json", out, cache=_cache_args(args), progress=True, object_dir=out
     )
     model = prep.model
     atomic_write_text(out / "inspect.json", json.dumps(inspect_report(model), indent=2) + "\n")
@@ -343,6 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="regrasp",
         description="Minimum-regrasp planning with dense JAX feasibility maps (Tournassoud et al. 1987).",
     )
+    parser.add_argument("--version", action="version", version=f"regrasp_jax {_version()}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help=COMMANDS["demo"][1])
@@ -379,8 +420,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=15, help="grid-search samples per parameter (baseline)")
     p = sub.add_parser("show", help=COMMANDS["show"][1])
     p.add_argument("plan", help="a plan written by `regrasp plan --out`")
-    p.add_argument("--out", metavar="DIR", help="folder for the pictures (default: beside the plan)")
+    p.add_argument("--pictures", metavar="DIR", help="folder for the pictures (default: beside the plan)")
+    p.add_argument("--out", dest="pictures", help=argparse.SUPPRESS)  # its name before --pictures
+    for sp in sub.choices.values():  # --debug anywhere on the line
+        sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("regrasp_jax")
+    except PackageNotFoundError:  # a source tree that is not installed
+        return "unknown"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -388,20 +441,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
-    if args.__dict__.get("no_cache"):
-        os.environ["REGRASP_NO_CACHE"] = "1"
-    from regrasp_jax.files import enable_compilation_cache
-
-    enable_compilation_cache()  # compiled kernels persist across runs (off with --no-cache)
     handler = COMMANDS[args.command][0]
     try:
-        from regrasp_jax.model import part_files_deferred
-
+        start_compilation_cache(
+            bool(getattr(args, "no_cache", False))
+        )  # compiled kernels persist across runs
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                with part_files_deferred():  # a failed run writes no built-in part STL into its output
-                    return handler(args)
+                return handler(args)
             finally:
                 _print_warnings(caught)
     except RegraspInputError as e:
@@ -409,7 +457,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("regrasp: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except Exception as e:  # an internal error: say so plainly, traceback only on request
         if debug:
             traceback.print_exc()

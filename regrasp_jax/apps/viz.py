@@ -12,9 +12,6 @@ from pathlib import Path
 from typing import Any, cast
 
 import matplotlib
-
-matplotlib.use("Agg")
-
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure

@@ -116,7 +116,9 @@ def _constants(mm: MapModel, dtype: Any) -> _Constants:
         k=math.hypot(K.a2, K.c3),
         limited=np.array(K.limited, dtype=bool),
         capsule_frame=np.asarray(robot.capsule_frame, dtype=np.int64),
-        flange_fixed=np.array([entry[0] == "flange" for entry in kernels_for(mm).tables.capsules], dtype=bool),
+        flange_fixed=np.array(
+            [entry[0] == "flange" for entry in kernels_for(mm).tables.capsules], dtype=bool
+        ),
         sing_eps=float(sing_eps),
         eps=CERT_EPS[jnp.dtype(dtype).name],
     )

@@ -10,7 +10,6 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.files import enable_compilation_cache
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import Rows, compute_rows
@@ -63,21 +62,24 @@ def exact_rows_wanted(task: Task) -> list[tuple[int, float]]:
 def prepare(
     task: Task,
     *,
+    cache_dir: Path | None = None,
     use_cache: bool = True,
     progress: bool = True,
     object_dir: Path | None = None,
     dtype: Any = jnp.float32,
 ) -> Prepared:
-    """Load the model and compute the map, the exact rows and the situation maps of ``task``."""
+    """Load the model and compute the map, the exact rows and the situation maps of ``task``.
+
+    ``cache_dir``: where maps are cached (None: nowhere); ``use_cache=False`` recomputes and replaces
+    the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
+    """
     t0 = time.perf_counter()
-    if use_cache:
-        enable_compilation_cache()  # a later process loads the compiled kernels instead of compiling
     model = load_model(task, object_dir=object_dir)
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
     t1 = time.perf_counter()
     fmap, from_cache = cached_map(
-        mm, layout, task.n_theta, task.n_phi, use_cache=use_cache, progress=progress
+        mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
     )
     t2 = time.perf_counter()
     wanted = exact_rows_wanted(task)
@@ -304,11 +306,33 @@ def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> n
     return np.asarray(q)[int(branch)]
 
 
-def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_dir: Path | None = None):
-    """Map, search and plan a task: (prepared, search result, verified plan, checks)."""
+@dataclass(frozen=True)
+class Solution:
+    """What `solve` answers: the prepared maps, the search result, the verified plan and its checks."""
+
+    prepared: Prepared
+    search: Any  # `planning.search.SearchResult`, None when the part has no class to search over
+    plan: Any  # `planning.plan.Plan`, status "solved" or "infeasible"
+    checks: list  # the verifier's `Check`s of the plan, all passed
+
+    @property
+    def model(self) -> Model:
+        """The task's static model."""
+        return self.prepared.model
+
+
+def solve(
+    task: Task,
+    *,
+    cache_dir: Path | None = None,
+    use_cache: bool = True,
+    progress: bool = True,
+    object_dir: Path | None = None,
+) -> Solution:
+    """Map, search and plan a task; the plan is verified before it is returned (see `prepare`)."""
     from regrasp_jax.planning.search import search
 
-    prep = prepare(task, use_cache=use_cache, progress=progress, object_dir=object_dir)
+    prep = prepare(task, cache_dir=cache_dir, use_cache=use_cache, progress=progress, object_dir=object_dir)
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
@@ -317,7 +341,7 @@ def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_d
         plan = Plan(
             "infeasible", None, prep.model.resolved_task(), prep.model.gripper.to_dict(), diagnosis=diagnosis
         )
-        return prep, None, plan, verify_plan(plan, prep.model)
+        return Solution(prep, None, plan, verify_plan(plan, prep.model))
     rows = grasp_rows(prep)
     start, goal = endpoints(prep, rows)
     result = search(rows, start, goal)
@@ -325,4 +349,4 @@ def solve(task: Task, *, use_cache: bool = True, progress: bool = True, object_d
     t1 = time.perf_counter()
     plan, checks = build_plan(prep, rows, result)
     prep.seconds["plan"] = time.perf_counter() - t1
-    return prep, result, plan, checks
+    return Solution(prep, result, plan, checks)
