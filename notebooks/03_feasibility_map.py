@@ -71,6 +71,8 @@ for x in (0.35, 0.55, 0.75, 0.95):
     moved = task.with_overrides(table_point=[x, 0.0, 0.35])
     mm_x = mtypes.map_model(load_model(moved))
     fm = grid.compute_map(mm_x, mtypes.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
-    counts = np.bincount(fm.rejected_by.ravel(), minlength=len(mtypes.REJECTED_BY_NAMES)) / fm.rejected_by.size
+    counts = (
+        np.bincount(fm.rejected_by.ravel(), minlength=len(mtypes.REJECTED_BY_NAMES)) / fm.rejected_by.size
+    )
     top = ", ".join(f"{mtypes.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
     print(f"H = ({x:.2f}, 0, 0.35): {100 * fm.grid.mean():5.1f} % feasible — {top}")

@@ -26,7 +26,8 @@ from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.task import load_task
 
 task = load_task("../scripts/tasks/l_bracket_fig1.yaml").with_overrides(resolution=(72, 72))
-prep, result, plan, checks = solve(task, progress=False)
+solution = solve(task, progress=False)
+prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
 print(
     plan.status,
     "with",

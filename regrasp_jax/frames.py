@@ -98,7 +98,7 @@ def rotation_between(a: Float[ArrayLike, "3"], b: Float[ArrayLike, "3"]) -> np.n
     """Smallest rotation taking unit vector ``a`` to unit vector ``b`` (numpy, static data).
 
     For antiparallel vectors the rotation is π about x when ``a`` is normal to x (so n = +z → −z is
-    π about x, as DESIGN.md fixes), else π about y, else about z.
+    π about x, as docs/outputs.md fixes), else π about y, else about z.
     """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)

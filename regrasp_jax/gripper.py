@@ -1,6 +1,6 @@
 """``Gripper``: a parallel-jaw hand as boxes in the flange frame, loaded from ``robots/grippers/*.yaml``.
 
-The file holds DESIGN.md's ``gripper`` object: boxes with the jaw closed (``palm``, ``finger+``,
+The file holds the plan's ``gripper`` object (docs/gripper-file.md): boxes with the jaw closed (``palm``, ``finger+``,
 ``finger-``, any other fixed parts), the hand axes ``hand_i`` (along the fingers, out of the hand) and
 ``hand_k`` (closing axis, from ``finger-`` to ``finger+``), the grasp point, the opening range and the
 minimum pad contact area. At opening w, ``finger+`` moves by +w/2 along ``hand_k``, ``finger-`` by −w/2.

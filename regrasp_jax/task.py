@@ -1,6 +1,6 @@
 """Task files: the object, robot, gripper, table, resolution, and the start and goal situations.
 
-The file format is DESIGN.md's "Task file" contract (yaml or json). Everything is validated at load time
+The file format is docs/task-file.md (yaml or json). Everything is validated at load time
 and every failure is one ``RegraspInputError`` naming the file, the field (``start.grasp.theta_deg``),
 the problem and, where there is one, the fix. Inside, lengths are metres and angles radians; only file
 fields named ``*_deg`` hold degrees.

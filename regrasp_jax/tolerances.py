@@ -19,11 +19,12 @@ RETREAT = 0.01  # m: the jaw opens by 2·RETREAT to let go, and the hand backs o
 
 # --- Geometry round-off -----------------------------------------------------------------------------
 ROUNDOFF = 1e-9  # m: lengths below this are float round-off (a rigid move of the mesh shifts ~1e-16 m)
-# m²: pad areas are clipped polygons whose round-off is ~1e-16 of the part's area; an overlap of exactly
-# the minimum contact area must not depend on the mesh frame
+# m²: a pad area this close to the gripper's minimum reaches it. Overlaps of exactly the minimum are
+# common on parts built on a grid (5 mm × 20 mm = 1 cm²), and a rigid move changes them by ~1e-20 m².
 AREA_ROUNDOFF = 1e-12
-# |d × e| below this (relative): a segment or box edge parallel to a box axis; that SAT cross axis is
-# dropped (its normal is undefined and a neighbouring face axis decides)
+# Cross axes of a separating-axis test whose unnormalised length (the sine of the angle between the two
+# edges, relative for a segment) is below this are parallel edges: they add no separating direction,
+# so they are dropped (a face axis decides)
 PARALLEL_EDGE_EPS = 1e-9
 
 # --- Inverse kinematics: what "FK(q) = T" means for a branch ----------------------------------------

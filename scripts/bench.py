@@ -1,10 +1,11 @@
-"""Benchmark of the feasibility map kernel, one run, one table (issue 7).
+"""Benchmark of the feasibility map kernel, one run, one table.
 
 The demo task's full map (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360) through
 - ``fast f32`` / ``fast f64``: ``grid.compute_map`` (the product), whole map, cold (compile) then warm,
   twice, each in a fresh process sharing one new persistent compilation cache folder: the first compiles
   from nothing (``compile cold``), the second finds the compiled kernels on disk (``compile warm``);
-- ``naive JAX``: scripts/_naive_kernel.py, ``jit(vmap(cell))`` on a random sample of cells, extrapolated;
+- ``naive JAX``: the reference predicate ``jit(vmap(maps.reference.cell_codes))``, everything per cell
+  and nothing hoisted, on a random sample of cells, extrapolated;
 - ``numpy OPW IK``: scripts/_numpy_ik.py on the sample's flange poses (IK verdicts only), extrapolated;
 - ``pytorch-kinematics``: batched ``PseudoInverseIK`` on a small sample (IK verdicts only), extrapolated,
 with agreement of verdicts against ours. Each variant runs in its own subprocess (peak RSS = its VmHWM).
@@ -139,11 +140,12 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
 
     cells_total = None
     if name in ("fast32", "fast64"):
-        from regrasp_jax.files import enable_compilation_cache
         from regrasp_jax.maps import grid
+        from regrasp_jax.maps.driver import enable_compilation_cache
 
         model, mm, layout = _setup(name == "fast64")
-        enable_compilation_cache()  # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)
+        # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)
+        enable_compilation_cache(Path(os.environ["REGRASP_CACHE_DIR"]) / "xla")
         log = _compile_log()
         t0 = time.perf_counter()
         grid.compute_map(mm, layout, N, N, progress=False)
@@ -168,19 +170,18 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     cells_total = mm.n_grasp * mm.n_place * N * N
     cells = _sample_cells(mm, sample)
     if name == "naive":
-        sys.path.insert(0, str(HERE))
-        import _naive_kernel as NK
+        from regrasp_jax.maps import reference as ref
 
-        k = NK.NaiveKernel(mm, layout)
+        k = ref.ReferenceCells(mm, layout)
         t0 = time.perf_counter()
-        k.cells(*(x[: NK.CELLS_PER_CALL] for x in cells))
+        k(*(x[: ref.REFERENCE_CELLS_PER_CALL] for x in cells))
         compile_s = time.perf_counter() - t0
         t0 = time.perf_counter()
-        k.cells(*cells)
+        k(*cells)
         per_cell = (time.perf_counter() - t0) / sample
         theta = 2 * np.pi * np.arange(N) / N
         t0 = time.perf_counter()
-        NK.part_codes(mm, theta, layout.table_point.dtype)  # the (i, ϑ) stage, once per map
+        ref.part_codes(mm, theta, layout.table_point.dtype)  # the (i, ϑ) stage, once per map
         part_s = time.perf_counter() - t0
         t = per_cell * cells_total + part_s
         return {

@@ -1,4 +1,4 @@
-"""Map benchmark (issue 4 item 7): the demo map at 360 x 360 against a per-cell numpy predicate; memory check.
+"""Map benchmark: the demo map at 360 x 360 against a per-cell numpy predicate; memory check.
 
 1. ``grid.compute_map`` on scripts/tasks/l_bracket_fig1.yaml (all pairs, 360 x 360, float32): cells/s,
    compile time, peak RSS (own subprocess);

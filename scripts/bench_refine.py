@@ -1,4 +1,4 @@
-"""Certified coarse-to-fine maps against the dense map, one run, one table (issue 7, item 3).
+"""Certified coarse-to-fine maps against the dense map, one run, one table.
 
 The demo task (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360, float32): the dense map
 (``grid.compute_map``) and ``refine.refined_map`` for several level schedules. Reports the cells the map

@@ -15,14 +15,17 @@ from regrasp_jax.files import atomic_write_bytes, load_npz, save_npz
 REPO = Path(__file__).resolve().parent.parent
 
 _WRITER = """
-import sys, numpy as np, jax.numpy as jnp
+import os, sys, numpy as np, jax.numpy as jnp
+from pathlib import Path
 from regrasp_jax.task import load_task
 from regrasp_jax.model import load_model
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps import store
 model = load_model(load_task(sys.argv[1]))
 mm = mtypes.map_model(model)
-fmap, hit = store.cached_map(mm, mtypes.layout_of(model, jnp.float32), 12, 12, use_cache=True, progress=False)
+fmap, hit = store.cached_map(
+    mm, mtypes.layout_of(model, jnp.float32), 12, 12, cache_dir=Path(os.environ["REGRASP_CACHE_DIR"]), progress=False
+)
 np.save(sys.argv[2], fmap.rejected_by, allow_pickle=False)
 """
 
@@ -75,8 +78,8 @@ def test_atomic_write_replaces_whole_files_only(tmp_path) -> None:
 _COMPILER_CACHE = """
 import json, os, sys, time
 import jax, jax.numpy as jnp
-from regrasp_jax.files import enable_compilation_cache
-folder = enable_compilation_cache()
+from regrasp_jax.apps.cli import start_compilation_cache
+folder = start_compilation_cache()
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)  # cache even this tiny kernel
 t0 = time.perf_counter()
 jax.jit(lambda x: jnp.sin(x) * 2.0 + jnp.cos(x)).lower(jnp.zeros(7)).compile()
@@ -85,7 +88,7 @@ print(json.dumps({"folder": str(folder) if folder else None, "config": jax.confi
 
 
 def test_compilation_cache_goes_to_the_cache_folder_and_respects_no_cache(tmp_path) -> None:
-    """`enable_compilation_cache`: JAX's compiled programs under $REGRASP_CACHE_DIR/xla; off with REGRASP_NO_CACHE."""
+    """The CLI's compilation cache: JAX's compiled programs under $REGRASP_CACHE_DIR/xla; off with REGRASP_NO_CACHE."""
     base = {"REGRASP_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
 
     def run(**extra: str) -> dict:

@@ -1,4 +1,4 @@
-"""The fast map kernel against the naive per-cell baseline (scripts/_naive_kernel.py), cell by cell.
+"""The fused map kernel against the reference predicate (``maps.reference.reference_map``), cell by cell.
 
 The two compute every test differently (hoisted rows and (cos, sin) limit tests vs 4x4 matmuls, atan2
 and an FK check), so they may only disagree where a margin is within float round-off of zero; the fast
@@ -7,7 +7,6 @@ kernel sends its own close calls through `feasibility.cell_codes`, so in practic
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import jax
@@ -16,15 +15,12 @@ import numpy as np
 import pytest
 
 from regrasp_jax import frames
-from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.kinematics import opw as OPW
 from regrasp_jax.maps import grid
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-import _naive_kernel as NK
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
 DEMO = TASKS / "l_bracket_fig1.yaml"
@@ -55,7 +51,7 @@ def _near_zero(mm, layout, cells) -> np.ndarray:
 
 def _compare(mm, layout, n):
     fmap = grid.compute_map(mm, layout, n, n, progress=False)
-    codes, branch = NK.naive_map(mm, layout, n, n)
+    codes, branch = ref.reference_map(mm, layout, n, n)
     differ = (fmap.rejected_by != codes) | (fmap.branch != branch)
     idx = np.argwhere(differ)
     theta, phi = frames.grid_angles(n), frames.grid_angles(n)
@@ -79,7 +75,9 @@ def test_fast_map_equals_naive_on_the_demo(dtype):
     mm = mtypes.map_model(model)
     _, codes = _compare(mm, mtypes.layout_of(model, dtype), N_DEMO)
     # every constraint decides some cells
-    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
+    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE} <= set(
+        np.unique(codes).tolist()
+    )
 
 
 @pytest.mark.parametrize(("task", "seed"), [("t_part.yaml", 1), ("u_channel.yaml", 2), ("wedge.yaml", 3)])
@@ -107,17 +105,17 @@ def test_cos_sin_limit_tests_match_the_ik_kernel_with_its_fk_check():
     T = np.array(robot.fk(jnp.asarray(q)))
     T[:1000, :3, 3] *= 1.6  # some out of reach
     P = robot.ik_params
-    K = IK.OPWConstants.of(P)
+    K = OPW.OPWConstants.of(P)
     Rb, pb = np.asarray(P.R_root_base), np.asarray(P.p_root_base)
     Rt, pt = np.asarray(P.R_tool_flange), np.asarray(P.p_tool_flange)
     R_bt = np.einsum("ji,njk,lk->nil", Rb, T[:, :3, :3], Rt)
     p_bt = np.einsum("ji,nj->ni", Rb, T[:, :3, 3] - pb) - np.einsum("nij,j->ni", R_bt, pt)
     R_terms = [[jnp.asarray(R_bt[:, r, c]) for c in range(3)] for r in range(3)]
     p_terms = [jnp.asarray(p_bt[:, r]) for r in range(3)]
-    fast = IK.opw_trig(K, R_terms, p_terms, jnp.float64, band=1e-9)
+    fast = OPW.opw_trig(K, R_terms, p_terms, jnp.float64, band=1e-9)
     valid = np.stack([np.broadcast_to(np.asarray(v), (len(q),)) for v in fast["valid"]], axis=1)
     _, ref_valid, margin = (
-        np.asarray(x) for x in jax.vmap(lambda t: IK.opw_kernel(P, t[:3, :3], t[:3, 3]))(T)
+        np.asarray(x) for x in jax.vmap(lambda t: OPW.opw_kernel(P, t[:3, :3], t[:3, 3]))(T)
     )
     differ = valid != ref_valid
     assert ref_valid.any() and (~ref_valid).any()

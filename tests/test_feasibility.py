@@ -474,7 +474,13 @@ def test_rejected_by_names_contract():
         "ik",
         "arm-table",
     )
-    assert (mtypes.HAND_OBJECT, mtypes.CONTACT_AREA, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE) == (1, 2, 3, 4, 5)
+    assert (mtypes.HAND_OBJECT, mtypes.CONTACT_AREA, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE) == (
+        1,
+        2,
+        3,
+        4,
+        5,
+    )
 
 
 def test_map_model_rejects_a_model_without_robot(model):

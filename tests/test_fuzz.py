@@ -154,7 +154,8 @@ def test_class_counts_are_invariant_under_the_mesh_frame(mesh, T) -> None:
 def _solve(task):
     from regrasp_jax.planning.pipeline import solve
 
-    return solve(task, use_cache=False, progress=False)
+    sol = solve(task, progress=False)
+    return sol.prepared, sol.search, sol.plan, sol.checks
 
 
 def _assert_verified(prep, plan) -> None:

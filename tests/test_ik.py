@@ -15,7 +15,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.kinematics import opw as OPW
 from regrasp_jax.kinematics.robot import load_robot
+from regrasp_jax.tolerances import IK_POS_TOL
 
 DATA = Path(__file__).parent / "data"
 ARMS = ["builtin:puma560", "builtin:irb120"]
@@ -101,7 +103,7 @@ def test_wrist_singularity_is_finite_and_solved(robot):
     qs, valid = np.asarray(qs), np.asarray(valid)
     assert np.all(np.isfinite(qs)) and valid.any(-1).all()
     err = np.abs(np.asarray(robot.fk(qs)) - T[:, None]).max(axis=(-1, -2))
-    assert err[valid].max() < IK.POS_TOL
+    assert err[valid].max() < IK_POS_TOL
     centre4 = 0.5 * (robot.lower[3] + robot.upper[3])
     assert np.any(np.abs(qs[valid][:, 3] - centre4) < 1e-12)
 
@@ -122,7 +124,7 @@ def test_wrist_over_shoulder_axis_is_finite(robot):
         assert not np.asarray(valid).any()
     else:
         err = np.abs(np.asarray(robot.fk(qs)) - T[None]).max(axis=(-1, -2))
-        assert np.asarray(valid).any() and err[np.asarray(valid)].max() < IK.POS_TOL
+        assert np.asarray(valid).any() and err[np.asarray(valid)].max() < IK_POS_TOL
 
 
 def _random_targets(robot, n, seed):
@@ -150,7 +152,7 @@ N_GRAD = 64
 
 @functools.cache
 def _branches(robot):
-    return jax.jit(jax.vmap(functools.partial(IK.opw_branches, robot.ik_params)))
+    return jax.jit(jax.vmap(functools.partial(OPW.opw_branches, robot.ik_params)))
 
 
 @functools.cache
@@ -240,7 +242,7 @@ def test_numeric_fallback_complete_on_99_percent():
     assert qs.shape == (400, 8, 6) and np.all(np.isfinite(qs))
     assert valid.any(-1).mean() >= 0.99
     err = np.abs(np.asarray(robot.fk(qs)) - T[:, None]).max(axis=(-1, -2))
-    assert err[valid].max() < IK.POS_TOL
+    assert err[valid].max() < IK_POS_TOL
     m = np.asarray(robot.ik_margins(T))
     np.testing.assert_array_equal(m > 0, valid)
     far = np.array(T)

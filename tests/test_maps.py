@@ -184,7 +184,9 @@ def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layo
     def per_cell(a, b, th, p):
         m = ref.cell_margins(mm, lay, a, b, th, p)["hand_table"]
         # the direct test: every hand box against the table box grown by the clearance
-        T_wf = ref.T_world_object_at(mm, b, p, lay.table_point) @ ref.T_object_flange_at(mm, a, th, jnp.float64)
+        T_wf = ref.T_world_object_at(mm, b, p, lay.table_point) @ ref.T_object_flange_at(
+            mm, a, th, jnp.float64
+        )
         T_boxes, halves = ref.hand_boxes(mm, jnp.asarray(mm.widths)[a], jnp.float64)
         sep = jax.vmap(lambda T, h: box_box_separation(T_wf @ T, h, T_table, half + mm.clearance))(
             T_boxes, halves
@@ -394,8 +396,8 @@ def _entry(cache_root: Path) -> Path:
 
 
 def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env):
-    first, hit1 = store.cached_map(mm, layout, N, N, progress=False)
-    second, hit2 = store.cached_map(mm, layout, N, N, progress=False)
+    first, hit1 = store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
+    second, hit2 = store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     assert (hit1, hit2) == (False, True)
     _same(first, second)
     _same(fmap, second)
@@ -422,15 +424,15 @@ def test_cached_map_round_trip_and_contract(mm, layout, fmap, cache_env):
 
 
 def test_cached_map_recomputes_a_truncated_entry(mm, layout, fmap, cache_env):
-    store.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     path = _entry(cache_env)
     data = path.read_bytes()
     for cut in (len(data) // 2, 10):
         path.write_bytes(data[:cut])
-        again, hit = store.cached_map(mm, layout, N, N, progress=False)
+        again, hit = store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
         assert not hit
         _same(fmap, again)
-        assert store.cached_map(mm, layout, N, N, progress=False)[1]  # rewritten whole
+        assert store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)[1]  # rewritten whole
 
 
 def _flip(path: Path, pos: int) -> None:
@@ -451,16 +453,16 @@ def _member_data_offset(path: Path, name: str) -> tuple[int, int]:
 
 def test_cached_map_recomputes_a_tampered_array(mm, layout, fmap, cache_env):
     """One bit of `rejected_by` flipped in an otherwise valid npz: the checksum refuses it."""
-    store.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     path = _entry(cache_env)
     with np.load(path, allow_pickle=False) as d:
         arrays = {k: d[k] for k in d.files}
     arrays["rejected_by"].reshape(-1)[123] ^= 1
     np.savez_compressed(path, **arrays)
-    again, hit = store.cached_map(mm, layout, N, N, progress=False)
+    again, hit = store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     assert not hit
     _same(fmap, again)
-    assert store.cached_map(mm, layout, N, N, progress=False)[1]
+    assert store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)[1]
 
 
 def _zlib_breaking_position(path: Path, name: str) -> int:
@@ -478,17 +480,17 @@ def _zlib_breaking_position(path: Path, name: str) -> int:
 
 
 def test_cached_map_recomputes_after_a_byte_flip_in_compressed_data(mm, layout, fmap, cache_env):
-    store.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     path = _entry(cache_env)
     _flip(path, _zlib_breaking_position(path, "rejected_by.npy"))
-    again, hit = store.cached_map(mm, layout, N, N, progress=False)
+    again, hit = store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     assert not hit
     _same(fmap, again)
 
 
 def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env):
     """Every 1/200 of the file flipped: load_npz returns None or exactly the stored arrays."""
-    store.cached_map(mm, layout, N, N, progress=False)
+    store.cached_map(mm, layout, N, N, cache_dir=cache_env, progress=False)
     path = _entry(cache_env)
     key = store.map_key(mm, layout, N, N, "float64")
     original = load_npz(path, key=key)

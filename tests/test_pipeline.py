@@ -22,7 +22,8 @@ def _cache(tmp_path, monkeypatch) -> None:
 
 def test_figure_1_scene_needs_exactly_one_regrasp(tmp_path) -> None:
     task = load_task(TASKS / "l_bracket_fig1.yaml").with_overrides(resolution=(36, 36))
-    prep, _result, plan, checks = solve(task, progress=False, object_dir=tmp_path)
+    solution = solve(task, progress=False, object_dir=tmp_path)
+    prep, _result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
     assert plan.status == "solved" and plan.regrasps == 1
     assert all(c.ok for c in checks)
     # why one: the grasps the pick allows are not the ones the destination allows
@@ -45,7 +46,9 @@ def test_start_that_satisfies_the_goal_needs_no_regrasp(tmp_path) -> None:
         start={"grasp": {"class": 3, "theta_deg": 90.0}},
         goal={"grasp": {"class": 3, "theta_deg": [80, 100]}},
     )
-    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    plan = solve(
+        load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path
+    ).plan
     assert plan.status == "solved" and plan.regrasps == 0
     assert len(plan.grasps) == 1 and plan.grasps[0].cls == 3
     assert plan.grasps[0].theta == pytest.approx(np.pi / 2, abs=1e-12)  # the held angle, exactly
@@ -53,7 +56,9 @@ def test_start_that_satisfies_the_goal_needs_no_regrasp(tmp_path) -> None:
 
 def test_table_point_out_of_reach_is_infeasible_with_that_diagnosis(tmp_path) -> None:
     path = _task_file(tmp_path, table={"point": [1.6, 0.0, 0.35]})
-    plan = solve(load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path)[2]
+    plan = solve(
+        load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path
+    ).plan
     assert plan.status == "infeasible" and plan.regrasps is None
     assert "out of reach for every grasp: IK fails for all φ" in plan.diagnosis
 
@@ -70,6 +75,6 @@ def test_part_no_grasp_class_fits_is_infeasible_with_that_diagnosis(tmp_path) ->
     with pytest.warns(UserWarning, match="no grasp class: smallest width 0.21 m > max opening 0.08 m"):
         plan = solve(
             load_task(path).with_overrides(resolution=(24, 24)), progress=False, object_dir=tmp_path
-        )[2]
+        ).plan
     assert plan.status == "infeasible"
     assert "smallest width 0.21 m > max opening 0.08 m" in plan.diagnosis

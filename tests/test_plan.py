@@ -28,7 +28,8 @@ def solved(tmp_path_factory) -> dict:
     os.environ["REGRASP_CACHE_DIR"] = str(cache)
     for path in sorted(TASKS.glob("*.yaml")):
         task = load_task(path).with_overrides(resolution=RESOLUTION)
-        prep, result, plan, checks = solve(task, progress=False, object_dir=cache)
+        solution = solve(task, progress=False, object_dir=cache)
+        prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
         out[path.stem] = (prep, result, plan, checks)
     return out
 

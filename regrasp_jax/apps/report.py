@@ -1,4 +1,4 @@
-"""The JSON reports of the CLI (contracts in DESIGN.md), built from a ``Model``."""
+"""The JSON reports of the CLI (formats in docs/outputs.md), built from a ``Model``."""
 
 from __future__ import annotations
 

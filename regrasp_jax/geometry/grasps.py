@@ -1,4 +1,4 @@
-"""``GraspClasses``: the stable parallel-jaw grasps of a polyhedron (PAPER.md "Grasp classes").
+"""``GraspClasses``: the stable parallel-jaw grasps of a polyhedron (Tournassoud, Lozano-Pérez & Mazer 1987, "Grasp classes").
 
 Three kinds, in this order: two parallel faces (``face-face``), a face and a parallel edge
 (``face-edge``), a face and a vertex (``face-vertex``). Each class is a grasp plane with frame
@@ -26,6 +26,7 @@ from shapely.geometry.base import BaseGeometry
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.geometry.mesh import Facet, ObjectGeometry
 from regrasp_jax.gripper import Gripper
+from regrasp_jax.tolerances import AREA_ROUNDOFF, CONTACT_TOL, ROUNDOFF
 
 KINDS = ("face-face", "face-edge", "face-vertex")
 PAIR_ANGLE = math.radians(5.0)  # rad: opposite faces tilted by less may still both touch within CONTACT_TOL
@@ -36,15 +37,10 @@ SHARP_EDGE_ANGLE = math.radians(
     20.0
 )  # rad: a smaller dihedral is tessellation of a smooth surface, not an edge
 PATCH_FACING = math.cos(math.radians(45.0))  # a facet tilted more from the pad than this is not under it
-CONTACT_TOL = 5e-4  # m: a pad "touches" what lies within this of its plane (DESIGN.md plan tolerances)
 EDGE_CONE_MARGIN = math.radians(1.0)  # rad: a closing axis this close to a face normal is a face contact
 GRASP_POINT_INSET = 3e-3  # m: keep the closing axis this far inside the contact region's rim
 N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps; a multiple of 4)
 CENTRE_TOL = 1e-4  # m: points this close to the deepest depth of a region count as its centre
-ROUNDOFF = 1e-9  # m: lengths below this are float round-off (a rigid move of the mesh shifts ~1e-16 m)
-# m²: a pad area this close to the gripper's minimum reaches it. Overlaps of exactly the minimum are
-# common on parts built on a grid (5 mm × 20 mm = 1 cm²), and a rigid move changes them by ~1e-20 m².
-AREA_ROUNDOFF = 1e-12
 N_SURFACE_SAMPLES = 3000  # object surface points for the finger clearance test
 
 
@@ -151,7 +147,7 @@ def grasp_classes(
     *,
     n_surface_samples: int = N_SURFACE_SAMPLES,
 ) -> GraspClasses:
-    """All grasp classes of ``geometry`` that ``gripper`` can hold, in the deterministic DESIGN.md order."""
+    """All grasp classes of ``geometry`` that ``gripper`` can hold, in the deterministic order of docs/outputs.md (kind, then features)."""
     facets = geometry.facets
     rejected: dict[str, int] = {"width": 0, "no-overlap": 0, "pad-area": 0, "fingers-blocked": 0}
     widths_seen: list[float] = []

@@ -1,7 +1,7 @@
 """PlacementClasses P_j: the stable resting facets of a part's convex hull, and ``T_world_object``.
 
 A placement puts hull facet j on the table with H_j (the projection of the centre of mass on the
-facet) at the table point H; only the rotation φ about the vertical remains (DESIGN.md):
+facet) at the table point H; only the rotation φ about the vertical remains (docs/outputs.md):
 ``T_world_object(j, φ) = Trans(H) · Rz(φ) · R_j · Trans(−H_j)``.
 """
 

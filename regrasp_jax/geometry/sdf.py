@@ -24,10 +24,7 @@ from jaxtyping import Array, Float
 
 from regrasp_jax._typing import ArrayLike, Scalar
 from regrasp_jax.errors import RegraspInputError
-
-#: Cross axes of the separating-axis test whose unnormalised length (the sine of the angle between the
-#: two edges) is below this are parallel edges: they add no separating direction, so they are dropped.
-PARALLEL_EDGE_EPS = 1e-9
+from regrasp_jax.tolerances import PARALLEL_EDGE_EPS
 
 #: Golden-section contraction per iteration, (√5 − 1)/2.
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0

@@ -2,7 +2,7 @@
 
 **The metric a cell designer wants** (``METRIC``): *one-regrasp connectivity*, the fraction of ordered
 pairs (start class a, goal class b), a ≠ b, of grasp classes joined by at most one put-down on the table:
-∃ placement j, φ, ϑ_a, ϑ_b with (ϑ_a, φ) ∈ q_aj and (ϑ_b, φ) ∈ q_bj (PAPER.md, "Transitions"). A layout
+∃ placement j, φ, ϑ_a, ϑ_b with (ϑ_a, φ) ∈ q_aj and (ϑ_b, φ) ∈ q_bj (Tournassoud et al. 1987, "Transitions"). A layout
 scoring 1 turns every grasp into every other with a single regrasp, whatever grasp the part arrives in and
 whatever grasp the assembly needs. The exact metric is this definition on the boolean map of
 ``grid.compute_map`` (no smoothing), on a coarse grid of (ϑ, φ); higher is better.
@@ -44,13 +44,13 @@ import optax
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax.frames import grid_angles
-from regrasp_jax.geometry.grasps import AREA_ROUNDOFF
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model
 from regrasp_jax.task import Task
+from regrasp_jax.tolerances import AREA_ROUNDOFF
 
 SCHEMA = "regrasp-layout/1"
 METRIC = (

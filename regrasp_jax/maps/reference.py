@@ -22,10 +22,21 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from regrasp_jax._typing import ArrayLike
+from regrasp_jax.frames import grid_angles
 from regrasp_jax.geometry.grasps import T_object_hand
 from regrasp_jax.geometry.sdf import box_box_separation, sdf_box
 from regrasp_jax.kinematics.ik import ik_kernel
-from regrasp_jax.maps.types import ARM_OBSTACLE, ARM_TABLE, HAND_OBSTACLE, HAND_TABLE, IK, Layout, MapModel
+from regrasp_jax.maps.types import (
+    ARM_OBSTACLE,
+    ARM_TABLE,
+    CONTACT_AREA,
+    HAND_OBJECT,
+    HAND_OBSTACLE,
+    HAND_TABLE,
+    IK,
+    Layout,
+    MapModel,
+)
 from regrasp_jax.task import Box
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS
 
@@ -246,3 +257,63 @@ def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:
     T = np.array([b.T_world_box for b in obstacles], dtype=np.float64).reshape(-1, 4, 4)
     half = np.array([0.5 * np.asarray(b.size) for b in obstacles], dtype=np.float64).reshape(-1, 3)
     return jnp.asarray(T, dtype=dtype), jnp.asarray(half, dtype=dtype)
+
+
+# --------------------------------------------------------------------------------------------------
+# The reference evaluated everywhere: the oracle of the fused kernel and the benchmark's baseline.
+
+REFERENCE_CELLS_PER_CALL = 4096  # fixed shape: one compile
+
+
+def part_codes(mm: MapModel, theta: np.ndarray, dtype) -> np.ndarray:
+    """(n_grasp, n_theta) uint8: hand-object / contact-area codes of every (class, ϑ) (0 = passes)."""
+    ii, tt = np.meshgrid(np.arange(mm.n_grasp), theta, indexing="ij")
+    ho = jax.jit(jax.vmap(lambda a, t: hand_object_margin(mm, a, t, dtype)))
+    hand = np.asarray(ho(jnp.asarray(ii.ravel()), jnp.asarray(tt.ravel(), dtype=dtype))).reshape(ii.shape) > 0
+    area = contact_area_margin(mm, np.asarray(theta, dtype=np.float64)) >= 0
+    return np.where(~hand, HAND_OBJECT, np.where(~area, CONTACT_AREA, 0)).astype(np.uint8)
+
+
+class ReferenceCells:
+    """``jit(vmap(cell_codes))`` over flat cells (i, j, ϑ, φ), in calls of ``REFERENCE_CELLS_PER_CALL``."""
+
+    def __init__(self, mm: MapModel, layout: Layout):
+        self.mm, self.layout = mm, layout
+        self.fn = jax.jit(
+            jax.vmap(lambda a, b, t, p, lay: cell_codes(mm, lay, a, b, t, p), (0, 0, 0, 0, None))
+        )
+
+    def __call__(self, i, j, theta, phi) -> tuple[np.ndarray, np.ndarray]:
+        """Codes (n,) uint8 and branches (n,) int8 of flat cells (hand-object and contact area not applied)."""
+        dtype = self.layout.table_point.dtype
+        n, size = len(i), REFERENCE_CELLS_PER_CALL
+        codes = np.zeros(n, dtype=np.uint8)
+        branch = np.full(n, -1, dtype=np.int8)
+        for s in range(0, n, size):
+            sl = slice(s, min(s + size, n))
+            m = sl.stop - sl.start
+
+            def pad(x, sl=sl, m=m):
+                return np.concatenate([x[sl], np.repeat(x[sl][:1], size - m)])
+
+            c, b = self.fn(
+                jnp.asarray(pad(i), dtype=jnp.int32),
+                jnp.asarray(pad(j), dtype=jnp.int32),
+                jnp.asarray(pad(theta), dtype=dtype),
+                jnp.asarray(pad(phi), dtype=dtype),
+                self.layout,
+            )
+            codes[sl], branch[sl] = np.asarray(c)[:m], np.asarray(b)[:m]
+        return codes, np.where(codes == 0, branch, -1).astype(np.int8)
+
+
+def reference_map(mm: MapModel, layout: Layout, n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every cell of the map through the reference: rejected_by (uint8) and branch (int8), (n_grasp, n_place, n_θ, n_φ)."""
+    theta, phi = grid_angles(n_theta), grid_angles(n_phi)
+    shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
+    ii, jj, aa, bb = (x.ravel() for x in np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"))
+    codes, branch = ReferenceCells(mm, layout)(ii, jj, theta[aa], phi[bb])
+    part = part_codes(mm, theta, layout.table_point.dtype)[ii, aa]
+    codes = np.where(part != 0, part, codes).astype(np.uint8)
+    branch = np.where(codes == 0, branch, -1).astype(np.int8)
+    return codes.reshape(shape), branch.reshape(shape)

@@ -1,6 +1,6 @@
 """``Plan``: the concrete regrasp sequence — angles, poses, joint vectors — its JSON and ``verify``.
 
-The JSON is the ``regrasp-plan/1`` contract of DESIGN.md. ``verify`` re-checks every step from scratch
+The JSON is the ``regrasp-plan/1`` format (docs/outputs.md, schema in the package data). ``verify`` re-checks every step from scratch
 (``verify.PlanChecker``: pytorch-kinematics FK, numpy/trimesh collision geometry), independent of the
 map that produced the plan; nothing is written that does not verify.
 """

@@ -14,9 +14,9 @@ import numpy as np
 import shapely
 import torch
 
-POSE_TOL = 1e-6  # m and rotation-entry units: FK(q) must equal the planned flange pose (float64)
-CONTACT_TOL = 5e-4  # m: a pad may sit this deep in its contact feature
-CLEARANCE_TOL = 1e-3  # m: hand and arm keep this far from the table and obstacles
+from regrasp_jax.tolerances import CLEARANCE as CLEARANCE_TOL
+from regrasp_jax.tolerances import CONTACT_TOL, POSE_TOL
+
 _SEGMENT_SAMPLES = 64  # points per capsule axis; the distance error is at most length / (2·63)
 
 
