@@ -20,14 +20,10 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.apps import viz
-from regrasp_jax.geometry.grasps import grasp_classes
-from regrasp_jax.geometry.mesh import load_object
-from regrasp_jax.geometry.placements import placement_classes
-from regrasp_jax.gripper import load_gripper
+import regrasp_jax as rj
 
-part = load_object("builtin:l_bracket")
-gripper = load_gripper("builtin:parallel_jaw")
+part = rj.load_object("builtin:l_bracket")
+gripper = rj.load_gripper("builtin:parallel_jaw")
 print(f"volume {part.volume * 1e6:.1f} cm³, centre of mass {np.round(part.center_of_mass * 1000, 1)} mm")
 print(f"{len(part.facets)} planar facets, {len(part.hull_facets)} hull facets")
 
@@ -37,14 +33,14 @@ print(f"{len(part.facets)} planar facets, {len(part.hull_facets)} hull facets")
 # jaw opening must fit the width, and the pad must cover the gripper's minimum contact area.
 
 # %%
-grasps = grasp_classes(part, gripper)
+grasps = rj.grasp_classes(part, gripper)
 for k in range(grasps.n_grasp):
     print(
         f"G{k}: {grasps.kinds[k]:<11} width {grasps.widths[k] * 1000:5.1f} mm, "
         f"w = {np.round(grasps.normals[k], 2)}, pad ≤ {grasps.max_contact_area[k] * 1e4:.1f} cm², "
         f"usable over {grasps.theta_coverage[k]:.0%} of ϑ"
     )
-fig = viz.grasp_classes_figure(part, grasps)
+fig = rj.grasp_classes_figure(part, grasps)
 plt.show()
 
 # %% [markdown]
@@ -53,13 +49,13 @@ plt.show()
 # the table point H; then only the rotation φ about the vertical remains.
 
 # %%
-placements = placement_classes(part)
+placements = rj.placement_classes(part)
 for j in range(placements.n_place):
     print(
         f"P{j}: normal {np.round(placements.normals[j], 3)}, "
         f"stability margin {placements.stability_margin[j] * 1000:.1f} mm"
     )
-fig = viz.placements_figure(part, placements)
+fig = rj.placements_figure(part, placements)
 plt.show()
 
 # %% [markdown]
@@ -69,6 +65,6 @@ plt.show()
 
 # %%
 for name in ["wedge", "u_channel", "hex_prism", "t_part"]:
-    g = grasp_classes(load_object(f"builtin:{name}"), gripper)
+    g = rj.grasp_classes(rj.load_object(f"builtin:{name}"), gripper)
     kinds = {k: g.kinds.count(k) for k in sorted(set(g.kinds))}
     print(f"{name:10s}: {g.n_grasp} grasp classes {kinds}")

@@ -26,9 +26,9 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax import load_robot
+import regrasp_jax as rj
 
-robot = load_robot("builtin:puma560")
+robot = rj.load_robot("builtin:puma560")
 print(robot.name, "OPW:", robot.is_opw, robot.ik_params.describe())
 print("limits (deg):", np.round(np.degrees(robot.lower)), np.round(np.degrees(robot.upper)))
 

@@ -22,18 +22,13 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.apps import viz
-from regrasp_jax.maps import grid
-from regrasp_jax.maps import types as mtypes
-from regrasp_jax.model import load_model
-from regrasp_jax.planning.intervals import grid_to_intervals
-from regrasp_jax.task import load_task
+import regrasp_jax as rj
 
 RESOLUTION = 72  # samples of ϑ and of φ (5°); the demo uses 360
-task = load_task("../scripts/tasks/l_bracket_grasp.yaml").with_overrides(resolution=(RESOLUTION, RESOLUTION))
-model = load_model(task)
-mm = mtypes.map_model(model)
-fmap = grid.compute_map(mm, mtypes.layout_of(model), RESOLUTION, RESOLUTION, progress=False)
+task = rj.load_task(rj.example_task("l_bracket_grasp")).with_overrides(resolution=(RESOLUTION, RESOLUTION))
+model = rj.load_model(task)
+mm = rj.map_model(model)
+fmap = rj.compute_map(mm, rj.layout_of(model), RESOLUTION, RESOLUTION, progress=False)
 print(f"{fmap.shape} cells, {100 * fmap.grid.mean():.1f} % feasible, {fmap.seconds:.1f} s")
 
 # %% [markdown]
@@ -42,7 +37,7 @@ print(f"{fmap.shape} cells, {100 * fmap.grid.mean():.1f} % feasible, {fmap.secon
 # constraint that rejects the cell.
 
 # %%
-fig = viz.map_table_figure(fmap, model.grasps, model.placements)
+fig = rj.map_table_figure(fmap, model.grasps, model.placements)
 plt.show()
 
 # %% [markdown]
@@ -52,9 +47,9 @@ plt.show()
 # %%
 pair_fraction = fmap.grid.mean(axis=(2, 3))
 i, j = np.unravel_index(np.argmax(pair_fraction), pair_fraction.shape)
-fig = viz.pair_heatmap_figure(fmap, int(i), int(j))
+fig = rj.pair_heatmap_figure(fmap, int(i), int(j))
 plt.show()
-rows = grid_to_intervals(fmap.grid)
+rows = rj.grid_to_intervals(fmap.grid)
 a = int(np.argmax(fmap.grid[i, j].sum(axis=1)))
 print(
     f"G{i} x P{j}, ϑ = {np.degrees(fmap.theta[a]):.0f}°: φ-intervals (deg)",
@@ -69,10 +64,8 @@ print(
 # %%
 for x in (0.35, 0.55, 0.75, 0.95):
     moved = task.with_overrides(table_point=[x, 0.0, 0.35])
-    mm_x = mtypes.map_model(load_model(moved))
-    fm = grid.compute_map(mm_x, mtypes.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
-    counts = (
-        np.bincount(fm.rejected_by.ravel(), minlength=len(mtypes.REJECTED_BY_NAMES)) / fm.rejected_by.size
-    )
-    top = ", ".join(f"{mtypes.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
+    mm_x = rj.map_model(rj.load_model(moved))
+    fm = rj.compute_map(mm_x, rj.layout_of(mm_x.model), RESOLUTION, RESOLUTION, progress=False)
+    counts = np.bincount(fm.rejected_by.ravel(), minlength=len(rj.REJECTED_BY_NAMES)) / fm.rejected_by.size
+    top = ", ".join(f"{rj.REJECTED_BY_NAMES[c]} {100 * counts[c]:.0f} %" for c in np.argsort(-counts)[:3])
     print(f"H = ({x:.2f}, 0, 0.35): {100 * fm.grid.mean():5.1f} % feasible — {top}")

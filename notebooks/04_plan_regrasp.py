@@ -21,12 +21,10 @@
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.apps import viz
-from regrasp_jax.planning.pipeline import solve
-from regrasp_jax.task import load_task
+import regrasp_jax as rj
 
-task = load_task("../scripts/tasks/l_bracket_fig1.yaml").with_overrides(resolution=(72, 72))
-solution = solve(task, progress=False)
+task = rj.load_task(rj.example_task("l_bracket_fig1")).with_overrides(resolution=(72, 72))
+solution = rj.solve(task, progress=False)
 prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
 print(
     plan.status,
@@ -61,5 +59,5 @@ for c in checks[:6]:
     print(f"check {c.name}: {'ok' if c.ok else 'FAILED'} — {c.detail}")
 
 # %%
-fig = viz.plan_overview_figure(plan.to_json(), prep.model)
+fig = rj.plan_overview_figure(plan.to_json(), prep.model)
 plt.show()

@@ -28,24 +28,15 @@ import matplotlib
 
 matplotlib.use("Agg")
 import json
-from pathlib import Path
 
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from regrasp_jax.layout import optimise as L
-from regrasp_jax.maps import types as mtypes
-from regrasp_jax.model import load_model
-from regrasp_jax.task import load_task
+import regrasp_jax as rj
 
-root = Path.cwd()
-while not (root / "scripts" / "tasks").is_dir() and root != root.parent:
-    root = root.parent
-if not (root / "scripts" / "tasks").is_dir():
-    root = Path(L.__file__).resolve().parent.parent
-task = load_task(root / "scripts" / "tasks" / "l_bracket_grasp.yaml")
-model = load_model(task)
+task = rj.load_task(rj.example_task("l_bracket_grasp"))
+model = rj.load_model(task)
 print(
     "H =",
     task.table.point,
@@ -63,9 +54,9 @@ print(
 
 # %%
 RES = (16, 16)
-mm = mtypes.map_model(model)
-params = L.layout_params(model, ("x", "y"))
-obj = L.objective(mm, params, RES)
+mm = rj.map_model(model)
+params = rj.layout_params(model, ("x", "y"))
+obj = rj.objective(mm, params, RES)
 x0 = params.initial()
 print("bounds:", dict(zip(params.names, zip(params.lower, params.upper, strict=True), strict=True)))
 print("exact metric at H:", obj.exact(x0))
@@ -77,7 +68,7 @@ for tau in (0.05, 0.02, 0.005):
 # ## Optimiser vs grid search (exact metric, evaluation counts)
 
 # %%
-report = L.layout_report(task, ("x", "y"), RES, model=model, grid=6, n_starts=2, steps=4)
+report = rj.optimise_layout(task, ("x", "y"), RES, model=model, grid=6, n_starts=2, steps=4)
 print(
     json.dumps(
         {k: report[k] for k in ("schema", "parameters", "initial", "optimised", "grid_search")}, indent=1
@@ -93,7 +84,7 @@ print(
 # ## The exact metric over the table, with the optimiser's paths
 
 # %%
-figs = L.layout_figures(report, title="L-bracket: one-regrasp connectivity over H (16×16 maps)")
+figs = rj.layout_figures(report, title="L-bracket: one-regrasp connectivity over H (16×16 maps)")
 figs["heatmap"]
 
 # %% [markdown]
@@ -103,7 +94,7 @@ figs["heatmap"]
 fig, axes = plt.subplots(1, 2, figsize=(9, 4))
 for ax, key in zip(axes, ("initial", "optimised"), strict=True):
     fmap = obj.exact_map(params.vector(report[key]["values"]))
-    ax.imshow(L.pair_connectivity(fmap.grid), cmap="Greens", vmin=0, vmax=1)
+    ax.imshow(rj.pair_connectivity(fmap.grid), cmap="Greens", vmin=0, vmax=1)
     ax.set_title(
         f"{key}: H = {np.round(report[key]['table_point'], 3).tolist()}\nmetric {report[key]['metric']:.3f}"
     )
@@ -117,10 +108,8 @@ fig.tight_layout()
 
 # %%
 t = task.with_overrides(table_point=opt["table_point"])
-m = load_model(t)
+m = rj.load_model(t)
 with jax.numpy_rank_promotion("allow"):
-    from regrasp_jax.maps.grid import compute_map
-
-    fresh = compute_map(mtypes.map_model(m), mtypes.layout_of(m, jnp.float64), *RES, progress=False)
-assert L.exact_metric_of_grid(fresh.grid) == opt["metric"]
-print("reproduced:", L.exact_metric_of_grid(fresh.grid))
+    fresh = rj.compute_map(rj.map_model(m), rj.layout_of(m, jnp.float64), *RES, progress=False)
+assert rj.exact_metric_of_grid(fresh.grid) == opt["metric"]
+print("reproduced:", rj.exact_metric_of_grid(fresh.grid))

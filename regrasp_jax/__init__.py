@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 _API: dict[str, tuple[str, str]] = {
     "RegraspInputError": ("regrasp_jax.errors", "RegraspInputError"),
+    "example_task": ("regrasp_jax.resources", "example_task"),
     "Task": ("regrasp_jax.task", "Task"),
     "load_task": ("regrasp_jax.task", "load_task"),
     "task_from_dict": ("regrasp_jax.task", "task_from_dict"),
@@ -160,6 +161,7 @@ if TYPE_CHECKING:
     from regrasp_jax.planning.search import GraspRows as GraspRows
     from regrasp_jax.planning.search import SearchResult as SearchResult
     from regrasp_jax.planning.search import search as search
+    from regrasp_jax.resources import example_task as example_task
     from regrasp_jax.task import Task as Task
     from regrasp_jax.task import load_task as load_task
     from regrasp_jax.task import parse_resolution as parse_resolution

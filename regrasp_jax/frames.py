@@ -45,37 +45,6 @@ def rot_z(a: Float[Array, ""] | float) -> Float[Array, "3 3"]:
     return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
 
 
-def rpy_to_matrix(rpy: Float[ArrayLike, "3"]) -> Float[Array, "3 3"]:
-    """URDF roll-pitch-yaw (rad) to a rotation matrix, ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    return rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])
-
-
-def make_T(R: Float[ArrayLike, "3 3"], p: Float[ArrayLike, "3"]) -> Float[Array, "4 4"]:
-    """4x4 transform from a rotation and a translation."""
-    R = jnp.asarray(R)
-    top = jnp.concatenate([R, jnp.asarray(p, dtype=R.dtype)[:, None]], axis=1)
-    bottom = jnp.array([[0.0, 0.0, 0.0, 1.0]], dtype=R.dtype)
-    return jnp.concatenate([top, bottom], axis=0)
-
-
-def inv_T(T: Float[ArrayLike, "*batch 4 4"]) -> Float[Array, "*batch 4 4"]:
-    """Inverse of rigid transforms (uses Rᵀ, not a general inverse)."""
-    T = jnp.asarray(T)
-    Rt = jnp.swapaxes(T[..., :3, :3], -1, -2)
-    p = -jnp.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    top = jnp.concatenate([Rt, p[..., None]], axis=-1)
-    bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], dtype=T.dtype), (*T.shape[:-2], 1, 4))
-    return jnp.concatenate([top, bottom], axis=-2)
-
-
-def transform_points(
-    T: Float[ArrayLike, "4 4"], points: Float[ArrayLike, "n_point 3"]
-) -> Float[Array, "n_point 3"]:
-    """Apply one rigid transform to points."""
-    T = jnp.asarray(T)
-    return jnp.asarray(points) @ T[:3, :3].T + T[:3, 3]
-
-
 def pose_matrix(
     xyz: Float[ArrayLike, "3"] | Sequence[float],
     rpy: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 0.0, 0.0),

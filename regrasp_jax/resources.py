@@ -45,6 +45,15 @@ def schema_path(name: str) -> Path:
     return data_dir("schemas", f"{name}.schema.json")
 
 
+def example_task(name: str) -> Path:
+    """A shipped example task by name, e.g. ``example_task("l_bracket_fig1")`` (``tasks/NAME.yaml``)."""
+    path = tasks_dir() / f"{name}.yaml"
+    if not path.is_file():
+        names = sorted(f.stem for f in tasks_dir().glob("*.yaml"))
+        raise FileNotFoundError(f"no example task {name!r}; the examples are {names}")
+    return path
+
+
 def demo_task() -> Path:
     """The task ``regrasp demo`` runs: the paper's Figure 1 scene."""
     return tasks_dir() / "l_bracket_fig1.yaml"

@@ -16,11 +16,13 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 # One L-bracket model for the map tests: sharing it shares its compiled kernels across test files.
 import pytest  # noqa: E402
 
-from regrasp_jax import feasibility as F  # noqa: E402
+from regrasp_jax.maps import types as mtypes  # noqa: E402
 from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
 
-L_BRACKET_TASK = Path(__file__).resolve().parent.parent / "scripts" / "tasks" / "l_bracket_grasp.yaml"
+L_BRACKET_TASK = (
+    Path(__file__).resolve().parent.parent / "regrasp_jax" / "data" / "tasks" / "l_bracket_grasp.yaml"
+)
 
 
 @pytest.fixture(scope="session")
@@ -32,7 +34,7 @@ def model():
 @pytest.fixture(scope="session")
 def mm(model):
     """Its static map arrays."""
-    return F.map_model(model)
+    return mtypes.map_model(model)
 
 
 @pytest.fixture(scope="session")
@@ -40,4 +42,4 @@ def layout(model):
     """Its layout, float64."""
     import jax.numpy as jnp
 
-    return F.layout_of(model, jnp.float64)
+    return mtypes.layout_of(model, jnp.float64)

@@ -13,12 +13,9 @@ from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
-from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.geometry.sdf import (
     GOLDEN,
     box_box_separation,
-    mesh_sdf,
-    mesh_sdf_grid,
     points_in_boxes_min_sdf,
     sdf_box,
     sdf_box_posed,
@@ -318,40 +315,3 @@ def l_prism() -> trimesh.Trimesh:
     """A non-convex L-shaped prism, 80 x 60 x 30 mm, 20 mm thick arms."""
     poly = Polygon([(0, 0), (0.08, 0), (0.08, 0.02), (0.02, 0.02), (0.02, 0.06), (0, 0.06)])
     return trimesh.creation.extrude_polygon(poly, 0.03)
-
-
-def test_mesh_sdf_accuracy_vs_exact():
-    mesh = l_prism()
-    spacing, pad = 0.004, 0.01
-    grid = mesh_sdf_grid(mesh, spacing, pad)
-    assert all(n <= 40 for n in grid.values.shape)
-    rng = np.random.default_rng(5)
-    lo, hi = mesh.bounds[0] - pad, mesh.bounds[1] + pad
-    pts = rng.uniform(lo, hi, (3000, 3))
-    exact = -trimesh.proximity.signed_distance(mesh, pts)
-    got = np.asarray(jax.jit(jax.vmap(mesh_sdf, in_axes=(None, 0)))(grid, jnp.asarray(pts)))
-    err = np.abs(got - exact)
-    # Trilinear interpolation of a 1-Lipschitz function errs by at most (√3/2)·spacing; measured
-    # (this mesh, spacing 4 mm): max ≈ 0.36·spacing (at edges and the inner corner, where the SDF kinks),
-    # mean ≈ 0.025·spacing; the sign agrees wherever |d| exceeds the bound.
-    assert err.max() <= np.sqrt(3) / 2 * spacing
-    assert err.mean() <= 0.1 * spacing
-    clear = np.abs(exact) > np.sqrt(3) / 2 * spacing
-    assert np.all(np.sign(got[clear]) == np.sign(exact[clear]))
-    # Outside the grid: positive, and within the interpolation error of an upper bound of the truth.
-    far = hi + rng.uniform(0.0, 0.2, (200, 3))
-    got_far = np.asarray(jax.vmap(mesh_sdf, in_axes=(None, 0))(grid, jnp.asarray(far)))
-    exact_far = -trimesh.proximity.signed_distance(mesh, far)
-    assert np.all(got_far > 0)
-    assert np.all(got_far >= exact_far - np.sqrt(3) / 2 * spacing)
-    g = jax.jacrev(mesh_sdf, argnums=1)(grid, jnp.asarray(far[0]))
-    assert np.all(np.isfinite(np.asarray(g)))
-
-
-def test_mesh_sdf_grid_refuses_open_mesh():
-    mesh = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
-    open_mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[:-1], process=False)
-    with pytest.raises(RegraspInputError):
-        mesh_sdf_grid(open_mesh, 0.01, 0.01)
-    with pytest.raises(RegraspInputError):
-        mesh_sdf_grid(mesh, 0.0, 0.01)

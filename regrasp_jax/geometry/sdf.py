@@ -4,33 +4,23 @@ Every kernel is differentiable and NaN-free, gradients included: norms of vector
 through `_safe_norm` (the double-where trick), so kinks (box corners, edges, a degenerate segment) give
 finite, if arbitrary, subgradients.
 
-The object itself is described by `MeshSDF`, a grid of exact signed distances precomputed with trimesh
-and interpolated trilinearly: one gather of 8 values per query, whatever the mesh size, which is what the
-dense feasibility maps need; its error is at most (√3/2)·spacing (the SDF is 1-Lipschitz), and in
-practice well below (see tests/test_sdf.py).
+The part itself is tested by surface samples against the hand boxes (``maps.reference``), so no mesh
+SDF is needed here.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from functools import partial
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-import trimesh
 from jaxtyping import Array, Float
 
 from regrasp_jax._typing import ArrayLike, Scalar
-from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS
 
 #: Golden-section contraction per iteration, (√5 − 1)/2.
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-
-#: Largest grid `mesh_sdf_grid` builds (points); a bigger one is a unit mistake (mm vs m), not a wish.
-MAX_GRID_POINTS = 8_000_000
 
 
 def _safe_norm(v: Float[Array, "3"]) -> Float[Array, ""]:
@@ -181,81 +171,10 @@ def points_in_boxes_min_sdf(
     return jnp.min(d)
 
 
-@partial(jax.tree_util.register_dataclass, data_fields=["values", "origin"], meta_fields=["spacing"])
-@dataclasses.dataclass(frozen=True)
-class MeshSDF:
-    """Signed distances (m, negative inside) of a mesh sampled on a regular grid.
-
-    values (nx, ny, nz) at origin + spacing·(i, j, k); origin (3,) m; spacing m (static).
-    """
-
-    values: Float[Array, "nx ny nz"]
-    origin: Float[Array, "3"]
-    spacing: float
-
-
-def mesh_sdf_grid(mesh: trimesh.Trimesh, spacing: float, pad: float) -> MeshSDF:
-    """Precompute a `MeshSDF` over the mesh's bounds grown by pad (m), every spacing (m).
-
-    Uses trimesh's exact closest-point distances; trimesh's sign (positive inside) is flipped. The mesh
-    must be watertight, or inside and outside mean nothing.
-    """
-    if not spacing > 0.0 or not pad >= 0.0:
-        raise RegraspInputError(f"mesh SDF grid needs spacing > 0 and pad >= 0, got {spacing}, {pad}")
-    if not mesh.is_watertight:
-        raise RegraspInputError(
-            "mesh SDF grid needs a watertight mesh (inside/outside undefined)", fix="repair the mesh"
-        )
-    lo = np.asarray(mesh.bounds[0], dtype=np.float64) - pad
-    hi = np.asarray(mesh.bounds[1], dtype=np.float64) + pad
-    counts = np.maximum(np.ceil((hi - lo) / spacing).astype(np.int64) + 1, 2)
-    if int(np.prod(counts)) > MAX_GRID_POINTS:
-        raise RegraspInputError(
-            f"mesh SDF grid of {counts.tolist()} points is too large",
-            fix="use a coarser spacing or check the mesh scale",
-        )
-    axes = [lo[k] + spacing * np.arange(counts[k]) for k in range(3)]
-    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    values = -np.asarray(trimesh.proximity.signed_distance(mesh, pts), dtype=np.float64)
-    return MeshSDF(
-        values=jnp.asarray(values.reshape(tuple(int(c) for c in counts))),
-        origin=jnp.asarray(lo),
-        spacing=float(spacing),
-    )
-
-
-def mesh_sdf(grid: MeshSDF, p: Float[ArrayLike, "3"]) -> Float[Array, ""]:
-    """Trilinearly interpolated signed distance (m) of p (3,) to the gridded mesh.
-
-    Outside the grid: the distance to the grid box plus the value at the nearest boundary point, so it
-    stays positive there whenever pad > 0.
-    """
-    values = grid.values
-    p = jnp.asarray(p, dtype=values.dtype)
-    u = (p - grid.origin) / grid.spacing
-    last = jnp.asarray(values.shape, dtype=values.dtype) - 1.0
-    q = jnp.clip(u, 0.0, last)
-    beyond = _safe_norm(u - q) * grid.spacing
-    i0f = jnp.clip(jnp.floor(q), 0.0, last - 1.0)
-    f = q - i0f
-    i, j, k = (i0f[0].astype(jnp.int32), i0f[1].astype(jnp.int32), i0f[2].astype(jnp.int32))
-    fx, fy, fz = f[0], f[1], f[2]
-    c00 = values[i, j, k] * (1.0 - fx) + values[i + 1, j, k] * fx
-    c10 = values[i, j + 1, k] * (1.0 - fx) + values[i + 1, j + 1, k] * fx
-    c01 = values[i, j, k + 1] * (1.0 - fx) + values[i + 1, j, k + 1] * fx
-    c11 = values[i, j + 1, k + 1] * (1.0 - fx) + values[i + 1, j + 1, k + 1] * fx
-    c0 = c00 * (1.0 - fy) + c10 * fy
-    c1 = c01 * (1.0 - fy) + c11 * fy
-    return c0 * (1.0 - fz) + c1 * fz + beyond
-
-
 __all__ = [
     "GOLDEN",
     "PARALLEL_EDGE_EPS",
-    "MeshSDF",
     "box_box_separation",
-    "mesh_sdf",
-    "mesh_sdf_grid",
     "points_in_boxes_min_sdf",
     "sdf_box",
     "sdf_box_posed",

@@ -40,7 +40,7 @@ def numeric_kernel(P: IKParams, R_root_flange, p_root_flange):
     """Damped-least-squares IK from 8 fixed seeds: q (8, 6) rad, valid (8,), margin (8,) rad."""
     R_t = jnp.asarray(R_root_flange)
     p_t = jnp.asarray(p_root_flange)
-    lo, hi = P.lower, P.upper
+    lo, hi = P.lower.astype(p_t.dtype), P.upper.astype(p_t.dtype)
     err = lambda q: pose_error(P.chain, q, R_t, p_t)  # noqa: E731
 
     def step(_, q):

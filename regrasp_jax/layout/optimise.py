@@ -264,9 +264,13 @@ def exact_metric_of_grid(grid: Bool[np.ndarray, "n_grasp n_place n_theta n_phi"]
     return float(pair_connectivity(grid).sum() / (n * (n - 1)))
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False)
 class Objective:
-    """Smooth metric and exact metric of one model at one resolution, with an evaluation counter."""
+    """Smooth metric and exact metric of one model at one resolution, with an evaluation counter.
+
+    Not frozen: an evaluator with state (its counter and its compiled value-and-gradient function),
+    built per optimisation, not a static model.
+    """
 
     mm: MapModel
     params: LayoutParams
@@ -278,7 +282,7 @@ class Objective:
     batch_size: int = 64
     dtype: Any = jnp.float64
     counter: dict = field(default_factory=lambda: {"smooth": 0, "exact": 0})
-    _fns: dict = field(default_factory=dict, repr=False)
+    compiled_value_and_grad: Any = field(default=None, init=False, repr=False)
 
     @property
     def evaluations(self) -> int:
@@ -342,7 +346,7 @@ class Objective:
 
     def value_and_grad(self, vec: Any, tau: float) -> tuple[float, np.ndarray]:
         """Smooth metric and its gradient (n,) by forward mode; counts one evaluation."""
-        if "vg" not in self._fns:
+        if self.compiled_value_and_grad is None:
 
             def vg(v, t):
                 def f(v):
@@ -352,9 +356,11 @@ class Objective:
                 g, val = jax.jacfwd(f, has_aux=True)(v)
                 return val, g
 
-            self._fns["vg"] = jax.jit(vg)
+            self.compiled_value_and_grad = jax.jit(vg)
         self.counter["smooth"] += 1
-        val, g = self._fns["vg"](jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype))
+        val, g = self.compiled_value_and_grad(
+            jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
+        )
         return float(val), np.asarray(g, dtype=np.float64)
 
     def exact_map(self, vec: Any):

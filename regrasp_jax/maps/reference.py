@@ -179,7 +179,8 @@ def arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array,
     radii = jnp.asarray(robot.capsule_radii, dtype=T_world_flange.dtype)
     seg = jax.vmap(jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None))
     gaps = seg(a_world, b_world, center, half) - radii[None, :]  # (8, n_capsule)
-    arm_margin = jnp.min(gaps, axis=1) - mm.clearance
+    # an arm without collision capsules has nothing to clear (the fused kernel reads it the same way)
+    arm_margin = jnp.min(gaps, axis=1, initial=jnp.inf) - mm.clearance
     return q, valid, ik_margin, arm_margin
 
 
@@ -239,7 +240,9 @@ def situation_codes(
             f = jax.vmap(
                 jax.vmap(segment_aabb_separation, in_axes=(0, 0, None, None)), in_axes=(0, 0, None, None)
             )
-            return jnp.min(f(a_l, b_l, jnp.zeros(3, dtype=dtype), h_o) - radii[None, :], axis=1)
+            return jnp.min(
+                f(a_l, b_l, jnp.zeros(3, dtype=dtype), h_o) - radii[None, :], axis=1, initial=jnp.inf
+            )
 
         arm_gap = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (8,)
         arm_ok = ik_ok & (arm_gap > 0)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -253,15 +252,6 @@ def require_verified(plan: Plan, model: Any) -> list[Check]:
         raise VerificationError(
             "plan failed verification: " + "; ".join(f"{c.name} ({c.detail})" for c in failed)
         )
-    return checks
-
-
-def write_plan(plan: Plan, model: Any, path: Path) -> list[Check]:
-    """Verify, then write the plan JSON atomically; returns the checks."""
-    from regrasp_jax.files import atomic_write_text
-
-    checks = require_verified(plan, model)
-    atomic_write_text(Path(path), plan.dumps())
     return checks
 
 

@@ -52,16 +52,6 @@ def box_separation(T_a: np.ndarray, half_a: np.ndarray, T_b: np.ndarray, half_b:
     return float(best)
 
 
-def segment_box_gap(a: np.ndarray, b: np.ndarray, T_box: np.ndarray, half: np.ndarray) -> float:
-    """Smallest distance (m) from points sampled on segment ab to a box (negative inside)."""
-    t = np.linspace(0.0, 1.0, _SEGMENT_SAMPLES)[:, None]
-    p = (a[None] * (1 - t) + b[None] * t - T_box[:3, 3]) @ T_box[:3, :3]
-    q = np.abs(p) - half
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-    inside = np.minimum(q.max(axis=1), 0.0)
-    return float(np.min(outside + inside))
-
-
 def segment_box_distance(a: np.ndarray, b: np.ndarray, T_box: np.ndarray, half: np.ndarray) -> float:
     """Distance (m) from segment ab to a box (negative inside): dense samples, then golden section.
 
