@@ -19,12 +19,16 @@ Mat3: TypeAlias = Float[Array, "3 3"]
 Transform: TypeAlias = Float[Array, "4 4"]
 Transforms: TypeAlias = Float[Array, "*batch 4 4"]
 Joints: TypeAlias = Float[Array, "*batch n_joints"]
+Index: TypeAlias = Int[ArrayLike, ""]  # a class index (may be traced)
+Angle: TypeAlias = Float[ArrayLike, ""]  # rad (may be traced)
 
 __all__ = [
+    "Angle",
     "Array",
     "ArrayLike",
     "Bool",
     "Float",
+    "Index",
     "Int",
     "Joints",
     "Mat3",

@@ -19,3 +19,10 @@ class RegraspInputError(ValueError):
         if fix:
             parts.append(f"fix: {fix}")
         super().__init__(" — ".join(parts))
+
+
+def require_file(path: Path, what: str, fix: str) -> Path:
+    """``path`` when it is a file; else the `RegraspInputError` "WHAT not found" naming it, with ``fix``."""
+    if not path.is_file():
+        raise RegraspInputError(f"{what} not found", file=path, fix=fix)
+    return path

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.errors import RegraspInputError, require_file
 from regrasp_jax.frames import finite_vector, pose_from_spec
 from regrasp_jax.resources import grippers_dir
 
@@ -137,11 +137,7 @@ def load_gripper(source: str | Path, *, base_dir: Path | None = None) -> Gripper
         path = Path(src)
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
-        path = path.resolve()
-        if not path.is_file():
-            raise RegraspInputError(
-                "gripper file not found", file=path, fix="check the path (relative to the task file)"
-            )
+        path = require_file(path.resolve(), "gripper file", "check the path (relative to the task file)")
     try:
         data = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as e:

@@ -526,13 +526,7 @@ def _object_source(value: Any, base_dir: Path, label: str) -> str:
         raise RegraspInputError(f"object: expected a string, got {_kind(value)}", file=label, fix=fix)
     if value.startswith("builtin:"):
         return _builtin_name(value, "part", sorted(BUILTIN_PARTS), label, "object")
-    path = _resolve_path(value, base_dir)
-    if not path.is_file():
-        raise RegraspInputError(
-            f"object: mesh file {str(path)!r} {'is not a file' if path.exists() else 'not found'}",
-            file=label,
-            fix="check the path (relative paths are taken from the task file's folder)",
-        )
+    path = _existing_file(value, base_dir, "object", "mesh", label)
     if path.suffix.lower().lstrip(".") not in MESH_FORMATS:
         raise RegraspInputError(
             f"object: unknown mesh format {path.suffix or '(no extension)'!r} of {str(path)!r}",
@@ -540,6 +534,18 @@ def _object_source(value: Any, base_dir: Path, label: str) -> str:
             fix=f"export the part as one of: {', '.join(MESH_FORMATS)}",
         )
     return str(path)
+
+
+def _existing_file(value: str, base_dir: Path, key: str, what: str, label: str) -> Path:
+    """The file a task key names (relative to the task file's folder), or the error naming it."""
+    path = _resolve_path(value, base_dir)
+    if not path.is_file():
+        raise RegraspInputError(
+            f"{key}: {what} file {str(path)!r} {'is not a file' if path.exists() else 'not found'}",
+            file=label,
+            fix="check the path (relative paths are taken from the task file's folder)",
+        )
+    return path
 
 
 def _file_source(
@@ -551,13 +557,7 @@ def _file_source(
     if value.startswith("builtin:"):
         names = sorted(p.stem for p in folder.glob(f"*{suffix}"))
         return _builtin_name(value, key, names, label, key)
-    path = _resolve_path(value, base_dir)
-    if not path.is_file():
-        raise RegraspInputError(
-            f"{key}: {what} file {str(path)!r} {'is not a file' if path.exists() else 'not found'}",
-            file=label,
-            fix="check the path (relative paths are taken from the task file's folder)",
-        )
+    path = _existing_file(value, base_dir, key, what, label)
     return str(path)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ast
 import importlib.metadata
+import itertools
 import json
 import os
 import re
@@ -248,7 +249,7 @@ def find_cycles(root: Path, pkg: str = PKG_NAME) -> list[str]:
             continue
         for cyc in _simple_cycles(comp, succ):
             hops = []
-            for a, b in zip(cyc, cyc[1:], strict=False):
+            for a, b in itertools.pairwise(cyc):
                 where = ",".join(str(n) for n in sorted(set(edges[(a, b)])))
                 hops.append(f"{a} ({modules[a].relative_to(root)}:{where})")
             lines.append(" -> ".join([*hops, cyc[-1]]))
@@ -320,7 +321,11 @@ def private_reach_ins(
 def all_private_reach_ins(root: Path, pkg: str = PKG_NAME) -> list[str]:
     modules = module_table(root, pkg)
     by_file = {path: mod for mod, path in modules.items()}
-    files = [*_python_files(root / pkg), *_python_files(root / "scripts", False), *_python_files(root / "notebooks", False)]
+    files = [
+        *_python_files(root / pkg),
+        *_python_files(root / "scripts", False),
+        *_python_files(root / "notebooks", False),
+    ]
     out = []
     for path in files:
         out += private_reach_ins(path, root, modules, by_file.get(path), pkg)
@@ -387,8 +392,8 @@ def scripts_imports_in_tests(root: Path) -> list[str]:
 
 def test_tests_import_nothing_from_scripts():
     hits = scripts_imports_in_tests(REPO)
-    assert not hits, "tests reach into scripts/ (move what they need into the package or tests/):\n  " + "\n  ".join(
-        hits
+    assert not hits, (
+        "tests reach into scripts/ (move what they need into the package or tests/):\n  " + "\n  ".join(hits)
     )
 
 
@@ -497,7 +502,7 @@ def forbidden_citations(root: Path) -> list[str]:
                 m = pat.search(line)
                 if m:
                     out.append(f"{path.relative_to(root)}:{n}: {m.group(0)!r}    | {line.strip()[:160]}")
-    return out
+    return _by_location(out)
 
 
 def test_docs_cite_only_the_project():
@@ -618,8 +623,11 @@ def test_selftest_cycles_are_found(tmp_path):
     assert ("regrasp_jax.pkg.m", "regrasp_jax.d") not in edges  # TYPE_CHECKING
     assert not any(b == "regrasp_jax" for _, b in edges)  # the facade is no target
     cycles = find_cycles(root)
-    assert len(cycles) == 1 and cycles[0].startswith("regrasp_jax.a (regrasp_jax/a.py:2) -> regrasp_jax.b"), cycles
-    _tree(root, {"regrasp_jax/pkg/__init__.py": "from regrasp_jax.pkg.o import *\n"})  # pkg -> o -> e -> n -> m -> pkg
+    assert len(cycles) == 1 and cycles[0].startswith("regrasp_jax.a (regrasp_jax/a.py:2) -> regrasp_jax.b"), (
+        cycles
+    )
+    # pkg -> o -> e -> n -> m -> pkg closes a second cycle
+    _tree(root, {"regrasp_jax/pkg/__init__.py": "from regrasp_jax.pkg.o import *\n"})
     assert len(find_cycles(root)) == 2
 
 

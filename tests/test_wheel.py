@@ -61,7 +61,20 @@ def wheel(tmp_path_factory) -> Path:
     src = tmp / "src"
     shutil.copytree(REPO, src, symlinks=True, ignore=COPY_IGNORE)
     dist = tmp / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-w", dist, src])
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-w",
+            dist,
+            src,
+        ]
+    )
     wheels = sorted(dist.glob("regrasp_jax-*.whl"))
     assert len(wheels) == 1, wheels
     return wheels[0]
@@ -96,8 +109,14 @@ def outside(tmp_path) -> dict:
     """An empty working folder and an environment with a fresh cache and nothing pointing at the repo."""
     cwd = tmp_path / "empty"
     cwd.mkdir()
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")}
-    env.update(MPLBACKEND="Agg", REGRASP_CACHE_DIR=str(tmp_path / "cache"), JAX_PLATFORMS="cpu", PYTHONNOUSERSITE="1")
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
+    }
+    env.update(
+        MPLBACKEND="Agg", REGRASP_CACHE_DIR=str(tmp_path / "cache"), JAX_PLATFORMS="cpu", PYTHONNOUSERSITE="1"
+    )
     return {"cwd": cwd, "env": env, "tmp": tmp_path}
 
 
@@ -110,9 +129,15 @@ def test_wheel_holds_the_data_files(wheel):
     missing = [f for f in DATA_FILES if f not in names]
     assert not missing, f"{wheel.name} lacks {missing}"
     source = REPO / "regrasp_jax" / "data"
-    every = [p.relative_to(REPO).as_posix() for p in source.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    every = [
+        p.relative_to(REPO).as_posix()
+        for p in source.rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    ]
     assert not [f for f in every if f not in names], "data files of the checkout missing from the wheel"
-    assert not [n for n in names if n.startswith(("tests/", "scripts/", "notebooks/"))], "stray top-level folders"
+    assert not [n for n in names if n.startswith(("tests/", "scripts/", "notebooks/"))], (
+        "stray top-level folders"
+    )
 
 
 def test_installed_package_is_the_wheel(venv, outside):
@@ -122,10 +147,14 @@ def test_installed_package_is_the_wheel(venv, outside):
             outside,
             "import json, regrasp_jax, importlib.metadata as md; "
             "print(json.dumps([regrasp_jax.__file__, md.version('regrasp_jax')]))",
-        ).strip().splitlines()[-1]
+        )
+        .strip()
+        .splitlines()[-1]
     )
     where = Path(out[0]).resolve()
-    assert where.is_relative_to(venv["root"].resolve()), f"regrasp_jax imported from {where}, not the fresh venv"
+    assert where.is_relative_to(venv["root"].resolve()), (
+        f"regrasp_jax imported from {where}, not the fresh venv"
+    )
     assert not where.is_relative_to(REPO), where
     assert out[1] == venv_wheel_version(venv)
 
@@ -153,7 +182,9 @@ def test_builtin_robot_loads_from_the_wheel(venv, outside, module):
 def test_demo_runs_from_the_wheel(venv, outside):
     out = outside["tmp"] / "demo"
     proc = _run(
-        [*venv["regrasp"], "demo", "--resolution", "24,24", "--out", out], cwd=outside["cwd"], env=outside["env"]
+        [*venv["regrasp"], "demo", "--resolution", "24,24", "--out", out],
+        cwd=outside["cwd"],
+        env=outside["env"],
     )
     plan = json.loads((out / "plan.json").read_text())
     assert str(plan["schema"]).startswith("regrasp-plan/"), plan.get("schema")

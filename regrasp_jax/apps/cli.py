@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.errors import RegraspInputError, require_file
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -297,11 +297,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     from regrasp_jax.planning.plan import Plan
     from regrasp_jax.task import task_from_resolved
 
-    path = Path(args.plan)
-    if not path.is_file():
-        raise RegraspInputError(
-            "plan file not found", file=path, fix="write one with `regrasp plan TASK --out plan.json`"
-        )
+    path = require_file(Path(args.plan), "plan file", "write one with `regrasp plan TASK --out plan.json`")
     try:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
@@ -390,34 +386,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="regrasp_demo", help="output folder (default: ./regrasp_demo)")
     p.add_argument("--resolution", metavar="NTHETA,NPHI", help="override the demo's map resolution")
     p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
-    p = sub.add_parser("inspect", help=COMMANDS["inspect"][1])
-    _add_task_options(p)
-    p.add_argument("--json", action="store_true", help="print the regrasp-inspect/1 JSON")
-    p.add_argument("--pictures", metavar="DIR", help="draw the classes into DIR")
-    p = sub.add_parser("map", help=COMMANDS["map"][1])
-    _add_task_options(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for map.npz and the pictures")
-    p.add_argument("--json", action="store_true", help="print the regrasp-map/1 JSON")
-    p.add_argument(
-        "--pair", action="append", metavar="I,J", help="also draw the large heatmap of pair (G_I, P_J)"
-    )
-    p = sub.add_parser("plan", help=COMMANDS["plan"][1])
-    _add_task_options(p)
-    p.add_argument("--out", metavar="PLAN.json", help="write the regrasp-plan/1 JSON here")
-    p.add_argument("--pictures", metavar="DIR", help="draw every step into DIR")
-    p.add_argument("--json", action="store_true", help="print the plan JSON")
-    p = sub.add_parser("layout", help=COMMANDS["layout"][1])
-    _add_task_options(p)
-    p.add_argument("--json", action="store_true", help="print the regrasp-layout/1 JSON")
-    p.add_argument(
-        "--pictures", metavar="DIR", help="draw the metric over the table and the maps before/after"
-    )
-    p.add_argument(
-        "--params",
-        default="x,y",
-        help="layout parameters to optimise: x, y, z (table height), yaw (robot base)",
-    )
-    p.add_argument("--grid", type=int, default=15, help="grid-search samples per parameter (baseline)")
+    # (command, --out help and whether it is required, --json help, --pictures help); None: no such option
+    outputs = {
+        "inspect": (None, "print the regrasp-inspect/1 JSON", "draw the classes into DIR"),
+        "map": (("DIR", "folder for map.npz and the pictures", True), "print the regrasp-map/1 JSON", None),
+        "plan": (
+            ("PLAN.json", "write the regrasp-plan/1 JSON here", False),
+            "print the plan JSON",
+            "draw every step into DIR",
+        ),
+        "layout": (
+            None,
+            "print the regrasp-layout/1 JSON",
+            "draw the metric over the table and the maps before/after",
+        ),
+    }
+    for name, (out, json_help, pictures_help) in outputs.items():
+        p = sub.add_parser(name, help=COMMANDS[name][1])
+        _add_task_options(p)
+        if out is not None:
+            p.add_argument("--out", metavar=out[0], help=out[1], required=out[2])
+        p.add_argument("--json", action="store_true", help=json_help)
+        if pictures_help is not None:
+            p.add_argument("--pictures", metavar="DIR", help=pictures_help)
+        if name == "map":
+            p.add_argument(
+                "--pair", action="append", metavar="I,J", help="also draw the heatmap of pair (G_I, P_J)"
+            )
+        if name == "layout":
+            p.add_argument(
+                "--params",
+                default="x,y",
+                help="layout parameters to optimise: x, y, z (table height), yaw (robot base)",
+            )
+            p.add_argument(
+                "--grid", type=int, default=15, help="grid-search samples per parameter (baseline)"
+            )
     p = sub.add_parser("show", help=COMMANDS["show"][1])
     p.add_argument("plan", help="a plan written by `regrasp plan --out`")
     p.add_argument("--pictures", metavar="DIR", help="folder for the pictures (default: beside the plan)")

@@ -7,6 +7,7 @@ family (`kinematics.ik`). Collision primitives on the chain's links are capsules
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,15 +15,14 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.kinematics.chain import Chain, chain_fk, chain_frames
+from regrasp_jax.kinematics.chain import chain_fk, chain_frames
 from regrasp_jax.kinematics.ik import build_ik_params, ik_batched
 from regrasp_jax.kinematics.terms import IDENTITY, rot_apply, terms_to_matrix, vadd
-from regrasp_jax.kinematics.urdf import read_arm
+from regrasp_jax.kinematics.urdf import ArmDescription, read_arm
 from regrasp_jax.resources import robots_dir
 
 BUILTIN_ROBOTS = {"puma560": "puma560.urdf", "irb120": "irb120.urdf"}
@@ -33,28 +33,15 @@ _ik_jit = jax.jit(ik_batched)
 
 
 @dataclass(frozen=True, eq=False)
-class Robot:
-    """A 6R serial arm: static model data (numpy) plus jitted kinematics.
+class Robot(ArmDescription):
+    """A 6R serial arm: what its URDF says (`ArmDescription`, numpy) plus its IK family, with jitted kinematics.
 
     ``lower``/``upper`` (6,) rad; capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m in
     the frame after joint ``capsule_frame`` (-1 = root), radii ``capsule_radii`` (n_capsule,) m.
     """
 
-    name: str
-    source: str
-    root_link: str
-    flange_link: str
-    joint_names: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    chain: Chain
-    capsule_links: tuple[str, ...]
-    capsule_frame: np.ndarray
-    capsule_a_local: np.ndarray
-    capsule_b_local: np.ndarray
-    capsule_radii: np.ndarray
-    is_opw: bool
-    ik_params: Any
+    is_opw: bool = False
+    ik_params: Any = None
     opw_reason: str = ""
 
     @property
@@ -135,21 +122,5 @@ def load_robot(path_or_builtin: str | Path) -> Robot:
             "fallback (damped least squares from 8 seeds: slower, and may miss solutions)",
             stacklevel=2,
         )
-    return Robot(
-        name=arm.name,
-        source=arm.source,
-        root_link=arm.root_link,
-        flange_link=arm.flange_link,
-        joint_names=arm.joint_names,
-        lower=arm.lower,
-        upper=arm.upper,
-        chain=arm.chain,
-        capsule_links=arm.capsule_links,
-        capsule_frame=arm.capsule_frame,
-        capsule_a_local=arm.capsule_a_local,
-        capsule_b_local=arm.capsule_b_local,
-        capsule_radii=arm.capsule_radii,
-        is_opw=bool(params.is_opw),
-        ik_params=params,
-        opw_reason=reason,
-    )
+    fields = {f.name: getattr(arm, f.name) for f in dataclasses.fields(ArmDescription)}
+    return Robot(**fields, is_opw=bool(params.is_opw), ik_params=params, opw_reason=reason)

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from regrasp_jax._typing import ArrayLike
+from regrasp_jax._typing import Angle, ArrayLike, Index
 from regrasp_jax.frames import grid_angles
 from regrasp_jax.geometry.grasps import T_object_hand
 from regrasp_jax.geometry.sdf import box_box_separation, sdf_box
@@ -135,12 +135,7 @@ def contact_area_margin(mm: MapModel, theta: np.ndarray) -> np.ndarray:
 
 
 def cell_margins(
-    mm: MapModel,
-    layout: Layout,
-    i: Int[ArrayLike, ""],
-    j: Int[ArrayLike, ""],
-    theta: Float[ArrayLike, ""],
-    phi: Float[ArrayLike, ""],
+    mm: MapModel, layout: Layout, i: Index, j: Index, theta: Angle, phi: Angle
 ) -> dict[str, Array]:
     """Margins of ONE cell at the regrasp place: hand-table (m), per-branch IK (rad) and arm-table (m).
 

@@ -321,18 +321,14 @@ class Solution:
         return self.prepared.model
 
 
-def solve(
-    task: Task,
-    *,
-    cache_dir: Path | None = None,
-    use_cache: bool = True,
-    progress: bool = True,
-    object_dir: Path | None = None,
-) -> Solution:
-    """Map, search and plan a task; the plan is verified before it is returned (see `prepare`)."""
+def solve(task: Task | Prepared, **options: Any) -> Solution:
+    """Map, search and plan a task; the plan is verified before it is returned.
+
+    ``task``: a task (mapped by `prepare`, which takes ``options``) or what `prepare` returned.
+    """
     from regrasp_jax.planning.search import search
 
-    prep = prepare(task, cache_dir=cache_dir, use_cache=use_cache, progress=progress, object_dir=object_dir)
+    prep = task if isinstance(task, Prepared) else prepare(task, **options)
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
