@@ -79,7 +79,8 @@ def test_zero_area_point_regions_give_candidates(region) -> None:
 
 
 def _sources() -> dict[str, str]:
-    return {p.name: p.read_text() for p in sorted(PKG.glob("*.py"))}
+    """Every module of the package (subpackages included), by its path inside the package."""
+    return {p.relative_to(PKG).as_posix(): p.read_text() for p in sorted(PKG.rglob("*.py"))}
 
 
 def test_yaml_only_through_safe_loaders() -> None:
@@ -99,7 +100,7 @@ def test_no_pickle_anywhere() -> None:
 def test_xml_only_through_defusedxml() -> None:
     for name, text in _sources().items():
         assert not re.search(r"^\s*(import|from)\s+(xml\.|lxml)", text, re.M), name
-    assert "DET.fromstring" in _sources()["robot.py"]
+    assert "DET.fromstring" in _sources()["kinematics/urdf.py"]
 
 
 def test_task_paths_are_never_executed_or_expanded() -> None:

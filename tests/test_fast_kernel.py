@@ -121,3 +121,34 @@ def test_cos_sin_limit_tests_match_the_ik_kernel_with_its_fk_check():
     assert ref_valid.any() and (~ref_valid).any()
     assert np.all(np.abs(margin[differ]) < 1e-9), margin[differ]
     assert differ.sum() <= 2
+
+
+def _random_table_point(model, seed: int) -> np.ndarray:
+    """H at a random place on the task's table top, at a random height (m)."""
+    rng = np.random.default_rng(seed)
+    half = 0.5 * np.asarray(model.task.table.size) - 0.05
+    H = np.asarray(model.task.table.point, dtype=np.float64).copy()
+    H[:2] = np.asarray(model.task.table.center) + rng.uniform(-half, half)
+    H[2] = rng.uniform(0.25, 0.5)
+    return H
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.parametrize("seed", [None, 21, 22, 23], ids=["demo", "random-21", "random-22", "random-23"])
+def test_fused_equals_reference_cell_for_cell(dtype, seed):
+    """The fused map and the reference predicate give the same code and branch in EVERY cell.
+
+    On the demo task at its own table point and at three random table points, in each precision: the
+    fused kernel re-decides its close calls through the reference, so not one cell may differ.
+    """
+    model = load_model(load_task(DEMO))
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, dtype)
+    if seed is not None:
+        H = _random_table_point(model, seed)
+        layout = mtypes.Layout(jnp.asarray(H, dtype=dtype), layout.table_center, layout.T_world_root)
+    fmap = grid.compute_map(mm, layout, N_RANDOM, N_RANDOM, progress=False)
+    codes, branch = ref.reference_map(mm, layout, N_RANDOM, N_RANDOM)
+    np.testing.assert_array_equal(fmap.rejected_by, codes)
+    np.testing.assert_array_equal(fmap.branch, branch)
+    assert len(np.unique(codes)) >= 3  # the comparison decides between several constraints

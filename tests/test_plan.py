@@ -10,6 +10,7 @@ import jsonschema
 import numpy as np
 import pytest
 
+from regrasp_jax.model import write_part_file
 from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.planning.plan import Plan, verify_plan
 from regrasp_jax.task import load_task
@@ -29,6 +30,7 @@ def solved(tmp_path_factory) -> dict:
     for path in sorted(TASKS.glob("*.yaml")):
         task = load_task(path).with_overrides(resolution=RESOLUTION)
         solution = solve(task, progress=False, object_dir=cache)
+        write_part_file(solution.model)  # the plan names its part's STL beside its outputs
         prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
         out[path.stem] = (prep, result, plan, checks)
     return out

@@ -1,8 +1,9 @@
 """The built wheel works on its own: built from a copy of the checkout, installed into a fresh venv,
 run from an empty folder (so nothing of the repository can stand in for what the wheel lacks).
 
-Nothing is downloaded: the wheel is built with the running venv's setuptools (no build isolation), the
-fresh venv has no pip of its own (the running pip installs into it with ``--python``) and reaches the
+Nothing is downloaded: ``python -m build`` builds the wheel with the running venv's setuptools (no
+build isolation), the fresh venv has no pip of its own (the running pip installs into it with
+``--python``) and reaches the
 dependencies (jax, numpy, torch, ...) through a ``.pth`` file that lists the running venv's
 site-packages. A directory a ``.pth`` line adds gets no ``.pth`` processing of its own, so the running
 venv's editable install of this repository is not active in the fresh one.
@@ -56,25 +57,12 @@ def _pip_version() -> tuple[int, ...]:
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     """The wheel, built from a copy of the checkout (the build writes build/ and *.egg-info beside its source)."""
-    pytest.importorskip("setuptools", reason="building without isolation needs setuptools in this venv")
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     shutil.copytree(REPO, src, symlinks=True, ignore=COPY_IGNORE)
     dist = tmp / "dist"
-    _run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "--no-deps",
-            "--no-build-isolation",
-            "--no-index",
-            "-w",
-            dist,
-            src,
-        ]
-    )
+    # `python -m build` with the venv's setuptools (the dev extras install both): nothing is downloaded
+    _run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", dist, src])
     wheels = sorted(dist.glob("regrasp_jax-*.whl"))
     assert len(wheels) == 1, wheels
     return wheels[0]
