@@ -57,14 +57,20 @@ def write_part_file(model: Model) -> Path | None:
 
 
 def load_model(
-    task: Task, *, with_robot: bool = True, check_classes: bool = True, object_dir: Path | None = None
+    task: Task,
+    *,
+    with_robot: bool = True,
+    check_classes: bool = True,
+    object_dir: Path | None = None,
+    cache_dir: Path | None = None,
 ) -> Model:
     """Load the part, gripper and robot of ``task`` and compute its grasp and placement classes.
 
     Nothing is written. A built-in part's ``object_file`` is its STL in the package data, or, with
     ``object_dir``, ``object_dir/NAME.stl``, which `write_part_file` writes when the caller wants it
     (outputs then name a mesh beside them). ``check_classes`` refuses start/goal class indices that do
-    not exist (``inspect`` skips it: it is how a user finds the indices).
+    not exist (``inspect`` skips it: it is how a user finds the indices). ``cache_dir``: where the
+    parsed URDF is kept (see `load_robot`).
     """
     base_dir = task.file.parent if task.file is not None else None
     geometry = load_object(task.object_source, task.object_scale, base_dir=base_dir)
@@ -75,7 +81,7 @@ def load_model(
     if check_classes:
         task.check_classes(grasps.n_grasp)
     placements = placement_classes(geometry)
-    robot = load_robot(task.robot_source) if with_robot else None
+    robot = load_robot(task.robot_source, cache_dir=cache_dir) if with_robot else None
     part_stl = None
     if task.object_source.startswith("builtin:"):
         name = task.object_source.split(":", 1)[1]

@@ -134,3 +134,60 @@ def test_non_opw_arm_warns_and_falls_back():
         "numeric IK fallback" in str(w.message) and "robot_ur5_like.urdf" in str(w.message) for w in caught
     )
     assert "spherical wrist" in robot.opw_reason
+
+
+_CACHED_LOAD = """
+import json, sys, warnings
+from pathlib import Path
+from regrasp_jax.kinematics.robot import load_robot
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    robot = load_robot(sys.argv[1], cache_dir=Path(sys.argv[2]))
+print(json.dumps({
+    "torch": "torch" in sys.modules,
+    "chain": robot.chain.T_prev_joint, "axes": robot.chain.axes, "flange": robot.chain.T_last_flange,
+    "lower": robot.lower.tolist(), "capsules": robot.capsule_a_local.tolist(), "radii": robot.capsule_radii.tolist(),
+    "links": list(robot.capsule_links), "opw": robot.is_opw,
+    "warnings": [str(w.message) for w in caught],
+}))
+"""
+
+
+def test_a_parsed_urdf_is_read_back_without_torch_and_keeps_its_warnings(tmp_path):
+    """With a cache folder the second load reads the parsed chain: the same robot, no torch, same warnings."""
+    import json
+    import subprocess
+    import sys
+
+    urdf = (DATA / "robot_ur5_like.urdf").read_text()  # numeric IK: a warning at every load
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf)
+    runs = [
+        json.loads(
+            subprocess.run(
+                [sys.executable, "-c", _CACHED_LOAD, str(path), str(tmp_path / "cache")],
+                capture_output=True,
+                text=True,
+                check=True,
+                timeout=300,
+            ).stdout.splitlines()[-1]
+        )
+        for _ in range(2)
+    ]
+    first, second = runs
+    assert first["torch"] and not second["torch"]
+    assert {k: v for k, v in first.items() if k != "torch"} == {
+        k: v for k, v in second.items() if k != "torch"
+    }
+    assert any("numeric IK" in w for w in second["warnings"])
+    path.write_text(urdf.replace('name="', 'name="x', 1))  # other bytes: parsed again
+    again = json.loads(
+        subprocess.run(
+            [sys.executable, "-c", _CACHED_LOAD, str(path), str(tmp_path / "cache")],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=300,
+        ).stdout.splitlines()[-1]
+    )
+    assert again["torch"]

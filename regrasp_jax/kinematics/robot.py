@@ -107,14 +107,15 @@ def _resolve(path_or_builtin: str | Path) -> Path:
     return Path(s).expanduser().resolve()
 
 
-def load_robot(path_or_builtin: str | Path) -> Robot:
+def load_robot(path_or_builtin: str | Path, *, cache_dir: Path | None = None) -> Robot:
     """Load a 6R arm from ``builtin:puma560`` / ``builtin:irb120`` or a URDF path, with its IK family.
 
+    ``cache_dir``: where the parsed URDF is kept (`kinematics.urdf.read_arm`; None: parsed every time).
     Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity declarations, a
     non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain, missing limits.
     """
     path = _resolve(path_or_builtin)
-    arm = read_arm(path)
+    arm = read_arm(path, cache_dir)
     params, reason = build_ik_params(arm.chain, arm.lower, arm.upper)
     if not params.is_opw:
         warnings.warn(

@@ -16,6 +16,7 @@ import defusedxml.ElementTree as DET
 import numpy as np
 
 from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.files import content_hash, load_npz, save_npz
 from regrasp_jax.frames import pose_matrix
 from regrasp_jax.kinematics.chain import Chain
 
@@ -205,12 +206,83 @@ class ArmDescription:
     capsule_radii: np.ndarray
 
 
-def read_arm(path: Path) -> ArmDescription:
+def read_arm(path: Path, cache_dir: Path | None = None) -> ArmDescription:
     """Read and validate a URDF's root-to-flange chain (pytorch-kinematics checks the joints it reads).
 
-    Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity declarations, a
-    non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain, missing limits.
+    ``cache_dir``: a folder where the parsed chain is kept, keyed by the URDF's bytes and this reader's
+    code, so that a later call reads it back without importing torch (its warnings are kept and given
+    again). Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity
+    declarations, a non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain,
+    missing limits.
     """
+    if cache_dir is None or not path.is_file():
+        return _parse_arm(path)
+    key = content_hash("arm", _reader_version(), str(path), path.read_bytes())
+    entry = Path(cache_dir) / "robots" / f"{key}.npz"
+    arrays = load_npz(entry, key=key)
+    if arrays is not None:
+        for text in arrays["warnings"]:
+            warnings.warn(str(text), stacklevel=2)
+        return _arm_from_arrays(arrays)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        arm = _parse_arm(path)
+    texts = [str(w.message) for w in caught]
+    for w in caught:
+        warnings.warn(w.message, stacklevel=2)
+    try:
+        save_npz(entry, _arm_arrays(arm, texts), key=key)
+    except OSError:  # a cache that cannot be written costs time, nothing else
+        pass
+    return arm
+
+
+def _reader_version() -> str:
+    """A hash of the modules that read a URDF into an `ArmDescription`."""
+    here = Path(__file__).resolve().parent
+    return content_hash(*[(here / name).read_bytes() for name in ("urdf.py", "chain.py", "terms.py")])
+
+
+def _arm_arrays(arm: ArmDescription, warning_texts: list[str]) -> dict[str, np.ndarray]:
+    """An `ArmDescription` as plain arrays (strings as unicode arrays: no pickles)."""
+    return {
+        "names": np.array([arm.name, arm.source, arm.root_link, arm.flange_link]),
+        "joint_names": np.array(arm.joint_names),
+        "lower": arm.lower,
+        "upper": arm.upper,
+        "T_prev_joint": np.array(arm.chain.T_prev_joint, dtype=np.float64),
+        "axes": np.array(arm.chain.axes, dtype=np.float64),
+        "T_last_flange": np.array(arm.chain.T_last_flange, dtype=np.float64),
+        "capsule_links": np.array(arm.capsule_links, dtype=str),
+        "capsule_frame": arm.capsule_frame,
+        "capsule_a_local": arm.capsule_a_local,
+        "capsule_b_local": arm.capsule_b_local,
+        "capsule_radii": arm.capsule_radii,
+        "warnings": np.array(warning_texts, dtype=str),
+    }
+
+
+def _arm_from_arrays(a: dict[str, np.ndarray]) -> ArmDescription:
+    name, source, root_link, flange_link = (str(x) for x in a["names"])
+    return ArmDescription(
+        name=name,
+        source=source,
+        root_link=root_link,
+        flange_link=flange_link,
+        joint_names=tuple(str(x) for x in a["joint_names"]),
+        lower=a["lower"],
+        upper=a["upper"],
+        chain=Chain.from_arrays(list(a["T_prev_joint"]), list(a["axes"]), a["T_last_flange"]),
+        capsule_links=tuple(str(x) for x in a["capsule_links"]),
+        capsule_frame=a["capsule_frame"],
+        capsule_a_local=a["capsule_a_local"],
+        capsule_b_local=a["capsule_b_local"],
+        capsule_radii=a["capsule_radii"],
+    )
+
+
+def _parse_arm(path: Path) -> ArmDescription:
+    """`read_arm` without the cache: our own parse, cross-checked by pytorch-kinematics."""
     import pytorch_kinematics as pk
 
     xml_root, data = _read_xml(path)

@@ -62,6 +62,37 @@ class FeasibilityMap:
         return out
 
 
+def flange_poses(mm: MapModel, theta: np.ndarray) -> np.ndarray:
+    """T_object_flange (n_grasp, n_theta, 4, 4) of every class at angles ``theta`` (rad), float64 numpy.
+
+    The numbers of `maps.reference.T_object_flange_at` (``grasps.hand_frame``), for every (class, ϑ) at
+    once and without eager JAX ops (each would compile a kernel of its own).
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    T_og = mm.T_object_grasp[:, None]  # (n_grasp, 1, 4, 4)
+    ct, st = np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
+    u, v = T_og[..., :3, 0], T_og[..., :3, 1]
+    T_oh = np.zeros((mm.n_grasp, len(theta), 4, 4))
+    T_oh[..., :3, 0], T_oh[..., :3, 1] = ct * u + st * v, ct * v - st * u
+    T_oh[..., :3, 2], T_oh[..., :3, 3] = T_og[..., :3, 2], T_og[..., :3, 3]
+    T_oh[..., 3, 3] = 1.0
+    return T_oh @ mm.T_hand_flange
+
+
+def object_poses(mm: MapModel, table_point: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """T_world_object (n_place, n_phi, 4, 4) = Trans(H) Rz(φ) R_j Trans(−H_j), float64 numpy."""
+    phi = np.asarray(phi, dtype=np.float64)
+    c, s = np.cos(phi), np.sin(phi)
+    Rz = np.zeros((len(phi), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    R = np.einsum("bik,jkl->jbil", Rz, mm.R_rest)  # (n_place, n_phi, 3, 3)
+    T_wo = np.zeros((mm.n_place, len(phi), 4, 4))
+    T_wo[..., :3, :3] = R
+    T_wo[..., :3, 3] = np.asarray(table_point, dtype=np.float64) - np.einsum("jbik,jk->jbi", R, mm.H_object)
+    T_wo[..., 3, 3] = 1.0
+    return T_wo
+
+
 def compute_map(
     mm: MapModel,
     layout: Layout,
@@ -91,26 +122,8 @@ def compute_map(
         mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
     )
     shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
-    # the pose arrays in float64 numpy (no eager JAX ops: each would compile a kernel of its own);
-    # T_object_hand as grasps.hand_frame builds it, for every (class, ϑ) at once (the same numbers)
-    T_og = mm.T_object_grasp[:, None]  # (n_grasp, 1, 4, 4)
-    ct, st = np.cos(theta)[None, :, None], np.sin(theta)[None, :, None]
-    u, v = T_og[..., :3, 0], T_og[..., :3, 1]
-    hand_i, hand_j = ct * u + st * v, ct * v - st * u
-    T_oh = np.zeros((mm.n_grasp, n_theta, 4, 4))
-    T_oh[..., :3, 0], T_oh[..., :3, 1] = hand_i, hand_j
-    T_oh[..., :3, 2], T_oh[..., :3, 3] = T_og[..., :3, 2], T_og[..., :3, 3]
-    T_oh[..., 3, 3] = 1.0
-    T_of = T_oh @ mm.T_hand_flange
-    H = np.asarray(layout.table_point, dtype=np.float64)
-    c, s = np.cos(phi), np.sin(phi)
-    Rz = np.zeros((n_phi, 3, 3))
-    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
-    R = np.einsum("bik,jkl->jbil", Rz, mm.R_rest)  # (n_place, n_phi, 3, 3)
-    T_wo = np.zeros((mm.n_place, n_phi, 4, 4))
-    T_wo[..., :3, :3] = R
-    T_wo[..., :3, 3] = H - np.einsum("jbik,jk->jbi", R, mm.H_object)
-    T_wo[..., 3, 3] = 1.0
+    T_of = flange_poses(mm, theta)
+    T_wo = object_poses(mm, np.asarray(layout.table_point, dtype=np.float64), phi)
     return FeasibilityMap(
         theta=theta,
         phi=phi,
@@ -138,9 +151,19 @@ class SituationMap:
 
 
 def situation_map(
-    mm: MapModel, layout: Layout, situation: Any, theta: np.ndarray, classes: np.ndarray | None = None
+    mm: MapModel,
+    layout: Layout,
+    situation: Any,
+    theta: np.ndarray,
+    classes: np.ndarray | None = None,
+    *,
+    part_checks: bool = True,
 ) -> SituationMap:
-    """Codes of (class, ϑ) pairs at a situation (``task.Situation``): for every class, or for ``classes``."""
+    """Codes of (class, ϑ) pairs at a situation (``task.Situation``): for every class, or for ``classes``.
+
+    ``part_checks=False`` leaves out the tests that depend on the part alone (hand-object, pad area),
+    for pairs already known to pass them.
+    """
     dtype = layout.table_point.dtype
     classes = np.arange(mm.n_grasp) if classes is None else np.asarray(classes)
     if classes.size == 0:
@@ -158,11 +181,13 @@ def situation_map(
             (0, 0, None, None, None, None),
         ),
     )
-    hand_object, area_ok = grasp_verdicts(mm, i_flat, t_flat, dtype)
     codes, branch = (
         np.asarray(x)
         for x in fn(host(i_flat, np.int32), host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)
     )
-    codes = np.where(~hand_object, HAND_OBJECT, np.where(~area_ok, CONTACT_AREA, codes)).astype(np.uint8)
+    if part_checks:
+        hand_object, area_ok = grasp_verdicts(mm, i_flat, t_flat, dtype)
+        codes = np.where(~hand_object, HAND_OBJECT, np.where(~area_ok, CONTACT_AREA, codes))
+    codes = codes.astype(np.uint8)
     branch = np.where(codes == 0, branch, -1).astype(np.int8)
     return SituationMap(codes.reshape(ii.shape), branch.reshape(ii.shape))

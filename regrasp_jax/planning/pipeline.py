@@ -13,7 +13,7 @@ import numpy as np
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import Rows, compute_rows
-from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, situation_map
+from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
 from regrasp_jax.maps.store import cached_map
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model, load_model
@@ -74,7 +74,7 @@ def prepare(
     the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
     """
     t0 = time.perf_counter()
-    model = load_model(task, object_dir=object_dir)
+    model = load_model(task, object_dir=object_dir, cache_dir=cache_dir if use_cache else None)
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
     t1 = time.perf_counter()
@@ -252,7 +252,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     gc = model.grasps
     grasps = []
     for c in cands:
-        T_of = np.asarray(ref.T_object_flange_at(mm, c.cls, c.theta, jnp.float64))
+        T_of = flange_poses(mm, np.array([c.theta]))[c.cls, 0]
         grasps.append(GraspStep(c.cls, gc.kinds[c.cls], float(c.theta), float(gc.widths[c.cls]), T_of))
     placements = []
     for s, b in enumerate(phis):
@@ -270,7 +270,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
             raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
         qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
         ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
-        T_wo = np.asarray(ref.T_world_object_at(mm, jnp.asarray(j), jnp.asarray(phi), layout.table_point))
+        T_wo = object_poses(mm, np.asarray(layout.table_point), np.array([phi]))[j, 0]
         placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb]))
     task = model.task
     q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
@@ -288,22 +288,25 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
 
 
 def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> np.ndarray:
+    """The joint vector of the chosen grasp at a situation, through the situation map's jitted kernel."""
     mm = prep.mm
-    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, jnp.float64)
-    T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
-    code, branch = ref.situation_codes(mm, layout.T_world_root, T_wo, T_obs, half_obs, cand.cls, cand.theta)
-    if int(code) != 0:
+    # the candidate's row passed the part-only tests (its grid row is feasible somewhere)
+    one = (np.array([cand.theta]), np.array([cand.cls]))
+    sit = situation_map(mm, layout, situation, *one, part_checks=False)
+    code, branch = int(sit.codes[0, 0]), int(sit.branch[0, 0])
+    if code != 0:
         raise _NoBranch(
-            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({mtypes.REJECTED_BY_NAMES[int(code)]})"
+            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({mtypes.REJECTED_BY_NAMES[code]})"
         )
-    T_world_flange = np.asarray(T_wo) @ np.asarray(
-        ref.T_object_flange_at(mm, cand.cls, cand.theta, jnp.float64)
+    T_world_flange = (
+        np.asarray(situation.T_world_object, dtype=np.float64)
+        @ flange_poses(mm, np.array([cand.theta]))[cand.cls, 0]
     )
     T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
     robot = prep.model.robot
     assert robot is not None
     q, _ = robot.ik(jnp.asarray(T_root_flange))
-    return np.asarray(q)[int(branch)]
+    return np.asarray(q)[branch]
 
 
 @dataclass(frozen=True)
