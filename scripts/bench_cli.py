@@ -1,0 +1,114 @@
+"""What the user waits for: wall time of `regrasp map`, `plan` and `layout` on the demo task, end to end.
+
+Each command runs in a fresh process, three times, with one new cache folder per command:
+- ``cold``: an empty cache (every kernel compiles, every file is parsed);
+- ``warm, new H``: the compilation cache and the parsed URDF from the cold run, another table point
+  (so the map itself is computed again: what a user moving the table waits for);
+- ``warm, same H``: the same command again (the map comes from the cache).
+With ``--baseline DIR`` the same runs are made for another checkout (its package on ``PYTHONPATH``),
+interleaved with this one's, and the table gives the ratio baseline / this. The map kernel's own time
+is in ``python scripts/bench.py``; the numbers here are end to end (imports, parsing, compiling,
+pictures, writing). Run: ``python scripts/bench_cli.py [--baseline DIR] [--resolution N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+ENTRY = """
+import sys
+try:
+    from regrasp_jax.apps.cli import main
+except ImportError:  # a checkout from before the apps/ package
+    from regrasp_jax.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+H1, H2 = "0.55,0.0,0.35", "0.58,0.04,0.35"
+
+
+def demo_task(root: Path) -> Path:
+    """The demo task file of a checkout (its location moved into the package data)."""
+    for rel in ("regrasp_jax/data/tasks/l_bracket_fig1.yaml", "scripts/tasks/l_bracket_fig1.yaml"):
+        if (root / rel).is_file():
+            return root / rel
+    raise SystemExit(f"no demo task in {root}")
+
+
+def commands(root: Path, out: Path, resolution: int) -> dict[str, list[str]]:
+    """The measured commands (without the table point)."""
+    task = str(demo_task(root))
+    res = f"{resolution},{resolution}"
+    return {
+        "map": ["map", task, "--out", str(out / "map"), "--resolution", res],
+        "plan": ["plan", task, "--out", str(out / "plan.json"), "--resolution", res],
+        "layout": ["layout", task, "--json", "--grid", "5"],
+    }
+
+
+def run(root: Path, argv: list[str], cache: Path) -> float:
+    """Wall seconds of one CLI run in a fresh process (its package from ``root``)."""
+    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
+    env.pop("REGRASP_NO_CACHE", None)
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", ENTRY, *argv], env=env, capture_output=True, text=True, cwd=root
+    )
+    seconds = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} failed in {root}:\n{proc.stderr[-2000:]}")
+    return seconds
+
+
+def measure(root: Path, name: str, argv: list[str], tmp: Path) -> dict[str, float]:
+    """Cold, warm with a new table point, and warm with the same one."""
+    cache = tmp / f"cache-{name}-{abs(hash(str(root)))}"
+    return {
+        "cold": run(root, [*argv, "--table-point", H1], cache),
+        "warm, new H": run(root, [*argv, "--table-point", H2], cache),
+        "warm, same H": run(root, [*argv, "--table-point", H2], cache),
+    }
+
+
+def main() -> None:
+    """Print the table."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--baseline", type=Path, help="another checkout to compare with, in the same run")
+    ap.add_argument("--resolution", type=int, default=360, help="map resolution of map and plan")
+    args = ap.parse_args()
+    roots = [("this", REPO)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
+    load = os.getloadavg()[0]
+    print(
+        f"{os.cpu_count()} cores, load average {load:.1f}; demo task at {args.resolution}²; seconds of wall time"
+    )
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        rows = []
+        for name in ("map", "plan", "layout"):
+            results = {}
+            for label, root in roots:  # interleaved: both see the same machine state
+                argv = commands(root, tmp / label, args.resolution)[name]
+                results[label] = measure(root, name, argv, tmp)
+            rows.append((name, results))
+    header = f"{'command':8} {'checkout':9} {'cold':>8} {'warm, new H':>12} {'warm, same H':>13}"
+    print(header)
+    for name, results in rows:
+        for label, r in results.items():
+            print(f"{name:8} {label:9} {r['cold']:8.1f} {r['warm, new H']:12.1f} {r['warm, same H']:13.1f}")
+        if "baseline" in results:
+            b, t = results["baseline"], results["this"]
+            ratios = [b[k] / t[k] for k in ("cold", "warm, new H", "warm, same H")]
+            print(
+                f"{name:8} {'ratio':9} {ratios[0]:7.2f}× {ratios[1]:11.2f}× {ratios[2]:12.2f}×  (baseline / this)"
+            )
+
+
+if __name__ == "__main__":
+    main()
