@@ -1,58 +1,32 @@
-"""On-disk cache and atomic file writes (npz without pickles, keyed by a content hash).
+"""Atomic file writes, staged outputs, and cache entries (npz without pickles, keyed by a content hash).
 
-The folder is ``$REGRASP_CACHE_DIR``, else ``~/.cache/regrasp_jax``. Every entry stores the hash it was
-computed for; an entry that is truncated, tampered with or written by another version is detected on
-load and recomputed, never trusted. ``enable_compilation_cache`` puts JAX's persistent compilation cache
-in its ``xla`` subfolder (``REGRASP_NO_CACHE=1`` turns both off).
+Every writer here writes a hidden temporary beside its destination (``.NAME.XXXX.tmp``) in full, then
+renames it into place, so a reader sees the old file or the whole new one, never a part; a write that
+fails (a full disk, a read-only folder, Ctrl-C) deletes its temporary and raises. A failed write is an
+``OutputWriteError`` (an ``OSError``) naming the destination. Inside ``staged_writes()`` the renames
+wait until the block ends, so that a command's outputs appear together or not at all.
+
+Cache entries (``save_npz``, read by ``load_npz``) store the hash they were computed for and a checksum;
+an entry that is truncated, tampered with or written by another version is detected on load and
+recomputed, never trusted. Where the cache lives is the caller's choice (``maps/store.py``; the command
+line uses ``$REGRASP_CACHE_DIR``, see docs/cli.md).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 CACHE_VERSION = 1
-# Compiles shorter than this are not written to the persistent compilation cache (eager one-op kernels
-# take ~5 ms to compile; reading an entry back costs about as much).
-XLA_CACHE_MIN_COMPILE_S = 0.1
-
-
-def cache_dir() -> Path:
-    """The cache folder (created on first use)."""
-    root = os.environ.get("REGRASP_CACHE_DIR")
-    path = Path(root) if root else Path.home() / ".cache" / "regrasp_jax"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def enable_compilation_cache() -> Path | None:
-    """Point JAX's persistent compilation cache at ``cache_dir() / "xla"``; its folder, or None when off.
-
-    Called where a command or pipeline starts (never at import: a library must not change JAX's global
-    configuration behind its user's back). Off under ``REGRASP_NO_CACHE=1``; a cache folder the user
-    gave JAX itself (``JAX_COMPILATION_CACHE_DIR``) is left alone. Follows ``REGRASP_CACHE_DIR`` when it
-    changes between calls. A second process then loads the map kernels instead of compiling them (the
-    key covers the program, the compiler options, the JAX version and the device).
-    """
-    import jax
-    from jax.experimental.compilation_cache import compilation_cache
-
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
-    want = None if os.environ.get("REGRASP_NO_CACHE") == "1" else str(cache_dir() / "xla")
-    if getattr(jax.config, "jax_compilation_cache_dir", None) != want:
-        jax.config.update("jax_compilation_cache_dir", want)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", XLA_CACHE_MIN_COMPILE_S)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-        compilation_cache.reset_cache()  # the next compile opens the folder now configured
-    return Path(want) if want else None
 
 
 def content_hash(*parts: Any) -> str:
@@ -80,21 +54,101 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"cannot hash {type(value).__name__}")
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` so that readers see the old file or the whole new one, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+class OutputWriteError(OSError):
+    """A file could not be written: its folder is full, read-only or not a folder, or not ours to write.
+
+    ``filename`` is the destination (not the temporary); ``errno`` and ``strerror`` are the system's.
+    """
+
+
+# The renames held back by the innermost ``staged_writes`` block (None: rename at once).
+_STAGED: contextvars.ContextVar[list[tuple[Path, Path]] | None] = contextvars.ContextVar(
+    "regrasp_staged_writes", default=None
+)
+
+
+@contextlib.contextmanager
+def staged_writes() -> Iterator[None]:
+    """Hold back the renames of every atomic write inside the block; do them all when it ends.
+
+    Each file is still written in full to its temporary when its writer is called (so a full disk is
+    found there); only the rename into place waits. When the block raises (an error, Ctrl-C), every
+    temporary is deleted: none of its files appear, and files of an earlier run stay as they were. The
+    renames at the end are metadata only; should one fail, the files renamed before it stay (each
+    whole) and the rest are deleted. ``save_npz`` (cache entries) is never held back.
+    """
+    staged: list[tuple[Path, Path]] = []
+    token = _STAGED.set(staged)
     try:
-        with os.fdopen(fd, "wb") as f:
+        yield
+    except BaseException:
+        _discard(staged)
+        raise
+    finally:
+        _STAGED.reset(token)
+    for k, (tmp, path) in enumerate(staged):
+        try:
+            os.replace(tmp, path)
+        except BaseException as error:
+            _discard(staged[k:])
+            if isinstance(error, OSError):
+                raise _write_error(error, path) from error
+            raise
+
+
+def _discard(staged: list[tuple[Path, Path]]) -> None:
+    for tmp, _ in staged:
+        tmp.unlink(missing_ok=True)
+
+
+def _write_error(error: OSError, path: Path) -> OutputWriteError:
+    if isinstance(error, OutputWriteError):
+        return error
+    return OutputWriteError(error.errno, error.strerror or str(error), str(path))
+
+
+def _publish(tmp: Path, path: Path, stage: bool) -> None:
+    """Rename the written temporary into place, now or at the end of ``staged_writes``."""
+    staged = _STAGED.get() if stage else None
+    if staged is None:
+        os.replace(tmp, path)
+    else:
+        staged.append((tmp, path))
+
+
+def _write_atomically(path: Path, write: Callable[[Path], None], stage: bool) -> Path:
+    """``write(temporary_path)`` then the rename; the temporary is deleted on any failure."""
+    path = Path(path)
+    tmp: Path | None = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        tmp = Path(name)
+        os.close(fd)
+        write(tmp)
+        _publish(tmp, path, stage)
+    except BaseException as error:
+        if tmp is not None:  # (a temporary already staged is no longer wanted either)
+            tmp.unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            raise _write_error(error, path) from error
+        raise
+    return path
+
+
+def atomic_write_bytes(path: Path, data: bytes, *, stage: bool = True) -> Path:
+    """Write ``data`` so that readers see the old file or the whole new one, never a part.
+
+    ``stage=False`` renames at once even inside ``staged_writes``.
+    """
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+    return _write_atomically(path, write, stage)
 
 
 def atomic_write_text(path: Path, text: str) -> Path:
@@ -102,27 +156,28 @@ def atomic_write_text(path: Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> Path:
+def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray], *, stage: bool = True) -> Path:
     """Write arrays as a compressed npz (no object arrays, so it loads with allow_pickle=False), atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
-        payload: dict[str, Any] = {name: np.asarray(a) for name, a in arrays.items()}
-        np.savez_compressed(tmp, **payload)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    payload: dict[str, Any] = {name: np.asarray(a) for name, a in arrays.items()}
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+            np.savez_compressed(f, **payload)
+            f.flush()
+            os.fsync(f.fileno())
+
+    return _write_atomically(path, write, stage)
 
 
 def save_npz(path: Path, arrays: Mapping[str, np.ndarray], *, key: str) -> Path:
-    """Write arrays as a compressed npz with its cache key and a checksum of the payload, atomically."""
+    """Write a cache entry: arrays as a compressed npz with its key and a checksum, atomically, at once.
+
+    Never held back by ``staged_writes``: a map computed by a run that later fails is still worth keeping.
+    """
     payload = {name: np.asarray(a) for name, a in arrays.items()}
     checksum = content_hash(*[payload[k] for k in sorted(payload)], sorted(payload))
-    return atomic_save_npz(path, {**payload, "__key__": np.array(key), "__checksum__": np.array(checksum)})
+    entry = {**payload, "__key__": np.array(key), "__checksum__": np.array(checksum)}
+    return atomic_save_npz(path, entry, stage=False)
 
 
 def load_npz(path: Path, *, key: str) -> dict[str, np.ndarray] | None:

@@ -7,6 +7,7 @@ sample angles are ``grid_angles``: ϑ_a = 2π·a/n_theta, φ_b = 2π·b/n_phi.
 from __future__ import annotations
 
 import math
+import reprlib
 from collections.abc import Sequence
 
 import jax.numpy as jnp
@@ -98,13 +99,15 @@ def pose_from_spec(spec: object, *, file: str | None, field: str) -> np.ndarray:
     if isinstance(spec, dict):
         unknown = set(spec) - {"xyz", "rpy_deg"}
         if unknown:
-            raise RegraspInputError(f"{field}: unknown key(s) {sorted(unknown)}", file=file, fix=fix)
+            raise RegraspInputError(
+                f"{field}: unknown key(s) {sorted(map(str, unknown))}", file=file, fix=fix
+            )
         xyz = finite_vector(spec.get("xyz", [0.0, 0.0, 0.0]), 3, file=file, field=f"{field}.xyz")
         rpy = finite_vector(spec.get("rpy_deg", [0.0, 0.0, 0.0]), 3, file=file, field=f"{field}.rpy_deg")
         return pose_matrix(xyz, np.deg2rad(rpy))
     try:
         T = np.asarray(spec, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (OverflowError: an integer such as 10**400)
         raise RegraspInputError(f"{field}: not a pose", file=file, fix=fix) from None
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise RegraspInputError(f"{field}: a pose matrix must be 4x4 and finite", file=file, fix=fix)
@@ -126,8 +129,9 @@ def finite_vector(value: object, n: int, *, file: str | None, field: str) -> np.
     """Parse ``n`` finite numbers from a file field, or raise ``RegraspInputError`` naming it."""
     try:
         v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (OverflowError: an integer such as 10**400)
         v = np.zeros(0)
     if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise RegraspInputError(f"{field}: expected {n} finite numbers, got {value!r}", file=file)
+        got = reprlib.repr(value)  # a few items, a few digits: one short line for any value
+        raise RegraspInputError(f"{field}: expected {n} finite numbers, got {got}", file=file)
     return v

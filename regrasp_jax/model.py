@@ -73,7 +73,13 @@ def load_model(
     parsed URDF is kept (see `load_robot`).
     """
     base_dir = task.file.parent if task.file is not None else None
-    geometry = load_object(task.object_source, task.object_scale, base_dir=base_dir)
+    geometry = load_object(
+        task.object_source,
+        task.object_scale,
+        base_dir=base_dir,
+        strict_mesh=task.strict_mesh,
+        body=task.body,
+    )
     gripper = load_gripper(task.gripper_source, base_dir=base_dir)
     grasps = grasp_classes(geometry, gripper)
     if grasps.diagnosis:

@@ -21,6 +21,7 @@ import difflib
 import json
 import math
 import re
+import reprlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -36,6 +37,10 @@ from regrasp_jax.resources import grippers_dir, robots_dir
 ROBOTS_DIR = robots_dir()  # built-in URDFs (package data)
 GRIPPERS_DIR = grippers_dir()
 MESH_FORMATS = ("stl", "obj", "ply", "off")  # as geometry.SUPPORTED_FORMATS; not imported to stay light
+#: ``object_units``: metres per file unit (as geometry.UNIT_SCALES; not imported to stay light).
+OBJECT_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254}
+#: ``body``: "one" refuses a mesh file of several bodies, "largest" keeps the largest (geometry.BODY_CHOICES).
+BODY_CHOICES = ("one", "largest")
 
 DEFAULT_ROBOT = "builtin:puma560"
 DEFAULT_GRIPPER = "builtin:parallel_jaw"
@@ -49,7 +54,13 @@ MAX_RESOLUTION = 7200
 
 #: A task file is a few hundred bytes; refusing large files keeps a stray mesh or log from being parsed.
 MAX_TASK_FILE_BYTES = 1 << 20
+#: ... and values in it, counting each YAML alias as often as it is used, and levels of nesting.
+MAX_TASK_VALUES = 100_000
+MAX_TASK_DEPTH = 32
 
+# object_scale and object_units agree when equal to this relative tolerance (a scale written back
+# from a file, e.g. 0.0254, may carry decimal round-off; any real disagreement is far larger).
+_UNIT_SCALE_REL = 1e-9
 # Degrees: slack on "hi − lo ≤ 360" so a range written back from radians (360.00000000000006) still loads.
 _RANGE_SLACK_DEG = 1e-9
 _BUILTIN_NAME = re.compile(r"[A-Za-z0-9_\-]+")
@@ -121,6 +132,9 @@ class Task:
     n_phi: int
     start: Start
     goal: Goal
+    object_units: str | None = None  # the file's object_units, when given (object_scale is its factor)
+    strict_mesh: bool = False  # refuse any mesh defect instead of repairing it
+    body: str = "one"  # "one" or "largest": what a mesh file of several separate bodies gives
 
     @property
     def _label(self) -> str:
@@ -131,9 +145,16 @@ class Task:
         *,
         table_point: str | Iterable[float] | np.ndarray | None = None,
         resolution: str | tuple[int, int] | None = None,
+        strict_mesh: bool | None = None,
+        body: str | None = None,
     ) -> Task:
-        """This task with the CLI's ``--table-point X,Y,Z`` (m) and ``--resolution NT,NP`` applied, re-validated."""
+        """This task with the CLI's ``--table-point X,Y,Z`` (m), ``--resolution NT,NP``, ``--strict-mesh``
+        and ``--body one|largest`` applied, re-validated (None: the file's value stays)."""
         task = self
+        if strict_mesh is not None:
+            task = replace(task, strict_mesh=_flag(strict_mesh, self._label, "strict_mesh (--strict-mesh)"))
+        if body is not None:
+            task = replace(task, body=_body(body, self._label, "body (--body)"))
         if table_point is not None:
             if isinstance(table_point, str):
                 point = parse_table_point(table_point)
@@ -187,6 +208,9 @@ class Task:
         out: dict[str, Any] = {
             "object": self.object_source,
             "object_scale": float(self.object_scale),
+            **({"object_units": self.object_units} if self.object_units is not None else {}),
+            "strict_mesh": bool(self.strict_mesh),
+            "body": self.body,
             "robot": self.robot_source,
             "gripper": self.gripper_source,
             "robot_base": _matrix(self.T_world_root),
@@ -218,7 +242,9 @@ class Task:
     def resolved(self) -> dict[str, Any]:
         """The JSON-ready ``task`` object of plans, maps and inspect (angles in degrees, *_deg names).
 
-        ``object_file`` is the mesh's absolute path, or ``builtin:<name>`` until the CLI writes the STL.
+        ``object_file`` is the mesh's absolute path, or ``builtin:<name>`` until the CLI writes the STL;
+        ``object_scale`` is the factor in use (``object_units``, when the file gave it, is echoed too),
+        and ``strict_mesh`` and ``body`` are echoed so that the same mesh reads back the same way.
         """
         d = self.to_dict()
         return {
@@ -235,17 +261,29 @@ def load_task(
     *,
     table_point: str | Iterable[float] | np.ndarray | None = None,
     resolution: str | tuple[int, int] | None = None,
+    strict_mesh: bool | None = None,
+    body: str | None = None,
 ) -> Task:
-    """Read and validate a task file (yaml, or json by extension or content), then apply CLI overrides."""
+    """Read and validate a task file (yaml, or json by extension or content), then apply CLI overrides.
+
+    ``strict_mesh`` and ``body`` (``--strict-mesh``, ``--body``) replace the file's values when not None.
+    """
     file = Path(path).absolute()
     label = str(file)
-    if not file.is_file():
+    try:
+        size = file.stat().st_size if file.is_file() else None
+    except OSError as error:  # a name too long for the file system, a folder we may not enter
+        raise RegraspInputError(
+            f"cannot read the task file ({(error.strerror or str(error)).lower()})",
+            file=label,
+            fix="check the path",
+        ) from None
+    if size is None:
         raise RegraspInputError(
             "task file not found" if not file.exists() else "task path is not a file",
             file=label,
             fix="check the path",
         )
-    size = file.stat().st_size
     if size > MAX_TASK_FILE_BYTES:
         raise RegraspInputError(
             f"{size} bytes is far too large for a task file (limit {MAX_TASK_FILE_BYTES})",
@@ -259,8 +297,11 @@ def load_task(
             f"cannot read the file as UTF-8 text ({error})", file=label, fix="save it as UTF-8 yaml"
         ) from None
     data = _parse(text, file.suffix.lower() == ".json", label)
+    _check_size(data, label)
     task = task_from_dict(data, file=file.resolve(), base_dir=file.resolve().parent)
-    return task.with_overrides(table_point=table_point, resolution=resolution)
+    return task.with_overrides(
+        table_point=table_point, resolution=resolution, strict_mesh=strict_mesh, body=body
+    )
 
 
 def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None = None) -> Task:
@@ -276,19 +317,26 @@ def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None
         )
     _check_keys(
         data,
-        ("object", "object_scale", "robot", "gripper", "robot_base", "table", "resolution", "start", "goal"),
+        (
+            "object",
+            "object_scale",
+            "object_units",
+            "strict_mesh",
+            "body",
+            "robot",
+            "gripper",
+            "robot_base",
+            "table",
+            "resolution",
+            "start",
+            "goal",
+        ),
         ("object", "table", "start", "goal"),
         label,
         "",
     )
     object_source = _object_source(data["object"], base_dir, label)
-    scale = _number(data.get("object_scale", 1.0), label, "object_scale")
-    if not scale > 0:
-        raise RegraspInputError(
-            f"object_scale: must be > 0, got {scale}",
-            file=label,
-            fix="1.0 for a mesh in metres, 0.001 for one in millimetres",
-        )
+    units, scale = _object_scale(data.get("object_units"), data.get("object_scale"), label)
     robot_source = _file_source(
         data.get("robot", DEFAULT_ROBOT), "robot", ROBOTS_DIR, ".urdf", base_dir, label, "URDF"
     )
@@ -320,6 +368,9 @@ def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None
         n_phi=n_phi,
         start=_start(data["start"], label),
         goal=_goal(data["goal"], label),
+        object_units=units,
+        strict_mesh=_flag(data.get("strict_mesh", False), label, "strict_mesh"),
+        body=_body(data.get("body", "one"), label, "body"),
     )
 
 
@@ -398,8 +449,21 @@ def _parse(text: str, is_json: bool, label: str) -> Any:
                     fix="fix the JSON syntax there (or write the task as yaml)",
                 ) from None
             # yaml's flow style also starts with "{": let the yaml parser have it.
+        except (ValueError, RecursionError) as error:  # an integer of thousands of digits; deep nesting
+            if is_json:
+                raise RegraspInputError(
+                    f"not valid JSON: {_unreadable(error)}", file=label, fix="write plain numbers and lists"
+                ) from None
     try:
         return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass: no arbitrary objects
+    except (ValueError, TypeError, AttributeError, OverflowError, RecursionError) as error:
+        # PyYAML's constructors fail this way on values it cannot build (2001-13-45, !!float 1x, an
+        # integer of thousands of digits, !!timestamp x), and its composer on deep nesting
+        raise RegraspInputError(
+            f"not valid YAML: {_unreadable(error)}",
+            file=label,
+            fix="write plain numbers, strings, lists and mappings (no tags)",
+        ) from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
@@ -410,6 +474,52 @@ def _parse(text: str, is_json: bool, label: str) -> Any:
             else "fix the YAML syntax there (indent nested keys by two spaces, `key: value`)"
         )
         raise RegraspInputError(f"not valid YAML: {what}{where}", file=label, fix=fix) from None
+
+
+def _check_size(data: Any, label: str) -> None:
+    """Refuse a parsed file of more than ``MAX_TASK_VALUES`` values or ``MAX_TASK_DEPTH`` levels.
+
+    YAML aliases let a file of a few hundred bytes stand for 10⁹ values (``&a [..]``, ``[*a, *a, ..]``,
+    nested); the walk counts every value as often as it is referenced and stops at the limit.
+    """
+    stack: list[tuple[Any, int]] = [(data, 0)]
+    count = 0
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if count > MAX_TASK_VALUES or depth > MAX_TASK_DEPTH:
+            what = (
+                f"more than {MAX_TASK_VALUES} values"
+                if count > MAX_TASK_VALUES
+                else "lists nested too deeply"
+            )
+            raise RegraspInputError(
+                f"the file stands for {what} (a task holds a few hundred)",
+                file=label,
+                fix="write the task without YAML aliases (&name / *name) repeating large lists",
+            )
+        if isinstance(node, Mapping):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, (list, tuple)):
+            stack.extend((v, depth + 1) for v in node)
+
+
+def _unreadable(error: BaseException) -> str:
+    """What a parser could not build, in one line."""
+    if isinstance(error, RecursionError):
+        return "lists or mappings nested far too deeply"
+    text = " ".join(str(error).split())
+    return f"a value cannot be read ({type(error).__name__}: {text[:120]})"
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict, _REPR.maxset = 3, 6, 6, 4, 4
+_REPR.maxstring, _REPR.maxlong, _REPR.maxother = 80, 40, 80
+
+
+def _brief(value: Any) -> str:
+    """``repr(value)`` for a message, cut short (a few items, a few digits: bounded work for any value)."""
+    return _REPR.repr(value)
 
 
 # ------------------------------------------------------------------------------------------- validation
@@ -423,7 +533,7 @@ def _kind(value: Any) -> str:
     if value is None:
         return "nothing (null)"
     return (
-        f"{type(value).__name__} {value!r}"
+        f"{type(value).__name__} {_brief(value)}"
         if not isinstance(value, (Mapping, list))
         else type(value).__name__
     )
@@ -467,10 +577,13 @@ def _number(value: Any, label: str, field_name: str) -> float:
             file=label,
             fix="write a plain number (no quotes, no units)",
         )
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond float range, 10**400
+        x = math.inf if value > 0 else -math.inf
     if not math.isfinite(x):
         raise RegraspInputError(
-            f"{field_name}: must be finite, got {x}", file=label, fix="write a finite number"
+            f"{field_name}: must be finite, got {_brief(value)}", file=label, fix="write a finite number"
         )
     return x
 
@@ -479,7 +592,9 @@ def _vector(value: Any, n: int, label: str, field_name: str, fix: str) -> np.nda
     if isinstance(value, (str, bytes)) or (
         isinstance(value, (list, tuple)) and any(isinstance(v, (bool, str)) for v in value)
     ):
-        raise RegraspInputError(f"{field_name}: expected {n} numbers, got {value!r}", file=label, fix=fix)
+        raise RegraspInputError(
+            f"{field_name}: expected {n} numbers, got {_brief(value)}", file=label, fix=fix
+        )
     try:
         return finite_vector(value, n, file=label, field=field_name)
     except RegraspInputError as error:
@@ -506,7 +621,7 @@ def _builtin_name(text: str, kind: str, names: list[str], label: str, field_name
     close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
     hint = f"did you mean builtin:{close[0]}? " if close else ""
     raise RegraspInputError(
-        f"{field_name}: unknown built-in {kind} {text!r}",
+        f"{field_name}: unknown built-in {kind} {_brief(text)}",
         file=label,
         fix=f"{hint}use one of {', '.join('builtin:' + n for n in names)}, or a file path",
     )
@@ -538,8 +653,17 @@ def _object_source(value: Any, base_dir: Path, label: str) -> str:
 
 def _existing_file(value: str, base_dir: Path, key: str, what: str, label: str) -> Path:
     """The file a task key names (relative to the task file's folder), or the error naming it."""
-    path = _resolve_path(value, base_dir)
-    if not path.is_file():
+    try:
+        path = _resolve_path(value, base_dir)
+        is_file = path.is_file()
+    except (OSError, ValueError) as error:  # a NUL in the path, a name too long for the file system
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else str(error)
+        raise RegraspInputError(
+            f"{key}: {_brief(value)} is not a usable path ({reason.lower()})",
+            file=label,
+            fix="check the path (relative paths are taken from the task file's folder)",
+        ) from None
+    if not is_file:
         raise RegraspInputError(
             f"{key}: {what} file {str(path)!r} {'is not a file' if path.exists() else 'not found'}",
             file=label,
@@ -559,6 +683,57 @@ def _file_source(
         return _builtin_name(value, key, names, label, key)
     path = _existing_file(value, base_dir, key, what, label)
     return str(path)
+
+
+def _object_scale(units: Any, scale_value: Any, label: str) -> tuple[str | None, float]:
+    """``object_units`` (None when absent) and the scale in use; both given, they must agree."""
+    scale = None if scale_value is None else _number(scale_value, label, "object_scale")
+    if scale is not None and not scale > 0:
+        raise RegraspInputError(
+            f"object_scale: must be > 0, got {scale}",
+            file=label,
+            fix="1.0 for a mesh in metres, 0.001 for one in millimetres (or object_units: mm)",
+        )
+    if units is None:
+        return None, 1.0 if scale is None else scale
+    names = list(OBJECT_UNITS)
+    if not isinstance(units, str) or units not in OBJECT_UNITS:
+        text = units.strip().lower() if isinstance(units, str) else ""
+        close = difflib.get_close_matches(text, names, n=1, cutoff=0.5)
+        hint = f"did you mean {close[0]}? " if close else ""
+        raise RegraspInputError(
+            f"object_units: unknown unit {_kind(units)}",
+            file=label,
+            fix=f"{hint}write one of {', '.join(names)} (the unit the mesh file is drawn in)",
+        )
+    factor = OBJECT_UNITS[units]
+    if scale is not None and not math.isclose(scale, factor, rel_tol=_UNIT_SCALE_REL):
+        raise RegraspInputError(
+            f"object_scale: {scale:g} contradicts object_units: {units} (which means object_scale: {factor:g})",
+            file=label,
+            fix="give only one of object_units and object_scale",
+        )
+    return units, factor
+
+
+def _flag(value: Any, label: str | None, field_name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise RegraspInputError(
+            f"{field_name}: expected true or false, got {_kind(value)}",
+            file=label,
+            fix=f"write {field_name.split(' ')[0]}: true (or false)",
+        )
+    return bool(value)
+
+
+def _body(value: Any, label: str | None, field_name: str) -> str:
+    if not isinstance(value, str) or value not in BODY_CHOICES:
+        raise RegraspInputError(
+            f"{field_name}: expected one of {', '.join(BODY_CHOICES)}, got {_kind(value)}",
+            file=label,
+            fix="one: a mesh file of several separate bodies is refused; largest: the largest body is kept",
+        )
+    return value
 
 
 def _robot_file(source: str) -> str:
@@ -640,16 +815,16 @@ def _checked_resolution(value: Any, label: str | None, field_name: str) -> int:
     n = int(value)
     if n < MIN_RESOLUTION:
         raise RegraspInputError(
-            f"{field_name}: {n} samples per turn is too coarse (at least {MIN_RESOLUTION}; "
+            f"{field_name}: {_brief(n)} samples per turn is too coarse (at least {MIN_RESOLUTION}; "
             "coarser grids miss whole feasible intervals)",
             file=label,
             fix=fix,
         )
     if n > MAX_RESOLUTION:
-        cells = float(n) * float(n)
+        cells = float(min(n, 10**150)) ** 2  # (no OverflowError for n = 10**400)
         raise RegraspInputError(
-            f"{field_name}: {n} samples per turn is too many: the map stores n_grasp·n_place·n_theta·n_phi "
-            f"cells (≥ 2 bytes each), about {cells:.1e} per grasp-placement pair at {n}×{n}, far beyond memory",
+            f"{field_name}: {_brief(n)} samples per turn is too many: the map stores n_grasp·n_place·n_theta·n_phi "
+            f"cells (≥ 2 bytes each), about {cells:.1e} per grasp-placement pair, far beyond memory",
             file=label,
             fix=fix,
         )
@@ -723,7 +898,7 @@ def _theta_range(value: Any, label: str) -> tuple[float, float]:
         return (x, x)
     if len(value) != 2:
         raise RegraspInputError(
-            f"{field_name}: a range is two angles [lo, hi], got {value!r}",
+            f"{field_name}: a range is two angles [lo, hi], got {_brief(value)}",
             file=label,
             fix="write theta_deg: [lo, hi] (degrees), or one number for an exact angle",
         )

@@ -11,8 +11,13 @@ computed everything (``model.part_files_deferred``).
 Legal but suspicious inputs exit 0 with one ``warning:`` line saying what was assumed or fixed:
 
 - inverted normals: the winding is flipped, with a warning;
+- a mesh with three tiny holes: filled, with one ``repaired: ...`` warning (refused with
+  ``--strict-mesh`` or ``strict_mesh: true``); a hole over the repair limit is refused, naming its size
+  and the limit;
+- a file of two separate bodies is refused naming them; with ``--body largest`` (or ``body: largest``)
+  the larger is kept, with a warning naming the other;
 - a part in mm read as metres (40 m across) or in m read with ``object_scale: 0.001`` (0.04 mm):
-  a warning that names the size;
+  a warning that names the size and the unit it is likely in (``object_units: mm``, ``object_units: m``);
 - a non-spherical wrist: the numeric IK fallback, with a warning;
 - a collision ``<mesh>`` in a URDF whose file does not exist: mesh files are never opened (collision
   models are primitives), so this is a warning naming the link and the missing file.
@@ -92,6 +97,27 @@ def _edge_touching_cubes(p: Path) -> None:
     both = trimesh.util.concatenate([a, b])
     both.merge_vertices()
     p.write_bytes(mesh_stl_bytes(both))
+
+
+def _tiny_holes(p: Path) -> None:
+    """A 40 mm cube of 12 288 triangles (each at most 1.8 mm across) with 3 of them, far apart, deleted."""
+    box = _cube()
+    for _ in range(5):
+        box = box.subdivide()
+    centres = box.triangles_center
+    picks = [
+        int(np.argmin(np.linalg.norm(centres - c, axis=1)))
+        for c in ([0.02, 0, 0], [0, 0.02, 0.01], [0, 0, -0.02])
+    ]
+    box.update_faces(np.setdiff1d(np.arange(len(box.faces)), picks))
+    p.write_bytes(mesh_stl_bytes(box))
+
+
+def _two_bodies(p: Path) -> None:
+    """A 40 mm cube and, 100 mm away, a 20 mm cube, in one file."""
+    small = _cube(0.02)
+    small.apply_translation((0.1, 0.0, 0.0))
+    p.write_bytes(mesh_stl_bytes(trimesh.util.concatenate([_cube(), small])))
 
 
 def _inverted(p: Path) -> None:
@@ -222,7 +248,51 @@ def _copy_bad(name: str) -> Callable[[Path], None]:
 CASES: dict[str, Case] = {
     # --- meshes
     "mesh open": Case(
-        "plan", lambda t: _mesh_task(t, "open.stl", _open_box), "open.stl", ("open, not watertight",)
+        "plan",
+        lambda t: _mesh_task(t, "open.stl", _open_box),
+        "open.stl",
+        ("open, not watertight", "mm across", "over the repair limit of 3.46 mm (5% of the part's 69.3 mm"),
+    ),
+    "mesh three tiny holes (repaired)": Case(
+        "inspect",
+        lambda t: _mesh_task(t, "holes.stl", _tiny_holes),
+        "holes.stl",
+        ("repaired: 3 holes filled (area ", " mm²)"),
+        code=0,
+    ),
+    "mesh three tiny holes --strict-mesh": Case(
+        "inspect",
+        lambda t: _mesh_task(t, "holes.stl", _tiny_holes),
+        "holes.stl",
+        ("strict mesh intake refuses a mesh with defects: 3 holes (the largest ",),
+        args=("--strict-mesh",),
+    ),
+    "mesh three tiny holes, strict_mesh: true": Case(
+        "plan",
+        lambda t: _mesh_task(t, "holes.stl", _tiny_holes, strict_mesh=True),
+        "holes.stl",
+        ("strict mesh intake refuses", "3 holes"),
+    ),
+    "mesh two bodies": Case(
+        "plan",
+        lambda t: _mesh_task(t, "two.stl", _two_bodies),
+        "two.stl",
+        ("2 separate bodies", "64000 mm³ (40×40×40 mm), 8000 mm³ (20×20×20 mm)", "--body largest"),
+    ),
+    "mesh two bodies --body largest (warning)": Case(
+        "inspect",
+        lambda t: _mesh_task(t, "two.stl", _two_bodies),
+        "two.stl",
+        ("kept the largest, 64000 mm³ (40×40×40 mm)", "left out 1: 8000 mm³ (20×20×20 mm)"),
+        code=0,
+        args=("--body", "largest"),
+    ),
+    "mesh two bodies, body: largest (warning)": Case(
+        "inspect",
+        lambda t: _mesh_task(t, "two.stl", _two_bodies, body="largest"),
+        "two.stl",
+        ("kept the largest", "left out 1: 8000 mm³"),
+        code=0,
     ),
     "mesh non-manifold edge": Case(
         "plan",
@@ -248,14 +318,14 @@ CASES: dict[str, Case] = {
         "inspect",
         lambda t: _mesh_task(t, "block_mm.stl", _scaled_cube(40.0)),
         "block_mm.stl",
-        ("40 m across", "object_scale: 0.001"),
+        ("40 m across", "is it in mm? set object_units: mm", "object_scale: 0.001"),
         code=0,
     ),
     "mesh in m read as mm (warning)": Case(
         "inspect",
         lambda t: _mesh_task(t, "block_m.stl", _scaled_cube(0.04), object_scale=0.001),
         "block_m.stl",
-        ("4e-05 m across", "object_scale"),
+        ("4e-05 m across", "is it in m? set object_units: m", "object_scale"),
         code=0,
     ),
     "mesh: a text file named .stl": Case(
@@ -446,6 +516,30 @@ CASES: dict[str, Case] = {
     ),
     "task negative object_scale": Case(
         "plan", lambda t: _write_task(t, _task_dict(object_scale=-1.0)), "task.yaml", ("object_scale",)
+    ),
+    "task object_units contradicts object_scale": Case(
+        "plan",
+        lambda t: _write_task(t, _task_dict(object_units="mm", object_scale=0.01)),
+        "task.yaml",
+        ("object_scale: 0.01 contradicts object_units: mm (which means object_scale: 0.001)",),
+    ),
+    "task object_units unknown": Case(
+        "plan",
+        lambda t: _write_task(t, _task_dict(object_units="MM")),
+        "task.yaml",
+        ("object_units: unknown unit", "did you mean mm?"),
+    ),
+    "task strict_mesh not a bool": Case(
+        "inspect",
+        lambda t: _write_task(t, _task_dict(strict_mesh="yes please")),
+        "task.yaml",
+        ("strict_mesh: expected true or false",),
+    ),
+    "task body unknown": Case(
+        "inspect",
+        lambda t: _write_task(t, _task_dict(body="biggest")),
+        "task.yaml",
+        ("body: expected one of one, largest",),
     ),
     "task file missing": Case("plan", lambda t: t / "nope.yaml", "nope.yaml", ("task file not found",)),
 }

@@ -96,7 +96,7 @@ def test_fast_map_equals_naive_on_random_tasks(task, seed):
 
 
 def test_cos_sin_limit_tests_match_the_ik_kernel_with_its_fk_check():
-    """`ik.opw_trig` (no atan2, no FK check) decides every branch as `opw_kernel`'s margin sign does."""
+    """`opw.opw_trig` (no atan2, no FK check) decides every branch as `opw_kernel`'s margin sign does."""
     model = load_model(load_task(DEMO))
     robot = model.robot
     assert robot is not None

@@ -218,6 +218,36 @@ def test_no_home_expansion(tmp_path: Path) -> None:
     assert str(tmp_path / "~" / "block.stl") in str(info.value)
 
 
+@pytest.mark.parametrize(("units", "scale"), [("mm", 0.001), ("cm", 0.01), ("m", 1.0), ("in", 0.0254)])
+def test_object_units_set_the_scale_and_round_trip(tmp_path: Path, units: str, scale: float) -> None:
+    task = load_task(_write(tmp_path, _with(("object_units", units))))
+    assert (task.object_units, task.object_scale) == (units, scale)
+    agreeing = load_task(_write(tmp_path, _with(("object_units", units), ("object_scale", scale))))
+    assert agreeing.object_scale == scale  # both given and equal: fine
+    resolved = json.loads(json.dumps(task.resolved()))
+    assert (resolved["object_units"], resolved["object_scale"]) == (units, scale)
+    again = task_from_resolved(resolved, file=task.file)
+    assert (again.object_units, again.object_scale) == (units, scale)
+    assert "object_units" not in load_task(_write(tmp_path, BASE)).resolved()  # echoed only when given
+
+
+def test_mesh_options_from_the_file_and_the_command_line(tmp_path: Path) -> None:
+    task = load_task(_write(tmp_path, BASE))
+    assert (task.strict_mesh, task.body) == (False, "one")
+    strict = load_task(_write(tmp_path, _with(("strict_mesh", True), ("body", "largest"))))
+    assert (strict.strict_mesh, strict.body) == (True, "largest")
+    resolved = json.loads(json.dumps(strict.resolved()))
+    assert (resolved["strict_mesh"], resolved["body"]) == (True, "largest")
+    again = task_from_resolved(resolved, file=strict.file)  # `regrasp show` reads the mesh the same way
+    assert (again.strict_mesh, again.body) == (True, "largest")
+    overridden = load_task(_write(tmp_path, BASE), strict_mesh=True, body="largest")
+    assert (overridden.strict_mesh, overridden.body) == (True, "largest")
+    kept = load_task(_write(tmp_path, _with(("body", "largest"))), strict_mesh=None, body=None)
+    assert kept.body == "largest"  # None: the file's value stays
+    with pytest.raises(RegraspInputError, match=r"body \(--body\): expected one of one, largest"):
+        task.with_overrides(body="every")
+
+
 # ------------------------------------------------------------------------------------------ overrides
 
 
@@ -441,6 +471,25 @@ BAD: list[tuple[str, dict | str, str, str, str | None, int | None]] = [
     ("resolution-bool", _with(("resolution.theta", True)), "t.yaml", "resolution.theta", "integer", None),
     ("object-scale-zero", _with(("object_scale", 0)), "t.yaml", "object_scale", "0.001", None),
     ("object-scale-nan", _with(("object_scale", float("nan"))), "t.yaml", "object_scale", "finite", None),
+    (
+        "object-units-and-scale-disagree",
+        _with(("object_units", "mm"), ("object_scale", 1.0)),
+        "t.yaml",
+        "object_scale: 1 contradicts object_units: mm",
+        "only one",
+        None,
+    ),
+    (
+        "object-units-unknown",
+        _with(("object_units", "inch")),
+        "t.yaml",
+        "object_units",
+        "did you mean in?",
+        None,
+    ),
+    ("object-units-number", _with(("object_units", 0.001)), "t.yaml", "object_units", "mm, cm, m, in", None),
+    ("strict-mesh-string", _with(("strict_mesh", "yes")), "t.yaml", "strict_mesh", "true", None),
+    ("body-unknown", _with(("body", "all")), "t.yaml", "body", "largest", None),
     (
         "object-missing-file",
         _with(("object", "parts/missing.stl")),

@@ -10,13 +10,18 @@ persistent compilation cache, matplotlib's backend, and which files are written.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import math
 import os
+import signal
 import sys
+import tempfile
+import threading
 import traceback
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,10 +48,36 @@ def start_compilation_cache(no_cache: bool = False) -> Path | None:
     return enable_compilation_cache(default_cache_dir() / "xla" if cache_wanted(no_cache) else None)
 
 
+def writable_cache_dir() -> Path | None:
+    """``default_cache_dir()`` when it can be written (its ``maps`` and ``xla`` folders take a file), else None.
+
+    A cache folder that cannot be written (read-only, full of files it may not touch, under a path that
+    is a file) gets one ``warning:`` line on stderr naming it, and the run goes on without caches: a
+    cache saves time, it is never a reason to fail.
+    """
+    folder = default_cache_dir()
+    try:
+        for sub in ("maps", "xla"):
+            (folder / sub).mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=folder / sub):
+                pass
+    except OSError as error:
+        reason = (error.strerror or str(error)).lower()
+        print(
+            f"warning: the cache folder {folder} cannot be written ({reason}); running without the cache",
+            file=sys.stderr,
+        )
+        return None
+    return folder
+
+
 def _cache_args(args: argparse.Namespace) -> dict[str, Any]:
-    """``cache_dir`` / ``use_cache`` for the library, from the command's options and the environment."""
+    """``cache_dir`` / ``use_cache`` for the library, from the command's options and the environment.
+
+    ``cache_dir`` is the folder `main` found writable (None: none is), else ``default_cache_dir()``.
+    """
     return {
-        "cache_dir": default_cache_dir(),
+        "cache_dir": vars(args).get("usable_cache_dir", default_cache_dir()),
         "use_cache": cache_wanted(bool(getattr(args, "no_cache", False))),
     }
 
@@ -66,12 +97,30 @@ def _add_task_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--table-point", metavar="X,Y,Z", help="override the table point H (m)")
     p.add_argument("--resolution", metavar="NTHETA,NPHI", help="override the map resolution")
     p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
+    p.add_argument(
+        "--strict-mesh",
+        action="store_true",
+        default=None,
+        help="refuse any mesh defect instead of repairing it (task file: strict_mesh: true)",
+    )
+    p.add_argument(
+        "--body",
+        choices=("one", "largest"),
+        help="a mesh file of several bodies: refuse it (one) or keep the largest (task file: body)",
+    )
+
+
+def _mesh_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``--strict-mesh`` and ``--body`` as ``load_task`` overrides (None: the task file's value)."""
+    return {"strict_mesh": args.strict_mesh, "body": args.body}
 
 
 def _load_task(args: argparse.Namespace):
     from regrasp_jax.task import load_task
 
-    return load_task(args.task, table_point=args.table_point, resolution=args.resolution)
+    return load_task(
+        args.task, table_point=args.table_point, resolution=args.resolution, **_mesh_options(args)
+    )
 
 
 def _print_json(obj: Any) -> None:
@@ -170,7 +219,7 @@ def cmd_layout(args: argparse.Namespace) -> int:
     from regrasp_jax.layout.optimise import layout_figures, layout_report
     from regrasp_jax.task import load_task
 
-    task = load_task(args.task, table_point=args.table_point)
+    task = load_task(args.task, table_point=args.table_point, **_mesh_options(args))
     resolution = (36, 36)  # coarse maps by default: the optimiser evaluates many of them
     if args.resolution:
         coarse = task.with_overrides(resolution=args.resolution)
@@ -312,7 +361,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         print(f"infeasible plan: {plan.diagnosis}")
         return EXIT_OK
     task = task_from_resolved(plan.task, file=path)
-    model = load_model(task)
+    model = load_model(task, cache_dir=default_cache_dir() if cache_wanted() else None)
     out = Path(args.pictures).resolve() if args.pictures else path.resolve().parent
     files = _draw_plan(plan, model, out)
     for name, p in files.items():
@@ -440,37 +489,136 @@ def _version() -> str:
         return "unknown"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it takes the Ctrl-C path (exit 130, nothing half-written)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM during the clean-up ends the process
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises `Terminated` (a KeyboardInterrupt); the old handler is restored after.
+
+    Only the command line does this, and only from the main thread (signal handlers live there); a
+    library import never touches signal handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+# Failures of the machine, not of the program: a full disk, a read-only or foreign folder, a path whose
+# folder is a file. An output that cannot be written for these reasons is the user's to fix (exit 2).
+_ENVIRONMENT_ERRNOS = frozenset(
+    {
+        errno.ENOSPC,
+        errno.EDQUOT,
+        errno.EFBIG,
+        errno.EROFS,
+        errno.EACCES,
+        errno.EPERM,
+        errno.ENOTDIR,
+        errno.EISDIR,
+        errno.EEXIST,
+        errno.ENAMETOOLONG,
+    }
+)
+_WRITE_FIXES = {
+    errno.ENOSPC: "free some space there, or write the outputs to another folder",
+    errno.EDQUOT: "free some space there (disk quota), or write the outputs to another folder",
+    errno.EFBIG: "write the outputs to another file system",
+    errno.EROFS: "write the outputs to a folder on a writable file system",
+    errno.EACCES: "write the outputs to a folder you may write to",
+    errno.EPERM: "write the outputs to a folder you may write to",
+    errno.ENOTDIR: "a part of the path is a file, not a folder: choose another output path",
+    errno.EEXIST: "a part of the path is a file, not a folder: choose another output path",
+    errno.EISDIR: "the output path is an existing folder: give a file name",
+}
+
+
+def _write_error_line(command: str, error: OSError, *, written: bool) -> str | None:
+    """The one-line message of an output the environment refused (None: not such an error, a bug)."""
+    if error.filename is None or (not written and error.errno not in _ENVIRONMENT_ERRNOS):
+        return None
+    path = Path(os.fsdecode(error.filename))
+    reason = (error.strerror or str(error)).lower()
+    if not written:  # (not one of our writers: a folder made, a file read or replaced)
+        return f"regrasp {command}: error: {path}: {reason}"
+    line = f"regrasp {command}: error: {path.parent}: cannot write {path.name} there: {reason}"
+    fix = _WRITE_FIXES.get(error.errno or 0)
+    return f"{line} — fix: {fix}" if fix else line
+
+
+def _close_progress_bars() -> None:
+    """Close the progress bars a stopped computation left open (each clears its line).
+
+    So that the warnings and the message that follow start lines of their own. (tqdm keeps its open
+    bars in ``_instances``; an interrupted bar is otherwise closed only when the garbage collector
+    finds it, maybe after the message.)
+    """
+    if "tqdm" not in sys.modules:
+        return
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", ())):
+        bar.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code.
+
+    Ctrl-C and SIGTERM end a run with 130 and ``regrasp: interrupted``; every output a command writes
+    is held back until the command has written them all (`files.staged_writes`), so an interrupted or
+    failed run adds none of them, and a map is cached only once it is whole.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
     handler = COMMANDS[args.command][0]
-    try:
-        start_compilation_cache(
-            bool(getattr(args, "no_cache", False))
-        )  # compiled kernels persist across runs
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                return handler(args)
-            finally:
-                _print_warnings(caught)
-    except RegraspInputError as e:
-        print(f"regrasp {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("regrasp: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except Exception as e:  # an internal error: say so plainly, traceback only on request
-        if debug:
-            traceback.print_exc()
-        print(
-            f"regrasp {args.command}: internal error: {type(e).__name__}: {e} "
-            "(this is a bug; rerun with --debug for the traceback)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+    message: str | None = None
+    code = EXIT_INTERNAL
+    with sigterm_as_interrupt():
+        try:
+            from regrasp_jax.files import OutputWriteError, staged_writes
+
+            args.usable_cache_dir = writable_cache_dir()
+            no_cache = bool(getattr(args, "no_cache", False)) or args.usable_cache_dir is None
+            start_compilation_cache(no_cache)  # compiled kernels persist across runs
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    with staged_writes():
+                        return handler(args)
+                finally:
+                    _close_progress_bars()
+                    _print_warnings(caught)
+        except RegraspInputError as e:
+            message, code = f"regrasp {args.command}: error: {e}", EXIT_INPUT
+        except KeyboardInterrupt as e:
+            signal_name = " (SIGTERM)" if isinstance(e, Terminated) else ""
+            message, code = f"regrasp: interrupted{signal_name}", EXIT_INTERRUPTED
+        except Exception as e:  # an internal error: say so plainly, traceback only on request
+            if isinstance(e, OSError):
+                line = _write_error_line(args.command, e, written=isinstance(e, OutputWriteError))
+                if line is not None:
+                    message, code = line, EXIT_INPUT
+            if message is None:
+                if debug:
+                    traceback.print_exc()
+                message = (
+                    f"regrasp {args.command}: internal error: {type(e).__name__}: {e} "
+                    "(this is a bug; rerun with --debug for the traceback)"
+                )
+        print(message, file=sys.stderr)
+        return code
 
 
 def _print_warnings(caught: list[warnings.WarningMessage]) -> None:

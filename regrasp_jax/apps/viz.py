@@ -5,6 +5,7 @@ Only the CLI and notebooks import this module (matplotlib stays out of the compu
 
 from __future__ import annotations
 
+import io
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -21,6 +22,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from regrasp_jax.files import atomic_write_bytes
 from regrasp_jax.geometry.grasps import GraspClasses
 from regrasp_jax.geometry.mesh import ObjectGeometry
 from regrasp_jax.geometry.placements import PlacementClasses
@@ -792,14 +794,17 @@ def _no_step_figure(plan: Mapping[str, Any], model: Model) -> Figure:
 
 
 def save(fig: Figure, path: Path) -> Path:
-    """Write a figure as PNG (atomically: a reader never sees half a file) and close it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    """Write a figure as PNG (atomically: a reader never sees half a file) and close it.
+
+    Rendered in memory, then written by `files.atomic_write_bytes` (so a full disk leaves no partial
+    file, and the write joins a `files.staged_writes` block).
+    """
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, dpi=110, bbox_inches="tight", format="png")
+    finally:
+        plt.close(fig)
+    return atomic_write_bytes(Path(path), buffer.getvalue())
 
 
 __all__ = [

@@ -3,9 +3,17 @@
 Everything here is static model data (numpy, trimesh, shapely), computed once per part. Units are
 metres after ``scale``; every point and normal is in the object frame (the mesh's own frame).
 
-Inverted meshes (watertight, consistently wound, negative enclosed volume) are fixed, not refused:
-the winding is flipped and a warning says so, because CAD exporters produce them often and the fix is
-unambiguous. Open meshes are refused: closing holes is a modelling decision the user must make.
+Intake works in the file's own units, with every tolerance relative to the part's size (its
+bounding-box diagonal), and scales to metres last: a part exported in mm and the same part in m are
+cleaned alike, and a fine CAD export's sliver triangles are kept (they are thin, not degenerate).
+Defects whose fix is unambiguous are repaired, all in one warning line, lengths and areas in mm
+(``<file>: repaired: 12 duplicate vertices merged (closer than 5e-05 mm), 3 holes filled (area 0.2
+mm²)``): near-duplicate vertices merged, triangles with two corners at one vertex and repeated
+triangles dropped, holes up to ``MAX_HOLE_REL`` of the size filled, inconsistent winding and inward
+normals fixed. A larger hole, a non-manifold edge or a flat shell is refused with the reason; so is any
+defect with ``strict_mesh=True`` (``--strict-mesh``). A file of several separate bodies (shells not
+nested in each other; a shell inside another is a cavity of it) is refused naming them, or, with
+``body="largest"``, reduced to the largest body by volume with a warning naming the others.
 """
 
 from __future__ import annotations
@@ -39,9 +47,38 @@ DEFAULT_MIN_FACET_AREA = 1e-6
 #: 10⁶-triangle scan would take minutes and is refused up front, naming this limit.
 MAX_MESH_FACES = 250_000
 
-#: Size limits (largest extent, m) outside which the unit is probably wrong.
+#: Size limits (largest extent, m) outside which the unit is probably wrong; the warning then names the
+#: unit of ``UNIT_SCALES`` that brings the part nearest ``_TYPICAL_SIZE``.
 MAX_PLAUSIBLE_SIZE = 2.0
 MIN_PLAUSIBLE_SIZE = 5e-3
+
+#: Metres per file unit, by the task file's ``object_units`` names (an inch is 25.4 mm exactly).
+UNIT_SCALES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254}
+#: What a file of several separate bodies gives: "one" refuses it, "largest" keeps the largest body.
+BODY_CHOICES = ("one", "largest")
+
+#: Vertices closer than this fraction of the part's bounding-box diagonal are one vertex (70 nm on a
+#: 40 mm cube). It is far below any length the planner resolves (the contact tolerance is 0.5 mm) and
+#: above the float32 round-off (6e-8, relative) of an STL exporter that writes a shared corner twice
+#: with different round-off, for a part drawn within a few of its sizes of the origin.
+MERGE_TOL_REL = 1e-6
+#: Holes whose boundary spans at most this fraction of the diagonal are filled (3.5 mm on a 40 mm cube):
+#: a few triangles an exporter dropped, whose flat fill moves the volume, the centre of mass and the
+#: facets by far less than the stability and contact tolerances. A wider opening is likely a missing
+#: face, whose shape only the designer knows: it is refused.
+MAX_HOLE_REL = 0.05
+
+# A part far from its file's origin has coarser float32 coordinates: vertices within this many float32
+# ulps of the largest coordinate are merged too, whatever MERGE_TOL_REL gives.
+_MERGE_ULPS = 4
+# The size (m) the unit suggestion aims for: the geometric middle of the plausible range, 0.1 m.
+_TYPICAL_SIZE = math.sqrt(MIN_PLAUSIBLE_SIZE * MAX_PLAUSIBLE_SIZE)
+# Bodies named in the multi-body message; the rest are counted.
+_BODIES_NAMED = 4
+# Boundary vertices up to which a hole's diameter is computed exactly (8 M pairs, a few tens of ms).
+_DIAMETER_EXACT = 4096
+# Point-triangle pairs per chunk of the winding-number test (about 100 MB of float64 temporaries).
+_WINDING_CHUNK = 1 << 20
 
 # A volume below this fraction of the bounding box's volume counts as zero (a flat or degenerate
 # solid); it is far below any real part's fill ratio and far above round-off.
@@ -96,6 +133,7 @@ class ObjectGeometry:
     hull: trimesh.Trimesh
     hull_facets: tuple[Facet, ...]
     sha256: str  # of the source bytes (builtin or in-memory mesh: of `mesh_stl_bytes` of it, unscaled)
+    repairs: tuple[str, ...] = ()  # what intake repaired, as in its warning (empty for a clean mesh)
 
     @functools.cached_property
     def facet_of_face(self) -> np.ndarray:
@@ -172,15 +210,26 @@ def load_object(
     base_dir: Path | None = None,
     angle_tol_deg: float = DEFAULT_ANGLE_TOL_DEG,
     min_facet_area: float = DEFAULT_MIN_FACET_AREA,
+    strict_mesh: bool = False,
+    body: str = "one",
 ) -> ObjectGeometry:
     """Load a part: ``builtin:<name>``, a mesh file (stl, obj, ply, off; relative to ``base_dir``) or a mesh.
 
-    ``scale`` multiplies the file's coordinates (0.001 for a mesh in mm). Bad input raises
+    ``scale`` multiplies the file's coordinates (0.001 for a mesh in mm; ``UNIT_SCALES`` by unit name).
+    The mesh is checked and cleaned in the file's own units, with tolerances relative to its size:
+    small defects are repaired with one warning (see the module docstring), or refused with
+    ``strict_mesh=True``. ``body="largest"`` keeps the largest of several separate bodies (with a
+    warning naming the others); ``"one"`` (default) refuses a file of several bodies. Bad input raises
     ``RegraspInputError`` naming the file, the problem and the fix.
     """
     if isinstance(source, trimesh.Trimesh):
         return object_from_mesh(
-            source, scale=scale, angle_tol_deg=angle_tol_deg, min_facet_area=min_facet_area
+            source,
+            scale=scale,
+            angle_tol_deg=angle_tol_deg,
+            min_facet_area=min_facet_area,
+            strict_mesh=strict_mesh,
+            body=body,
         )
     text = str(source)
     if text.startswith("builtin:"):
@@ -194,6 +243,8 @@ def load_object(
             sha256=hashlib.sha256(mesh_stl_bytes(mesh)).hexdigest(),
             angle_tol_deg=angle_tol_deg,
             min_facet_area=min_facet_area,
+            strict_mesh=strict_mesh,
+            body=body,
         )
     path = Path(text).expanduser()
     if not path.is_absolute():
@@ -228,6 +279,8 @@ def load_object(
         sha256=hashlib.sha256(data).hexdigest(),
         angle_tol_deg=angle_tol_deg,
         min_facet_area=min_facet_area,
+        strict_mesh=strict_mesh,
+        body=body,
     )
 
 
@@ -238,8 +291,13 @@ def object_from_mesh(
     scale: float = 1.0,
     angle_tol_deg: float = DEFAULT_ANGLE_TOL_DEG,
     min_facet_area: float = DEFAULT_MIN_FACET_AREA,
+    strict_mesh: bool = False,
+    body: str = "one",
 ) -> ObjectGeometry:
-    """ObjectGeometry of an in-memory mesh (coordinates times ``scale`` in m); the input is not modified."""
+    """ObjectGeometry of an in-memory mesh (coordinates times ``scale`` in m); the input is not modified.
+
+    ``strict_mesh`` and ``body`` as in `load_object`.
+    """
     return _build(
         mesh,
         source=source,
@@ -247,6 +305,8 @@ def object_from_mesh(
         sha256=hashlib.sha256(mesh_stl_bytes(mesh)).hexdigest() if _looks_like_mesh(mesh) else "",
         angle_tol_deg=angle_tol_deg,
         min_facet_area=min_facet_area,
+        strict_mesh=strict_mesh,
+        body=body,
     )
 
 
@@ -266,22 +326,25 @@ def _build(
     sha256: str,
     angle_tol_deg: float,
     min_facet_area: float,
+    strict_mesh: bool,
+    body: str,
 ) -> ObjectGeometry:
-    mesh = _validated_mesh(loaded, source=source, scale=scale)
+    if body not in BODY_CHOICES:
+        raise RegraspInputError(
+            f"body: {body!r} is not one of {', '.join(BODY_CHOICES)}",
+            file=source,
+            fix="body: one (refuse a file of several bodies) or body: largest (keep the largest)",
+        )
+    intake = _Intake(source=source, scale=scale, strict=bool(strict_mesh))
+    mesh = intake.run(loaded, body)
+    if intake.repairs:
+        warnings.warn(f"{source}: repaired: {', '.join(intake.repairs)}", stacklevel=3)
+    if intake.dropped_bodies:
+        warnings.warn(f"{source}: {intake.dropped_bodies}", stacklevel=3)
     extents = np.asarray(mesh.extents, dtype=np.float64)
-    size = float(extents.max())
-    if size > MAX_PLAUSIBLE_SIZE:
-        warnings.warn(
-            f"{source}: the part is {size:.4g} m across (over {MAX_PLAUSIBLE_SIZE:g} m) — "
-            f"is the mesh in mm? did you mean object_scale: 0.001?",
-            stacklevel=3,
-        )
-    elif size < MIN_PLAUSIBLE_SIZE:
-        warnings.warn(
-            f"{source}: the part is {size:.4g} m across (under {MIN_PLAUSIBLE_SIZE * 1e3:g} mm) — "
-            f"is the unit wrong (object_scale)?",
-            stacklevel=3,
-        )
+    size_warning = _implausible_size(source, float(extents.max()), float(scale))
+    if size_warning:
+        warnings.warn(size_warning, stacklevel=3)
     hull = mesh.convex_hull
     return ObjectGeometry(
         source=source,
@@ -294,91 +357,376 @@ def _build(
         hull=hull,
         hull_facets=planar_facets(hull, angle_tol_deg=angle_tol_deg, min_area=min_facet_area),
         sha256=sha256,
+        repairs=tuple(intake.repairs),
     )
 
 
-def _validated_mesh(loaded: object, *, source: str, scale: float) -> trimesh.Trimesh:
-    """Check a loaded object and return a processed, scaled copy with outward normals."""
-    if isinstance(loaded, trimesh.Scene):
-        geometries = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
-        loaded = trimesh.util.concatenate(geometries) if geometries else None
-    if not isinstance(loaded, trimesh.Trimesh):
-        raise RegraspInputError(
-            f"not a triangle mesh (got {type(loaded).__name__})",
-            file=source,
-            fix="export the part as a closed triangle mesh (stl, obj, ply or off)",
-        )
-    if len(loaded.faces) == 0 or len(loaded.vertices) == 0:
-        raise RegraspInputError(
-            "the mesh is empty (no triangles)",
-            file=source,
-            fix="export the part's solid body, not an empty file",
-        )
-    vertices = np.asarray(loaded.vertices, dtype=np.float64)
-    if not np.isfinite(vertices).all():
-        bad = int((~np.isfinite(vertices).all(axis=1)).sum())
-        raise RegraspInputError(
-            f"{bad} vertices have NaN or infinite coordinates",
-            file=source,
-            fix="repair or re-export the mesh",
-        )
-    if len(loaded.faces) > MAX_MESH_FACES:
-        raise RegraspInputError(
-            f"the mesh has {len(loaded.faces)} triangles, over the limit of {MAX_MESH_FACES}",
-            file=source,
-            fix="simplify it (its planar faces need only a few thousand triangles), "
-            "e.g. mesh.simplify_quadric_decimation(face_count=20000), and re-export",
-        )
-    if not (isinstance(scale, int | float) and math.isfinite(scale) and scale > 0):
-        raise RegraspInputError(
-            f"object_scale must be a positive number, got {scale!r}", file=source, fix="e.g. 0.001 for mm"
-        )
-    mesh = trimesh.Trimesh(
-        vertices=vertices * float(scale), faces=np.asarray(loaded.faces, dtype=np.int64), process=False
+def _implausible_size(source: str, size: float, scale: float) -> str | None:
+    """The warning for a part whose size (largest extent, m) suggests a wrong unit, naming the likely one."""
+    if MIN_PLAUSIBLE_SIZE <= size <= MAX_PLAUSIBLE_SIZE:
+        return None
+    if size > MAX_PLAUSIBLE_SIZE:
+        what = f"{size:.4g} m across (over {MAX_PLAUSIBLE_SIZE:g} m)"
+    else:
+        what = f"{size:.4g} m across (under {MIN_PLAUSIBLE_SIZE * 1e3:g} mm)"
+    in_file = size / scale
+    likely = [
+        unit
+        for unit, factor in UNIT_SCALES.items()
+        if MIN_PLAUSIBLE_SIZE <= in_file * factor <= MAX_PLAUSIBLE_SIZE
+        and not math.isclose(factor, scale, rel_tol=1e-9)
+    ]
+    if not likely:
+        return f"{source}: the part is {what} — is the unit wrong (object_units, object_scale)?"
+    unit = min(likely, key=lambda u: abs(math.log(in_file * UNIT_SCALES[u] / _TYPICAL_SIZE)))
+    return (
+        f"{source}: the part is {what} — is it in {unit}? "
+        f"set object_units: {unit} (or object_scale: {UNIT_SCALES[unit]:g})"
     )
-    mesh.process(validate=False)
-    mesh.update_faces(mesh.unique_faces() & mesh.nondegenerate_faces())
-    mesh.remove_unreferenced_vertices()
-    if len(mesh.vertices) < 4 or len(mesh.faces) < 4:
-        raise RegraspInputError(
-            f"too few vertices/triangles for a solid ({len(mesh.vertices)} vertices, "
-            f"{len(mesh.faces)} non-degenerate triangles)",
-            file=source,
-            fix="export the part's solid body",
-        )
-    if not mesh.is_watertight:
-        edge_counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)[1]
-        n_multi = int((edge_counts > 2).sum())
-        if n_multi:
-            raise RegraspInputError(
-                f"the mesh is non-manifold: {n_multi} edge(s) shared by more than two triangles",
-                file=source,
-                fix="split touching bodies apart or merge them into one solid in CAD, and re-export",
+
+
+class _Intake:
+    """Checks and cleans a loaded mesh in the file's own units; collects what it repaired.
+
+    Every tolerance is relative to ``size``, the bounding-box diagonal in file units, so that a part
+    exported in mm and the same part in m are cleaned alike; coordinates are scaled to metres last.
+    Areas and lengths in messages are in mm (file units times ``scale``, times 1000).
+    """
+
+    def __init__(self, *, source: str, scale: float, strict: bool):
+        self.source = source
+        self.scale = scale
+        self.strict = strict
+        self.repairs: list[str] = []  # what was repaired, each a phrase of the one warning line
+        self.dropped_bodies = ""  # the warning naming the bodies left out (body="largest")
+        self.size = 0.0  # bounding-box diagonal, file units
+        self.inside = np.zeros((1, 1), dtype=bool)  # inside[i, j]: shell i lies inside shell j
+        self.to_mm = 1e3 * scale if isinstance(scale, int | float) and math.isfinite(scale) else 1e3
+
+    def error(self, problem: str, fix: str) -> RegraspInputError:
+        return RegraspInputError(problem, file=self.source, fix=fix)
+
+    def mm(self, length: float) -> str:
+        return f"{length * self.to_mm:.3g} mm"
+
+    def run(self, loaded: object, body: str) -> trimesh.Trimesh:
+        vertices, faces = _referenced(*self._arrays(loaded))
+        self.size = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+        vertices, faces = self._merged(vertices, faces)
+        vertices, faces = _referenced(vertices, self._without_degenerate(faces))
+        if len(vertices) < 4 or len(faces) < 4:
+            raise self.error(
+                f"too few vertices/triangles for a solid ({len(vertices)} vertices, "
+                f"{len(faces)} non-degenerate triangles)",
+                "export the part's solid body",
             )
-        n_open = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
-        raise RegraspInputError(
-            f"the mesh is open, not watertight ({n_open} boundary edges)",
-            file=source,
-            fix="close the holes in CAD, or repair it, e.g. trimesh.repair.fill_holes(mesh), and re-export",
+        self._check_manifold(faces)
+        self._refuse_if_strict()
+        faces = self._holes_filled(vertices, faces)
+        self._refuse_if_strict()
+        faces, labels, volumes = self._oriented(vertices, faces)
+        self._refuse_if_strict()
+        keep = self._one_body(vertices, faces, labels, volumes, body)
+        if keep is not None:
+            vertices, faces = _referenced(vertices, faces[keep])
+        return trimesh.Trimesh(vertices=vertices * float(self.scale), faces=faces, process=False)
+
+    def _refuse_if_strict(self) -> None:
+        if self.strict and self.repairs:
+            raise self.error(
+                f"strict mesh intake refuses a mesh with defects: {', '.join(self.repairs)}",
+                "repair the mesh in CAD and re-export it, or let regrasp repair it "
+                "(no --strict-mesh, strict_mesh: false)",
+            )
+
+    def _arrays(self, loaded: object) -> tuple[np.ndarray, np.ndarray]:
+        if isinstance(loaded, trimesh.Scene):
+            geometries = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+            loaded = trimesh.util.concatenate(geometries) if geometries else None
+        if not isinstance(loaded, trimesh.Trimesh):
+            raise self.error(
+                f"not a triangle mesh (got {type(loaded).__name__})",
+                "export the part as a closed triangle mesh (stl, obj, ply or off)",
+            )
+        if len(loaded.faces) == 0 or len(loaded.vertices) == 0:
+            raise self.error(
+                "the mesh is empty (no triangles)", "export the part's solid body, not an empty file"
+            )
+        vertices = np.asarray(loaded.vertices, dtype=np.float64)
+        faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
+        if not np.isfinite(vertices).all():
+            bad = int((~np.isfinite(vertices).all(axis=1)).sum())
+            raise self.error(
+                f"{bad} vertices have NaN or infinite coordinates", "repair or re-export the mesh"
+            )
+        if faces.min() < 0 or faces.max() >= len(vertices):
+            raise self.error("some triangles name vertices that do not exist", "repair or re-export the mesh")
+        if len(faces) > MAX_MESH_FACES:
+            raise self.error(
+                f"the mesh has {len(faces)} triangles, over the limit of {MAX_MESH_FACES}",
+                "simplify it (its planar faces need only a few thousand triangles), "
+                "e.g. mesh.simplify_quadric_decimation(face_count=20000), and re-export",
+            )
+        scale = self.scale
+        if isinstance(scale, bool) or not (
+            isinstance(scale, int | float) and math.isfinite(scale) and scale > 0
+        ):
+            raise self.error(f"object_scale must be a positive number, got {scale!r}", "e.g. 0.001 for mm")
+        return vertices, faces
+
+    def _merged(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Coincident vertices made one: exact copies silently, near copies (within tolerance) reported."""
+        order = np.lexsort(vertices.T[::-1])  # rows sorted by x, y, z: far faster than np.unique(axis=0)
+        ordered = vertices[order]
+        first = np.ones(len(ordered), dtype=bool)
+        first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+        inverse = np.empty(len(order), dtype=np.int64)
+        inverse[order] = np.cumsum(first) - 1
+        unique, faces = ordered[first], inverse[faces]
+        magnitude = float(np.abs(unique).max()) if len(unique) else 0.0
+        tol = max(MERGE_TOL_REL * self.size, _MERGE_ULPS * float(np.finfo(np.float32).eps) * magnitude)
+        if tol <= 0.0 or len(unique) < 2:
+            return unique, faces
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(unique).query_pairs(tol, output_type="ndarray")
+        if len(pairs) == 0:
+            return unique, faces
+        n = len(unique)
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        n_groups, labels = connected_components(graph, directed=False)
+        first = np.full(n_groups, n, dtype=np.int64)
+        np.minimum.at(first, labels, np.arange(n))  # each group keeps its first vertex's coordinates
+        self.repairs.append(f"{n - n_groups} duplicate vertices merged (closer than {self.mm(tol)})")
+        return unique[first], labels[faces]
+
+    def _without_degenerate(self, faces: np.ndarray) -> np.ndarray:
+        """Triangles with two corners at one vertex and repeated triangles dropped (neither opens the mesh)."""
+        collapsed = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+        if collapsed.any():
+            self.repairs.append(f"{int(collapsed.sum())} degenerate triangles dropped")
+            faces = faces[~collapsed]
+        corners = np.sort(faces, axis=1)
+        n = int(faces.max()) + 1 if len(faces) else 1  # ≤ 3 · MAX_MESH_FACES: n³ fits in int64
+        _, first = np.unique((corners[:, 0] * n + corners[:, 1]) * n + corners[:, 2], return_index=True)
+        if len(first) < len(faces):
+            self.repairs.append(f"{len(faces) - len(first)} duplicate triangles dropped")
+            faces = faces[np.sort(first)]
+        return faces
+
+    def _check_manifold(self, faces: np.ndarray) -> None:
+        counts = _edge_counts(faces)[1]
+        n_multi = int((counts > 2).sum())
+        if n_multi:
+            raise self.error(
+                f"the mesh is non-manifold: {n_multi} edge(s) shared by more than two triangles",
+                "split touching bodies apart or merge them into one solid in CAD, and re-export",
+            )
+
+    def _holes_filled(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """Holes up to ``MAX_HOLE_REL`` of the size filled (``trimesh.repair.fill_holes``); larger refused."""
+        rows, counts = _edge_counts(faces)
+        boundary = rows[counts == 1]
+        if len(boundary) == 0:
+            return faces
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n = len(vertices)
+        graph = coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        hole_of_edge = labels[boundary[:, 0]]
+        holes = np.unique(hole_of_edge)
+        spans = np.array([_diameter(vertices[np.unique(boundary[hole_of_edge == h])]) for h in holes])
+        limit = MAX_HOLE_REL * self.size
+        widest = float(spans.max())
+        if widest > limit:
+            raise self.error(
+                f"the mesh is open, not watertight: a hole {self.mm(widest)} across "
+                f"({len(boundary)} boundary edges in {len(holes)} hole(s)), over the repair limit of "
+                f"{self.mm(limit)} ({MAX_HOLE_REL:.0%} of the part's {self.mm(self.size)} diagonal)",
+                "close the opening in CAD and re-export (only small holes are filled automatically, "
+                "e.g. with trimesh.repair.fill_holes)",
+            )
+        if self.strict:
+            self.repairs.append(f"{len(holes)} holes (the largest {self.mm(widest)} across)")
+            return faces
+        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+        n_before = len(faces)
+        closed = trimesh.repair.fill_holes(mesh, use_fan=True)
+        filled = np.asarray(mesh.faces, dtype=np.int64)
+        if not closed or not mesh.is_watertight:
+            raise self.error(
+                f"the mesh is open, not watertight: {len(holes)} hole(s) (the largest "
+                f"{self.mm(widest)} across) that could not be filled",
+                "close the holes in CAD and re-export",
+            )
+        area = float(trimesh.triangles.area(vertices[filled[n_before:]]).sum()) * self.to_mm**2
+        self.repairs.append(f"{len(holes)} holes filled (area {area:.3g} mm²)")
+        return filled
+
+    def _oriented(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Consistent winding, every shell's normals outward (a cavity's inward); shell labels and volumes."""
+        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+        if not mesh.is_winding_consistent:
+            trimesh.repair.fix_winding(mesh)
+        wound = np.array(mesh.faces, dtype=np.int64)  # a copy: mesh.faces may share ``faces``
+        labels = np.asarray(
+            trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(wound)),
+            dtype=np.int64,
         )
-    if not mesh.is_winding_consistent:
-        warnings.warn(f"{source}: inconsistent triangle winding, fixed", stacklevel=4)
-        trimesh.repair.fix_winding(mesh)
-    volume = float(mesh.volume)
-    bbox_volume = float(np.prod(mesh.extents))
-    if not abs(volume) > _ZERO_VOLUME_FRACTION * max(bbox_volume, 1e-300) or bbox_volume <= 0:
-        raise RegraspInputError(
-            f"the mesh encloses no volume ({volume:.3g} m³)",
-            file=source,
-            fix="export the solid body, not a flat or degenerate surface",
+        n_shell = int(labels.max()) + 1
+        tri = vertices[wound] - vertices.mean(axis=0)
+        signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+        volumes = np.bincount(labels, weights=signed, minlength=n_shell)
+        lo = np.full((n_shell, 3), np.inf)
+        hi = np.full((n_shell, 3), -np.inf)
+        np.minimum.at(lo, labels, tri.min(axis=1))
+        np.maximum.at(hi, labels, tri.max(axis=1))
+        flat = np.abs(volumes) <= _ZERO_VOLUME_FRACTION * np.maximum(np.prod(hi - lo, axis=1), 1e-300)
+        if flat.any():
+            k = int(np.flatnonzero(flat)[0])
+            which = "the mesh encloses" if n_shell == 1 else f"one of its {n_shell} shells encloses"
+            raise self.error(
+                f"{which} no volume ({volumes[k] * self.scale**3:.3g} m³)",
+                "export the solid body, not a flat or degenerate surface",
+            )
+        self.inside = self._nesting(tri, labels, lo, hi, n_shell)
+        expected = np.where(self.inside.sum(axis=1) % 2 == 0, 1.0, -1.0)  # a cavity's normals point in
+        wrong = np.sign(volumes) != expected
+        wound[wrong[labels]] = wound[wrong[labels]][:, ::-1]
+        volumes = np.where(wrong, -volumes, volumes)
+        # against the file's own winding: per shell, the minority of changed triangles was re-wound,
+        # and a shell whose majority changed was inside out
+        same = np.zeros(len(faces), dtype=bool)
+        for shift in range(3):
+            same |= np.all(np.roll(faces, shift, axis=1) == wound, axis=1)
+        changed = np.bincount(labels, weights=~same, minlength=n_shell)
+        total = np.bincount(labels, minlength=n_shell)
+        rewound = int(np.minimum(changed, total - changed).sum())
+        if rewound:
+            self.repairs.append(f"{rewound} triangles re-wound (inconsistent winding)")
+        inverted = changed > total / 2.0
+        if inverted.any() and n_shell == 1:
+            was = -float(volumes.sum()) * self.scale**3
+            self.repairs.append(f"the normals point inward (volume {was:.3g} m³): flipped")
+        elif inverted.any():
+            self.repairs.append(f"{int(inverted.sum())} of {n_shell} shells were inside out: flipped")
+        return wound, labels, volumes
+
+    def _nesting(
+        self, tri: np.ndarray, labels: np.ndarray, lo: np.ndarray, hi: np.ndarray, n_shell: int
+    ) -> np.ndarray:
+        """``inside[i, j]``: shell i lies inside shell j (a point of it has winding number ±1 about j)."""
+        inside = np.zeros((n_shell, n_shell), dtype=bool)
+        if n_shell == 1:
+            return inside
+        area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        order = np.lexsort((area, labels))  # by shell, then area: each shell's largest triangle last
+        last = np.searchsorted(labels[order], np.arange(n_shell), side="right") - 1
+        points = tri[order[last]].mean(axis=1)  # a point on each shell, the centroid of its largest triangle
+        box_in = np.all(lo[:, None, :] >= lo[None, :, :], axis=2) & np.all(
+            hi[:, None, :] <= hi[None, :, :], axis=2
         )
-    if volume < 0:
-        warnings.warn(
-            f"{source}: the mesh's normals point inward (volume {volume:.3g} m³); flipped them",
-            stacklevel=4,
+        np.fill_diagonal(box_in, False)
+        for j in range(n_shell):
+            candidates = np.flatnonzero(box_in[:, j])
+            if len(candidates):
+                inside[candidates, j] = np.abs(_winding_numbers(points[candidates], tri[labels == j])) > 0.5
+        return inside
+
+    def _one_body(
+        self, vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, volumes: np.ndarray, body: str
+    ) -> np.ndarray | None:
+        """The faces to keep (a mask) when the file holds several bodies and ``body`` is largest; else None."""
+        depth = self.inside.sum(axis=1)
+        n_shell = len(volumes)
+        owner = np.arange(n_shell)
+        for i in np.flatnonzero(depth % 2 == 1):  # a cavity belongs to the innermost shell around it
+            around = np.flatnonzero(self.inside[i])
+            owner[i] = around[np.argmax(depth[around])]
+        bodies = np.unique(owner)
+        if len(bodies) == 1:
+            return None
+        body_volume = np.array([volumes[owner == b].sum() for b in bodies]) * self.to_mm**3
+        extents = []
+        for b in bodies:
+            pts = vertices[faces[labels == b].reshape(-1)]
+            extents.append("×".join(f"{e * self.to_mm:.3g}" for e in np.ptp(pts, axis=0)) + " mm")
+        order = sorted(range(len(bodies)), key=lambda k: (-body_volume[k], extents[k]))
+        described = [f"{body_volume[k]:.5g} mm³ ({extents[k]})" for k in order]
+        shown = ", ".join(described[:_BODIES_NAMED]) + (
+            f" and {len(described) - _BODIES_NAMED} more" if len(described) > _BODIES_NAMED else ""
         )
-        mesh.invert()
-    return mesh
+        if body != "largest":
+            raise self.error(
+                f"the file holds {len(bodies)} separate bodies, largest first: {shown}; "
+                "the planner takes one rigid part",
+                "export one body, join them into one solid in CAD, or keep the largest with "
+                "--body largest (body: largest in the task file)",
+            )
+        kept = bodies[order[0]]
+        others = ", ".join(described[1 : 1 + _BODIES_NAMED]) + (
+            f" and {len(described) - 1 - _BODIES_NAMED} more" if len(described) > 1 + _BODIES_NAMED else ""
+        )
+        self.dropped_bodies = (
+            f"the file holds {len(bodies)} separate bodies: kept the largest, {described[0]}; "
+            f"left out {len(bodies) - 1}: {others}"
+        )
+        return owner[labels] == kept
+
+
+def _edge_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's undirected edges (e, 2), lower index first, and how many triangles share each (e,)."""
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    n = int(edges.max()) + 1 if len(edges) else 1
+    keys, counts = np.unique(edges[:, 0] * n + edges[:, 1], return_counts=True)  # 1D: far faster than rows
+    return np.stack([keys // n, keys % n], axis=1), counts
+
+
+def _diameter(points: np.ndarray) -> float:
+    """The largest distance between two of the points (a hole's size "across").
+
+    Exact up to ``_DIAMETER_EXACT`` points; beyond, the bounding-box diagonal, an upper bound (such a
+    hole is far over any repair limit anyway).
+    """
+    if len(points) > _DIAMETER_EXACT:
+        return float(np.linalg.norm(np.ptp(points, axis=0)))
+    from scipy.spatial.distance import pdist
+
+    return float(pdist(points).max()) if len(points) > 1 else 0.0
+
+
+def _referenced(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices the triangles use, in their order, and the triangles re-indexed to them."""
+    used, inverse = np.unique(faces, return_inverse=True)
+    return vertices[used], inverse.reshape(-1, 3)
+
+
+def _winding_numbers(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Generalised winding numbers (p,) of points (p, 3) about a closed triangle surface (f, 3, 3).
+
+    The sum of the triangles' signed solid angles over 4π (Van Oosterom & Strackee's formula): ±1
+    inside, 0 outside. Chunked so that no temporary exceeds a few million entries.
+    """
+    out = np.zeros(len(points))
+    step = max(1, _WINDING_CHUNK // max(len(triangles), 1))
+    for start in range(0, len(points), step):
+        p = points[start : start + step, None, None, :]
+        d = triangles[None, :, :, :] - p  # (c, f, 3, 3)
+        a, b, c = d[:, :, 0], d[:, :, 1], d[:, :, 2]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("...i,...i->...", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("...i,...i->...", a, b) * lc
+            + np.einsum("...i,...i->...", b, c) * la
+            + np.einsum("...i,...i->...", c, a) * lb
+        )
+        out[start : start + step] = 2.0 * np.arctan2(det, den).sum(axis=1) / (4.0 * math.pi)
+    return out
 
 
 def _sharp_edges(mesh: trimesh.Trimesh, angle_tol_deg: float, convex_only: bool = False) -> np.ndarray:

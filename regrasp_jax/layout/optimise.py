@@ -304,7 +304,7 @@ class Objective:
         if n_row:
             with jax.numpy_rank_promotion(
                 "allow"
-            ):  # feasibility's kernels broadcast by rank (a known defect)
+            ):  # the reference kernels broadcast by rank (a known defect)
                 full = self._cells(vec, t_agg, full)
         holds = smooth_max(full, t_agg, axis=1).reshape(n_grasp, n_place * n_phi)  # ∃ϑ per (i, j, φ)
         both = smooth_min(holds[:, None, :], holds[None, :, :], t_agg)

@@ -403,7 +403,7 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future
 
 
 def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
-    """Codes of close-call cells through ``feasibility.cell_codes`` (the margin path), in place."""
+    """Codes of close-call cells through ``maps.reference.cell_codes`` (the margin path), in place."""
     if len(rows) == 0:
         return
     dtype = layout.table_point.dtype

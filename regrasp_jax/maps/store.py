@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +58,9 @@ def cached_map(
 ) -> tuple[FeasibilityMap, bool]:
     """``compute_map`` through the cache in ``cache_dir`` (None: no cache); the map and whether it was cached.
 
-    ``use_cache=False`` recomputes the map and replaces the entry.
+    ``use_cache=False`` recomputes the map and replaces the entry. A cache that cannot be written (a
+    read-only or full disk) costs the entry, not the map: a warning names the folder and the computed
+    map is returned.
     """
     if cache_dir is None:
         return compute_map(mm, layout, n_theta, n_phi, budget=budget, progress=progress), False
@@ -69,8 +72,13 @@ def cached_map(
         if arrays is not None:
             return map_from_arrays(arrays), True
     fmap = compute_map(mm, layout, n_theta, n_phi, budget=budget, progress=progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_npz(path, {**fmap.arrays(), "seconds": np.array(fmap.seconds)}, key=key)
+    try:
+        save_npz(path, {**fmap.arrays(), "seconds": np.array(fmap.seconds)}, key=key)
+    except OSError as error:  # the entry is lost, not the map (save_npz leaves no temporary behind)
+        reason = (error.strerror or str(error)).lower()
+        warnings.warn(
+            f"cannot write the map cache in {path.parent} ({reason}): this map is not cached", stacklevel=2
+        )
     return fmap, False
 
 

@@ -1,8 +1,9 @@
 """``Plan``: the concrete regrasp sequence — angles, poses, joint vectors — its JSON and ``verify``.
 
 The JSON is the ``regrasp-plan/1`` format (docs/outputs.md, schema in the package data). ``verify`` re-checks every step from scratch
-(``verify.PlanChecker``: pytorch-kinematics FK, numpy/trimesh collision geometry), independent of the
-map that produced the plan; nothing is written that does not verify.
+from the JSON and the files it names (``verify.plan_checks``: pytorch-kinematics FK, the part's own
+triangles through trimesh), independent of the grasp classes, the map and the kinematics that produced
+the plan; nothing is written that does not verify.
 """
 
 from __future__ import annotations
@@ -13,14 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from regrasp_jax.verify.checks import (
-    CLEARANCE_TOL,
-    CONTACT_TOL,
-    POSE_TOL,
-    Check,
-    PlanChecker,
-    VerificationError,
-)
+from regrasp_jax.tolerances import CLEARANCE, CONTACT_TOL, POSE_TOL
+from regrasp_jax.verify.checks import Check, VerificationError
 
 PLAN_SCHEMA = "regrasp-plan/1"
 
@@ -69,7 +64,7 @@ class Plan:
             "status": self.status,
             "regrasps": self.regrasps,
             "task": self.task,
-            "tolerances": {"pose": POSE_TOL, "contact": CONTACT_TOL, "clearance": CLEARANCE_TOL},
+            "tolerances": {"pose": POSE_TOL, "contact": CONTACT_TOL, "clearance": CLEARANCE},
             "gripper": self.gripper,
             "grasps": [
                 {
@@ -139,8 +134,8 @@ class Plan:
         """JSON text of the plan."""
         return json.dumps(self.to_json(), indent=2) + "\n"
 
-    def verify(self, model: Any) -> list[Check]:
-        """Every check of the plan, recomputed from scratch for ``model`` (the plan's own task)."""
+    def verify(self, model: Any = None) -> list[Check]:
+        """Every check of the plan, recomputed from scratch from the files it names (`verify_plan`)."""
         return verify_plan(self, model)
 
 
@@ -152,96 +147,17 @@ def _vec(q: np.ndarray) -> list[float]:
     return (np.asarray(q, dtype=np.float64) + 0.0).tolist()
 
 
-def verify_plan(plan: Plan, model: Any) -> list[Check]:
-    """Re-check a plan: poses by FK, limits, hand/part, pads, hand and arm vs table and obstacles,
-    stable placements, start and goal. An infeasible plan has nothing to check but its status.
+def verify_plan(plan: Plan, model: Any = None) -> list[Check]:
+    """Re-check a plan from its JSON and the files it names (`regrasp_jax.verify.plan_checks`).
+
+    The verifier uses nothing of the planner: the part is read again from ``task.object_file``, the arm
+    from ``task.robot_file``, the hand is the plan's ``gripper`` object. ``model`` (the plan's `Model`,
+    optional) only lends the bytes of a built-in part's STL that `write_part_file` has not written yet.
+    An infeasible plan has nothing to check but its status.
     """
-    checks: list[Check] = []
-    if plan.status != "solved":
-        return [
-            Check(
-                "status", plan.status == "infeasible" and bool(plan.diagnosis), "infeasible, with a diagnosis"
-            )
-        ]
-    pc = PlanChecker(model)
-    task = model.task
-    gc = model.grasps
-    add = lambda name, result: checks.append(Check(name, bool(result[0]), result[1]))  # noqa: E731
-    n_g, n_p = len(plan.grasps), len(plan.placements)
-    add(
-        "counts",
-        (
-            n_g == n_p + 1 and plan.regrasps == n_p,
-            f"{n_g} grasps, {n_p} placements, {plan.regrasps} regrasps",
-        ),
-    )
-    for s, g in enumerate(plan.grasps):
-        from regrasp_jax.geometry.grasps import T_object_flange as class_flange
+    from regrasp_jax.verify.plan_checks import check_plan
 
-        expected = np.asarray(class_flange(gc, g.cls, g.theta), dtype=np.float64)
-        add(
-            f"grasp {s}: class pose",
-            (
-                np.max(np.abs(expected - g.T_object_flange)) < POSE_TOL * 10,
-                "T_object_flange is class frame at ϑ",
-            ),
-        )
-        add(f"grasp {s}: width", (abs(g.width - gc.widths[g.cls]) < 1e-9, f"width {g.width * 1000:.2f} mm"))
-        add(f"grasp {s}: hand vs part", pc.hand_object_clear(g.T_object_flange, g.width))
-        area = float(gc.contact_area(g.cls, np.array([g.theta]))[0])
-        add(
-            f"grasp {s}: pad area",
-            (
-                bool(gc.area_ok(g.cls, np.array([g.theta]))[0]),
-                f"{area * 1e4:.2f} cm² ≥ {gc.min_contact_area * 1e4:.2f} cm²",
-            ),
-        )
-    table = [pc.table_box()]
-    for s, p in enumerate(plan.placements):
-        add(f"placement {s}: stable", pc.stable_on_table(p.cls, p.T_world_object))
-        for label, q, g in (("place", p.q_place, plan.grasps[s]), ("pick", p.q_pick, plan.grasps[s + 1])):
-            T_world_flange = p.T_world_object @ g.T_object_flange
-            add(f"placement {s} {label}: FK and limits", pc.pose_matches(q, T_world_flange))
-            add(f"placement {s} {label}: hand vs table", pc.hand_clear_of(T_world_flange, g.width, table))
-            add(f"placement {s} {label}: arm vs table", pc.arm_clear_of(q, table))
-    # start and goal
-    first, last = plan.grasps[0], plan.grasps[-1]
-    if task.start.pick is not None:
-        checks.extend(_situation_checks(pc, "start", task.start.pick, first, plan.q_start))
-    else:
-        ok = first.cls == task.start.grasp_class and abs(first.theta - task.start.theta) < 1e-9
-        checks.append(
-            Check(
-                "start", ok, f"first grasp G{first.cls} at {np.degrees(first.theta):.3f}° is the held grasp"
-            )
-        )
-    if task.goal.place is not None:
-        checks.extend(_situation_checks(pc, "goal", task.goal.place, last, plan.q_goal))
-    else:
-        lo, hi = task.goal.theta_range
-        d = (last.theta - lo) % (2 * np.pi)
-        ok = last.cls == task.goal.grasp_class and (d <= (hi - lo) + 1e-9 or abs(d - 2 * np.pi) < 1e-9)
-        checks.append(
-            Check("goal", ok, f"last grasp G{last.cls} at {np.degrees(last.theta):.3f}° in the goal range")
-        )
-    return checks
-
-
-def _situation_checks(
-    pc: PlanChecker, name: str, situation: Any, grasp: GraspStep, q: np.ndarray | None
-) -> list[Check]:
-    if q is None:
-        return [Check(f"{name}: joint vector", False, "the plan has no joint vector for the situation")]
-    boxes = [(b.T_world_box, 0.5 * np.asarray(b.size)) for b in situation.obstacles]
-    T_world_flange = situation.T_world_object @ grasp.T_object_flange
-    out = []
-    for label, result in (
-        ("FK and limits", pc.pose_matches(q, T_world_flange)),
-        ("hand vs obstacles", pc.hand_clear_of(T_world_flange, grasp.width, boxes)),
-        ("arm vs obstacles", pc.arm_clear_of(q, boxes)),
-    ):
-        out.append(Check(f"{name}: {label}", bool(result[0]), result[1]))
-    return out
+    return check_plan(plan.to_json(), part_bytes=getattr(model, "part_stl", None))
 
 
 def require_verified(plan: Plan, model: Any) -> list[Check]:
