@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import hashlib
 import json
 import os
@@ -116,6 +117,20 @@ def _publish(tmp: Path, path: Path, stage: bool) -> None:
         staged.append((tmp, path))
 
 
+@functools.cache
+def _umask() -> int:
+    """The process's umask, read without changing it (Linux), else by setting it back at once."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _write_atomically(path: Path, write: Callable[[Path], None], stage: bool) -> Path:
     """``write(temporary_path)`` then the rename; the temporary is deleted on any failure."""
     path = Path(path)
@@ -124,7 +139,10 @@ def _write_atomically(path: Path, write: Callable[[Path], None], stage: bool) ->
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         tmp = Path(name)
-        os.close(fd)
+        try:
+            os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a file written in place would not be
+        finally:
+            os.close(fd)
         write(tmp)
         _publish(tmp, path, stage)
     except BaseException as error:

@@ -508,8 +508,10 @@ def _unreadable(error: BaseException) -> str:
     """What a parser could not build, in one line."""
     if isinstance(error, RecursionError):
         return "lists or mappings nested far too deeply"
+    if not isinstance(error, ValueError):  # PyYAML's own failure on a tag it cannot apply
+        return "a tagged value (such as !!timestamp) that cannot be built"
     text = " ".join(str(error).split())
-    return f"a value cannot be read ({type(error).__name__}: {text[:120]})"
+    return f"a value cannot be read ({text if len(text) <= 120 else text[:117] + '...'})"
 
 
 _REPR = reprlib.Repr()

@@ -18,6 +18,8 @@ cache, and the disk"):
 * A full disk under ``--out``: exit 2, one line naming the folder and "no space left", and the folder
   as it was. Simulated by a 64 kB tmpfs (skipped without mount rights) and, in-process, by a write
   patched to fail half-way with ENOSPC; the same patch raising KeyboardInterrupt gives exit 130.
+* Underneath, ``files.staged_writes`` shows the outputs of a block together or not at all (cache
+  entries at once), with the permissions a file written in place would have.
 """
 
 from __future__ import annotations
@@ -323,3 +325,26 @@ def test_a_write_failing_half_way_leaves_no_output_of_the_run(
         assert "no space left on device" in lines[0]
     else:
         assert lines[-1] == "regrasp: interrupted"
+
+
+def test_staged_writes_appear_together_or_not_at_all_with_ordinary_permissions(tmp_path: Path) -> None:
+    """The library side of the above: `files.staged_writes` holds the renames back until its block ends."""
+    from regrasp_jax.files import atomic_save_npz, atomic_write_bytes, save_npz, staged_writes
+
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt), staged_writes():
+        atomic_write_bytes(out / "a.txt", b"a")
+        save_npz(tmp_path / "cache" / "entry.npz", {"x": np.arange(3)}, key="k")  # never held back
+        assert _files(out)[0].startswith(".a.txt.") and not (out / "a.txt").exists()
+        raise KeyboardInterrupt
+    assert _files(out) == []
+    assert _files(tmp_path / "cache") == ["entry.npz"]
+    with staged_writes():
+        atomic_write_bytes(out / "a.txt", b"a")
+        atomic_save_npz(out / "b.npz", {"x": np.arange(3)})
+        assert not (out / "a.txt").exists()
+    assert _files(out) == ["a.txt", "b.npz"]
+    umask = os.umask(0o022)
+    os.umask(umask)
+    for name in ("a.txt", "b.npz"):  # as a file written in place would be (mkstemp's are 0600)
+        assert (out / name).stat().st_mode & 0o777 == 0o666 & ~umask

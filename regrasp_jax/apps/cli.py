@@ -361,7 +361,8 @@ def cmd_show(args: argparse.Namespace) -> int:
         print(f"infeasible plan: {plan.diagnosis}")
         return EXIT_OK
     task = task_from_resolved(plan.task, file=path)
-    model = load_model(task, cache_dir=default_cache_dir() if cache_wanted() else None)
+    cache = _cache_args(args)
+    model = load_model(task, cache_dir=cache["cache_dir"] if cache["use_cache"] else None)
     out = Path(args.pictures).resolve() if args.pictures else path.resolve().parent
     files = _draw_plan(plan, model, out)
     for name, p in files.items():
