@@ -6,7 +6,7 @@ exactly one line ``regrasp <cmd>: error: <file>: <problem> — fix: <fix>`` on s
 precede it, each on a ``warning:`` line), no traceback, nothing on stdout, and no output file (no
 ``plan.json`` or ``map.npz``, no temporary file, no built-in part STL) in the ``--out`` folder: the
 model names a built-in part's STL beside the outputs but the CLI writes it only once the run has
-computed everything (``model.part_files_deferred``).
+computed everything (``model.write_part_file``, inside the CLI's staged writes).
 
 Legal but suspicious inputs exit 0 with one ``warning:`` line saying what was assumed or fixed:
 
