@@ -620,13 +620,18 @@ def _builtin_name(text: str, kind: str, names: list[str], label: str, field_name
     name = text.removeprefix("builtin:").strip()
     if _BUILTIN_NAME.fullmatch(name) and name in names:
         return f"builtin:{name}"
-    close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
-    hint = f"did you mean builtin:{close[0]}? " if close else ""
+    hint = _did_you_mean(name, names, "builtin:")
     raise RegraspInputError(
         f"{field_name}: unknown built-in {kind} {_brief(text)}",
         file=label,
         fix=f"{hint}use one of {', '.join('builtin:' + n for n in names)}, or a file path",
     )
+
+
+def _did_you_mean(text: str, names: list[str], prefix: str = "") -> str:
+    """ "did you mean PREFIX+NAME? " for the closest of ``names``, or "" when none is close."""
+    close = difflib.get_close_matches(text, names, n=1, cutoff=0.5)
+    return f"did you mean {prefix}{close[0]}? " if close else ""
 
 
 def _resolve_path(text: str, base_dir: Path) -> Path:
@@ -700,9 +705,7 @@ def _object_scale(units: Any, scale_value: Any, label: str) -> tuple[str | None,
         return None, 1.0 if scale is None else scale
     names = list(OBJECT_UNITS)
     if not isinstance(units, str) or units not in OBJECT_UNITS:
-        text = units.strip().lower() if isinstance(units, str) else ""
-        close = difflib.get_close_matches(text, names, n=1, cutoff=0.5)
-        hint = f"did you mean {close[0]}? " if close else ""
+        hint = _did_you_mean(units.strip().lower() if isinstance(units, str) else "", names)
         raise RegraspInputError(
             f"object_units: unknown unit {_kind(units)}",
             file=label,

@@ -56,11 +56,9 @@ def _read_xml(path: Path) -> tuple[Any, str]:
     try:
         root = DET.fromstring(data)
     except defusedxml.DefusedXmlException as e:
-        raise RegraspInputError(
-            f"URDF refused: it declares XML entities or a DTD ({type(e).__name__})",
-            file=path,
-            fix="remove the <!DOCTYPE>/<!ENTITY> declarations; URDFs need none",
-        ) from None
+        why = f"URDF refused: it declares XML entities or a DTD ({type(e).__name__})"
+        fix = "remove the <!DOCTYPE>/<!ENTITY> declarations; URDFs need none"
+        raise RegraspInputError(why, file=path, fix=fix) from None
     except DET.ParseError as e:
         raise RegraspInputError(f"malformed XML ({e})", file=path, fix="fix the XML syntax") from None
     if root.tag != "robot":

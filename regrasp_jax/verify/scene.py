@@ -15,7 +15,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -161,8 +161,7 @@ def load_part(task: dict[str, Any], part_bytes: bytes | None = None) -> tuple[Pa
 # The hand
 
 
-@dataclass(frozen=True)
-class HandBox:
+class HandBox(NamedTuple):
     """A box of the hand: name, half extents (3,) m, pose in the flange frame (4, 4) with the jaw closed."""
 
     name: str
@@ -175,12 +174,12 @@ class Hand:
     """The plan's ``gripper`` object (docs/outputs.md), in the flange frame."""
 
     boxes: tuple[HandBox, ...]
-    hand_i: np.ndarray
-    hand_k: np.ndarray
-    grasp_point: np.ndarray
-    min_opening: float
-    max_opening: float
-    min_contact_area: float
+    min_contact_area: float  # m²
+    hand_i: np.ndarray  # (3,) along the fingers, out of the hand
+    min_opening: float  # m
+    hand_k: np.ndarray  # (3,) the closing axis, from finger- to finger+
+    max_opening: float  # m
+    grasp_point: np.ndarray  # (3,) m, on the pads' plane
 
     @property
     def T_flange_hand(self) -> np.ndarray:
@@ -212,14 +211,13 @@ def hand_from_dict(g: dict[str, Any]) -> Hand:
             )
             for b in g["boxes"]
         )
+        vec = {k: np.asarray(g[k], dtype=np.float64).reshape(3) for k in ("hand_i", "hand_k", "grasp_point")}
         hand = Hand(
-            boxes,
-            np.asarray(g["hand_i"], dtype=np.float64).reshape(3),
-            np.asarray(g["hand_k"], dtype=np.float64).reshape(3),
-            np.asarray(g["grasp_point"], dtype=np.float64).reshape(3),
-            float(g["min_opening"]),
-            float(g["max_opening"]),
-            float(g["min_contact_area"]),
+            boxes=boxes,
+            min_contact_area=float(g["min_contact_area"]),
+            min_opening=float(g["min_opening"]),
+            max_opening=float(g["max_opening"]),
+            **vec,
         )
     except (KeyError, TypeError, ValueError) as error:
         raise SceneError(
