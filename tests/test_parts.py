@@ -86,3 +86,15 @@ def test_hex_prism_is_30_mm_across_flats():
     sides = [f for f in geometry.facets if abs(f.normal[2]) < 1e-9]
     assert len(sides) == 6
     np.testing.assert_allclose([f.offset for f in sides], 0.015, atol=1e-12)
+
+
+def test_the_shipped_part_files_are_what_the_code_builds() -> None:
+    """regrasp_jax/data/parts/*.stl (written by scripts/make_parts.py) equal the built-in parts byte for byte."""
+    from regrasp_jax.geometry.mesh import mesh_stl_bytes
+    from regrasp_jax.geometry.parts import BUILTIN_PARTS, builtin_part
+    from regrasp_jax.resources import parts_dir
+
+    shipped = sorted(p.stem for p in parts_dir().glob("*.stl"))
+    assert shipped == sorted(BUILTIN_PARTS), "run scripts/make_parts.py"
+    for name in BUILTIN_PARTS:
+        assert (parts_dir() / f"{name}.stl").read_bytes() == mesh_stl_bytes(builtin_part(name)), name
