@@ -162,32 +162,22 @@ def test_a_parsed_urdf_is_read_back_without_torch_and_keeps_its_warnings(tmp_pat
     urdf = (DATA / "robot_ur5_like.urdf").read_text()  # numeric IK: a warning at every load
     path = tmp_path / "arm.urdf"
     path.write_text(urdf)
-    runs = [
-        json.loads(
-            subprocess.run(
-                [sys.executable, "-c", _CACHED_LOAD, str(path), str(tmp_path / "cache")],
-                capture_output=True,
-                text=True,
-                check=True,
-                timeout=300,
-            ).stdout.splitlines()[-1]
+
+    def load_in_a_fresh_process() -> dict:
+        out = subprocess.run(
+            [sys.executable, "-c", _CACHED_LOAD, str(path), str(tmp_path / "cache")],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=300,
         )
-        for _ in range(2)
-    ]
-    first, second = runs
+        return json.loads(out.stdout.splitlines()[-1])
+
+    first, second = load_in_a_fresh_process(), load_in_a_fresh_process()
     assert first["torch"] and not second["torch"]
     assert {k: v for k, v in first.items() if k != "torch"} == {
         k: v for k, v in second.items() if k != "torch"
     }
     assert any("numeric IK" in w for w in second["warnings"])
     path.write_text(urdf.replace('name="', 'name="x', 1))  # other bytes: parsed again
-    again = json.loads(
-        subprocess.run(
-            [sys.executable, "-c", _CACHED_LOAD, str(path), str(tmp_path / "cache")],
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=300,
-        ).stdout.splitlines()[-1]
-    )
-    assert again["torch"]
+    assert load_in_a_fresh_process()["torch"]
