@@ -34,7 +34,7 @@ TASKS = REPO / "regrasp_jax" / "data" / "tasks"
 
 
 ALLOWED_PACKAGE_MODULES = {"regrasp_jax.tolerances", "regrasp_jax.errors", "regrasp_jax.frames"}
-ALLOWED_THIRD_PARTY = {"numpy", "trimesh", "shapely", "torch", "pytorch_kinematics", "yaml", "fcl"}
+ALLOWED_THIRD_PARTY = {"numpy", "trimesh", "shapely", "defusedxml", "yaml", "fcl"}
 
 
 def imported_modules(path: Path, package: str) -> list[tuple[int, str]]:

@@ -177,3 +177,53 @@ def test_arm_clear_of_is_fast(plan) -> None:
         pc.arm_clear_of(q, [pc.table])
     per_call = (time.perf_counter() - start) / len(qs)
     assert per_call < 0.01, f"{per_call * 1e3:.2f} ms per call"
+
+
+# The verifier's own URDF reading against pytorch-kinematics (the parser of record). pytorch-kinematics
+# keeps joint origins in float32 after parsing, so poses agree to float32 round-off over a 1 m arm.
+PK_POSE_TOL = 1e-5  # m and rad; float32 round-off (1e-7 relative) times a few joints, with margin
+
+
+@pytest.mark.parametrize(
+    "urdf",
+    [
+        robots_dir() / "puma560.urdf",
+        robots_dir() / "irb120.urdf",
+        VENDOR_PUMA,
+        DATA / "robot_ur5_like.urdf",
+        DATA / "urdf_prismatic.urdf",
+        DATA / "urdf_seven_joints.urdf",
+    ],
+    ids=lambda p: p.stem if p != VENDOR_PUMA else "vendor_puma560",
+)
+def test_the_verifiers_chain_is_pytorch_kinematics_chain(urdf: Path) -> None:
+    import pytorch_kinematics as pk
+    import torch
+
+    data = urdf.read_bytes()
+    arm = arm_from_bytes(data, urdf.parent)
+    chain = pk.build_serial_chain_from_urdf(data, arm.flange_link).to(dtype=torch.float64)
+    assert list(arm.link_names) == list(chain.get_link_names())
+    lower, upper = (np.asarray(v, dtype=np.float64) for v in chain.get_joint_limits())
+    np.testing.assert_array_equal(arm.lower, lower)
+    np.testing.assert_array_equal(arm.upper, upper)
+    rng = np.random.default_rng(7)
+    T_world_root = pose([0.1, -0.2, 0.3])
+    for _ in range(20):
+        q = rng.uniform(np.maximum(lower, -np.pi), np.minimum(upper, np.pi))
+        ours = arm.link_poses(q, T_world_root)
+        theirs = chain.forward_kinematics(torch.tensor(q)[None], end_only=False)
+        for name, tf in theirs.items():
+            np.testing.assert_allclose(ours[name], T_world_root @ tf.get_matrix()[0].numpy(), atol=PK_POSE_TOL)
+
+
+def test_an_unreadable_urdf_is_a_scene_error_that_says_what_is_wrong() -> None:
+    with pytest.raises(SceneError, match="not well-formed XML"):
+        arm_from_bytes(b"<robot name='x'><link name='a'></robot>")
+    with pytest.raises(SceneError, match="2 root links"):
+        arm_from_bytes(b"<robot name='x'><link name='a'/><link name='b'/></robot>")
+    with pytest.raises(SceneError, match="joint 'j': xyz='1 2' is not 3"):
+        arm_from_bytes(
+            b"<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'>"
+            b"<parent link='a'/><child link='b'/><origin xyz='1 2'/></joint></robot>"
+        )

@@ -3,7 +3,7 @@
 Nothing of the planner is used: not its grasp classes, placements, maps, kinematics nor its plan code.
 The part comes from ``task.object_file`` (trimesh, SHA-256 checked), the hand from the plan's
 ``gripper`` object (compared with ``task.gripper_file``), the arm from ``task.robot_file``
-(pytorch-kinematics). The meaning of each field and of the three tolerances is docs/outputs.md's.
+(its own reader and forward kinematics). The meaning of each field and of the three tolerances is docs/outputs.md's.
 
 Per grasp the hand is placed at ``T_object_flange`` with the jaw at ``width`` and measured against the
 part's triangles: each pad touches the part, the part's thickness between the two contacts along

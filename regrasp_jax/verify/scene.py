@@ -3,7 +3,8 @@
 Nothing here comes from the planner. The mesh is read with trimesh from the plan's ``task.object_file``
 (its SHA-256 must be ``task.object_sha256``) and scaled by ``object_scale``; the hand is the plan's
 ``gripper`` object (docs/outputs.md), compared with the gripper file it names; the arm is the URDF of
-``task.robot_file``, read by pytorch-kinematics (its chain, joint limits and collision elements).
+``task.robot_file``, read here with defusedxml (its chain, joint limits and collision
+elements; tests hold its forward kinematics to pytorch-kinematics').
 Every collision element of every chain link is kept as the URDF gives it, as python-fcl geometry:
 boxes, cylinders, spheres and capsules as fcl primitives, meshes read with trimesh (``package://NAME/…``
 looked up in the folders named NAME above the URDF and in the package directories given,
@@ -454,26 +455,63 @@ def box_solid(name: str, half: np.ndarray) -> Solid:
     return Solid(name, fcl.CollisionObject(box, fcl.Transform()), None, None, np.zeros(3))
 
 
+@dataclass(frozen=True)
+class ChainJoint:
+    """One joint of the root-to-flange chain as the URDF states it: origin (4, 4), axis (3,), limits rad or m."""
+
+    name: str
+    kind: str  # "revolute", "continuous", "prismatic" or "fixed"
+    child: str  # the link it moves
+    T_parent_joint: np.ndarray  # (4, 4) the joint's <origin> in its parent link's frame
+    axis: np.ndarray  # (3,) unit, joint frame
+    lower: float
+    upper: float
+
+    def motion(self, q: float) -> np.ndarray:
+        """(4, 4) the joint's own motion at q (rad for revolute joints, m for prismatic ones)."""
+        T = np.eye(4)
+        if self.kind in ("revolute", "continuous"):
+            x, y, z = self.axis
+            c, s = math.cos(q), math.sin(q)
+            K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+            T[:3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)  # Rodrigues
+        elif self.kind == "prismatic":
+            T[:3, 3] = q * self.axis
+        return T
+
+
 @dataclass(frozen=True, eq=False)
 class Arm:
-    """The URDF's chain from its root to the flange link (pytorch-kinematics, float64), its limits, and
+    """The URDF's chain from its root to the flange link (read here, float64), its joint limits, and
     every chain link's collision geometry as the URDF gives it (``shapes``: fcl objects kept per arm and
     re-posed by each query, so one arm is measured from one thread at a time)."""
 
-    chain: Any  # pytorch_kinematics.SerialChain
+    root_link: str
+    joints: tuple[ChainJoint, ...]  # root to flange, fixed joints included
     flange_link: str
-    lower: np.ndarray  # (n_joint,) rad
+    lower: np.ndarray  # (n_joint,) of the moving joints, rad
     upper: np.ndarray
     shapes: tuple[LinkShape, ...]
     capsules: tuple[Capsule, ...]  # the primitives bounded by capsules, a coarse outline (meshes have none)
 
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The chain's links, root first."""
+        return (self.root_link, *(j.child for j in self.joints))
+
     def link_poses(self, q: np.ndarray, T_world_root: np.ndarray) -> dict[str, np.ndarray]:
         """World poses (4, 4) of every link of the chain at q (n_joint,) rad."""
-        import torch
-
-        th = torch.tensor(np.asarray(q, dtype=np.float64))[None]
-        out = self.chain.forward_kinematics(th, end_only=False)
-        return {name: T_world_root @ tf.get_matrix()[0].numpy() for name, tf in out.items()}
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        T = np.asarray(T_world_root, dtype=np.float64)
+        out = {self.root_link: T}
+        k = 0
+        for joint in self.joints:
+            T = T @ joint.T_parent_joint
+            if joint.kind != "fixed":
+                T = T @ joint.motion(float(q[k]))
+                k += 1
+            out[joint.child] = T
+        return out
 
     def capsules_world(
         self, q: np.ndarray, T_world_root: np.ndarray
@@ -524,25 +562,6 @@ class Arm:
             s.place(o.T_world_box)
             solids.append(s)
         return self.distances(q, T_world_root, solids, exact_within=exact_within)
-
-
-def _flange_link(robot: Any) -> str:
-    """``tool0`` when the URDF has it, else the leaf with the most moving joints above it (docs/task-file.md)."""
-    if "tool0" in robot.link_map:
-        return "tool0"
-    parents = {j.child: j for j in robot.joints}
-    children = {j.parent for j in robot.joints}
-
-    def score(link: str) -> tuple[int, int]:
-        moving = depth = 0
-        while link in parents:
-            moving += parents[link].type != "fixed"
-            depth += 1
-            link = parents[link].parent
-        return moving, depth
-
-    leaves = [name for name in robot.link_map if name not in children]
-    return max(sorted(leaves), key=score)
 
 
 def mesh_candidates(filename: str, base_dir: Path | None, package_dirs: tuple[Path, ...]) -> list[Path]:
@@ -606,85 +625,189 @@ def _read_mesh(link: str, filename: str, base_dir: Path | None, package_dirs: tu
     return vertices, faces, path
 
 
+def _numbers(el: Any, attr: str, n: int, default: tuple[float, ...] | None, where: str) -> np.ndarray:
+    """``n`` floats of an XML attribute (``default`` when absent; `SceneError` when unreadable)."""
+    text = None if el is None else el.get(attr)
+    if text is None:
+        if default is None:
+            raise SceneError(f"{where}: no {attr!r} attribute")
+        return np.asarray(default, dtype=np.float64)
+    try:
+        values = np.array([float(x) for x in text.split()], dtype=np.float64)
+    except ValueError:
+        raise SceneError(f"{where}: {attr}={text!r} is not {n} numbers") from None
+    if values.shape != (n,) or not np.all(np.isfinite(values)):
+        raise SceneError(f"{where}: {attr}={text!r} is not {n} finite numbers")
+    return values
+
+
+def _origin(el: Any, where: str) -> np.ndarray:
+    """(4, 4) of an element's ``<origin xyz rpy>`` (identity when absent)."""
+    o = el.find("origin")
+    if o is None:
+        return np.eye(4)
+    return pose(
+        _numbers(o, "xyz", 3, (0.0, 0.0, 0.0), where),
+        rpy_matrix(_numbers(o, "rpy", 3, (0.0, 0.0, 0.0), where)),
+    )
+
+
+def _chain_joint(el: Any) -> ChainJoint:
+    """A ``<joint>`` of the chain (`SceneError` for a type an arm's chain cannot have)."""
+    name, kind = str(el.get("name")), str(el.get("type"))
+    where = f"joint {name!r}"
+    if kind not in ("revolute", "continuous", "prismatic", "fixed"):
+        raise SceneError(f"{where} on the arm's chain is of type {kind!r}")
+    axis = _numbers(el.find("axis"), "xyz", 3, (1.0, 0.0, 0.0), where)
+    if kind != "fixed" and np.linalg.norm(axis) < 1e-12:
+        raise SceneError(f"{where} has a zero axis")
+    lower, upper = -math.inf, math.inf
+    limit = el.find("limit")
+    if kind in ("revolute", "prismatic") and limit is not None:
+        lower = float(_numbers(limit, "lower", 1, (0.0,), where)[0])
+        upper = float(_numbers(limit, "upper", 1, (0.0,), where)[0])
+    child = el.find("child")
+    return ChainJoint(
+        name,
+        kind,
+        "" if child is None else str(child.get("link")),
+        _origin(el, where),
+        axis / max(float(np.linalg.norm(axis)), 1e-300),
+        lower,
+        upper,
+    )
+
+
+def _flange_link(links: dict[str, Any], parent_joint: dict[str, Any]) -> str:
+    """``tool0`` when the URDF has it, else the leaf with the most moving joints above it (docs/task-file.md)."""
+    if "tool0" in links:
+        return "tool0"
+    parents = {link: str(j.find("parent").get("link")) for link, j in parent_joint.items()}
+
+    def score(link: str) -> tuple[int, int]:
+        moving = depth = 0
+        seen = set()
+        while link in parents and link not in seen:
+            seen.add(link)
+            moving += parent_joint[link].get("type") != "fixed"
+            depth += 1
+            link = parents[link]
+        return moving, depth
+
+    leaves = [name for name in links if name not in set(parents.values())]
+    return max(sorted(leaves), key=score)
+
+
 def _link_shapes(
     link: Any, base_dir: Path | None, package_dirs: tuple[Path, ...]
 ) -> tuple[list[LinkShape], list[Capsule]]:
-    """A link's collision elements as fcl solids, and its primitives bounded by capsules."""
+    """A ``<link>``'s collision elements as fcl solids, and its primitives bounded by capsules."""
     import fcl
-    from pytorch_kinematics.urdf_parser_py import urdf as up
 
+    name = str(link.get("name"))
     shapes, capsules = [], []
-    for col in link.collisions:
-        g = col.geometry
-        origin = col.origin
-        T = pose(origin.xyz, rpy_matrix(origin.rpy)) if origin is not None else np.eye(4)
-        source = ""
-        if isinstance(g, up.Mesh):
-            vertices, faces, path = _read_mesh(link.name, str(g.filename), base_dir, package_dirs)
-            scale = (
-                np.ones(3) if g.scale is None else np.broadcast_to(np.asarray(g.scale, dtype=np.float64), 3)
-            )
-            solid = mesh_solid(link.name, vertices * scale, faces)
-            shapes.append(LinkShape(link.name, "mesh", T, solid, str(path)))
+    for col in link.findall("collision"):
+        where = f"link {name!r} collision"
+        T = _origin(col, where)
+        geometry = col.find("geometry")
+        g: Any = None if geometry is None else next(iter(geometry), None)
+        tag = "" if g is None else str(g.tag)
+        if tag == "mesh":
+            filename = g.get("filename")
+            if not filename:
+                raise SceneError(f"{where}: a <mesh> without a filename")
+            vertices, faces, path = _read_mesh(name, str(filename), base_dir, package_dirs)
+            scale = _numbers(g, "scale", 3, (1.0, 1.0, 1.0), where)
+            solid = mesh_solid(name, vertices * scale, faces)
+            shapes.append(LinkShape(name, "mesh", T, solid, str(path)))
             continue
-        if isinstance(g, up.Cylinder | up.Capsule):
-            r, length = float(g.radius), float(g.length)
-            kind = "cylinder" if isinstance(g, up.Cylinder) else "capsule"
-            geometry = fcl.Cylinder(r, length) if kind == "cylinder" else fcl.Capsule(r, length)
+        if tag in ("cylinder", "capsule"):
+            r = float(_numbers(g, "radius", 1, None, where)[0])
+            length = float(_numbers(g, "length", 1, None, where)[0])
+            fcl_geometry = fcl.Cylinder(r, length) if tag == "cylinder" else fcl.Capsule(r, length)
             a, b = np.array([0.0, 0.0, -0.5 * length]), np.array([0.0, 0.0, 0.5 * length])
-        elif isinstance(g, up.Sphere):
-            kind, r, a, b = "sphere", float(g.radius), np.zeros(3), np.zeros(3)
-            geometry = fcl.Sphere(r)
-        elif isinstance(g, up.Box):
-            kind, size = "box", np.asarray(g.size, dtype=np.float64)
-            geometry = fcl.Box(*size)
+        elif tag == "sphere":
+            r = float(_numbers(g, "radius", 1, None, where)[0])
+            a, b = np.zeros(3), np.zeros(3)
+            fcl_geometry = fcl.Sphere(r)
+        elif tag == "box":
+            size = _numbers(g, "size", 3, None, where)
+            fcl_geometry = fcl.Box(*size)
             k = int(np.argmax(size))
             r = 0.5 * float(np.hypot(*np.delete(size, k)))  # reaches the corners of the cross-section
             a, b = np.zeros(3), np.zeros(3)
             a[k], b[k] = -0.5 * size[k], 0.5 * size[k]
         else:
             raise SceneError(
-                f"link {link.name!r}: collision geometry {type(g).__name__} is none of box, cylinder, "
+                f"link {name!r}: collision geometry {tag or 'missing'!r} is none of box, cylinder, "
                 "sphere, capsule or mesh"
             )
-        solid = Solid(link.name, fcl.CollisionObject(geometry, fcl.Transform()), None, None, np.zeros(3))
-        shapes.append(LinkShape(link.name, kind, T, solid, source))
-        capsules.append(Capsule(link.name, T[:3, :3] @ a + T[:3, 3], T[:3, :3] @ b + T[:3, 3], r))
+        solid = Solid(name, fcl.CollisionObject(fcl_geometry, fcl.Transform()), None, None, np.zeros(3))
+        shapes.append(LinkShape(name, tag, T, solid, ""))
+        capsules.append(Capsule(name, T[:3, :3] @ a + T[:3, 3], T[:3, :3] @ b + T[:3, 3], r))
     return shapes, capsules
 
 
 def arm_from_bytes(data: bytes, base_dir: Path | None = None, package_dirs: tuple[Path, ...] = ()) -> Arm:
     """The arm of URDF bytes, meshes resolved from ``base_dir`` (the URDF's folder) and ``package_dirs``.
 
-    `SceneError` if pytorch-kinematics cannot read it, it declares entities, or a link's geometry cannot
-    be found or read.
+    Read here with defusedxml (no entities), independently of the planner's loader.
+    `SceneError` if it is not a readable URDF, declares entities, has no chain from its root to the
+    flange, or a link's geometry cannot be found or read.
     """
+    import defusedxml.ElementTree as DET
+    from defusedxml import DefusedXmlException
+
     folders = tuple(Path(p) for p in package_dirs)
     key = (hashlib.sha256(data).hexdigest(), str(base_dir), tuple(str(p) for p in folders))
     if key in _arms:
         return _arms[key]
     if b"<!ENTITY" in data or b"<!DOCTYPE" in data:
         raise SceneError("the URDF declares a DTD or entities, which are not read")
-    import pytorch_kinematics as pk
-    import torch
-    from pytorch_kinematics.urdf_parser_py.urdf import URDF
-
     try:
-        robot = URDF.from_xml_string(data)
-        flange = _flange_link(robot)
-        chain = pk.build_serial_chain_from_urdf(data, flange).to(dtype=torch.float64)
-    except Exception as error:  # the parser's own errors, whatever their type
+        root = DET.fromstring(data)
+    except DET.ParseError as error:
+        raise SceneError(f"the URDF is not well-formed XML ({error})") from None
+    except DefusedXmlException as error:
+        raise SceneError(f"the URDF declares what is not read ({error})") from None
+    if root.tag != "robot":
+        raise SceneError(f"the URDF's top element is <{root.tag}>, not <robot>")
+    links = {str(el.get("name")): el for el in root.findall("link")}
+    parent_joint: dict[str, Any] = {}
+    for j in root.findall("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if (
+            parent is None
+            or child is None
+            or parent.get("link") not in links
+            or child.get("link") not in links
+        ):
+            raise SceneError(f"joint {j.get('name')!r} does not join two links of the URDF")
+        parent_joint[str(child.get("link"))] = j
+    roots = [name for name in links if name not in parent_joint]
+    if len(roots) != 1:
         raise SceneError(
-            f"pytorch-kinematics cannot read the URDF ({type(error).__name__}: {error})"
-        ) from None
-    lower, upper = (np.asarray(v, dtype=np.float64) for v in chain.get_joint_limits())
+            f"the URDF has {len(roots)} root links ({', '.join(sorted(roots)) or 'none'}), not one"
+        )
+    flange = _flange_link(links, parent_joint)
+    chain: list[Any] = []
+    link = flange
+    while link in parent_joint:
+        if len(chain) > len(parent_joint):
+            raise SceneError(f"the URDF's joints form a cycle above link {flange!r}")
+        chain.append(parent_joint[link])
+        link = str(parent_joint[link].find("parent").get("link"))
+    joints = tuple(_chain_joint(j) for j in reversed(chain))
+    moving = [j for j in joints if j.kind != "fixed"]
+    lower = np.array([j.lower for j in moving], dtype=np.float64)
+    upper = np.array([j.upper for j in moving], dtype=np.float64)
     shapes: list[LinkShape] = []
     capsules: list[Capsule] = []
-    for name in chain.get_link_names():
-        link_shapes, link_capsules = _link_shapes(robot.link_map[name], base_dir, folders)
+    for name in (roots[0], *(j.child for j in joints)):
+        link_shapes, link_capsules = _link_shapes(links[name], base_dir, folders)
         shapes += link_shapes
         capsules += link_capsules
-    arm = Arm(chain, flange, lower, upper, tuple(shapes), tuple(capsules))
+    arm = Arm(roots[0], joints, flange, lower, upper, tuple(shapes), tuple(capsules))
     if len(_arms) >= _CACHE_LIMIT:
         _arms.clear()
     _arms[key] = arm
