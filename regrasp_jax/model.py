@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -107,3 +107,34 @@ def load_model(
     else:
         object_file = Path(task.object_source).resolve()
     return Model(task, geometry, gripper, grasps, placements, robot, object_file, part_stl)
+
+
+#: The task fields a `Model` is built from; the others (table point, robot base, start, goal,
+#: resolution, motion settings) are queries of the same model.
+MODEL_FIELDS = (
+    "object_source",
+    "object_scale",
+    "object_units",
+    "strict_mesh",
+    "body",
+    "gripper_source",
+    "robot_source",
+    "package_paths",
+    "arm_collision",
+)
+
+
+def model_for(model: Model, task: Task) -> Model:
+    """``model`` serving ``task``, a task that differs from ``model.task`` only in its queries.
+
+    Nothing is loaded or computed again. `ValueError` naming the field when ``task`` needs another
+    model (another part, gripper or robot: load it with `load_model`).
+    """
+    for name in MODEL_FIELDS:
+        if getattr(task, name) != getattr(model.task, name):
+            raise ValueError(
+                f"the task's {name} ({getattr(task, name)!r}) is not the model's "
+                f"({getattr(model.task, name)!r}): this task needs a model of its own (load_model)"
+            )
+    task.check_classes(model.grasps.n_grasp)
+    return replace(model, task=task)

@@ -32,6 +32,24 @@ def test_figure_1_scene_needs_exactly_one_regrasp(tmp_path) -> None:
     assert start_classes and goal_classes and not (start_classes & goal_classes)
 
 
+def test_a_new_table_point_on_the_same_model_answers_as_a_model_loaded_anew(tmp_path) -> None:
+    task = load_task(TASKS / "l_bracket_fig1.yaml").with_overrides(resolution=(36, 36))
+    first = solve(task, progress=False, object_dir=tmp_path)
+    moved = task.with_overrides(table_point=(0.58, 0.04, 0.35))
+    reused = solve(moved, model=first.model, progress=False)
+    fresh = solve(moved, progress=False, object_dir=tmp_path)
+    assert reused.model.task is moved and reused.model.grasps is first.model.grasps  # nothing loaded again
+    np.testing.assert_array_equal(reused.prepared.fmap.rejected_by, fresh.prepared.fmap.rejected_by)
+    np.testing.assert_array_equal(reused.prepared.start_situation.codes, fresh.prepared.start_situation.codes)
+    a, b = reused.plan.to_json(), fresh.plan.to_json()
+    for key in ("status", "regrasps", "grasps", "placements", "q_start", "q_goal"):
+        assert a[key] == b[key], key
+    assert all(c.ok for c in reused.checks)
+    # another part is another model: refused, with the field named
+    with pytest.raises(ValueError, match="object_source"):
+        solve(load_task(TASKS / "t_part.yaml"), model=first.model, progress=False)
+
+
 def _task_file(tmp_path: Path, **changes) -> Path:
     data = yaml.safe_load((TASKS / "l_bracket_grasp.yaml").read_text())
     data.update(changes)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import functools
+import hashlib
 import math
 import weakref
 from collections.abc import Callable
@@ -23,7 +24,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
-from regrasp_jax.maps import fused
+from regrasp_jax.files import load_npz, save_npz
+from regrasp_jax.kinematics.ik import ik_kernel
+from regrasp_jax.maps import fused, persist
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED, FusedTables
 from regrasp_jax.maps.types import CONTACT_AREA, HAND_OBJECT, HAND_TABLE, Layout, MapModel
@@ -38,6 +41,9 @@ CLOSE_CALL_BATCH = 256  # cells per `cell_codes` call (fixed shape: one compile)
 
 
 IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
+
+
+RESULTS_KEPT = 16  # results kept in memory per model (`KernelCache.result`): a map's verdicts, situations
 
 
 HAND_OBJECT_CHUNK = 256  # (class, ϑ) pairs per call (fixed shape: one compile)
@@ -58,20 +64,27 @@ def compiler_options() -> dict[str, Any] | None:
 
 
 class KernelCache:
-    """The compiled kernels of ONE ``MapModel``: fused tables, jitted functions, device buffers, compiles.
+    """The compiled kernels of a ``MapModel``'s content: fused tables, jitted functions, device buffers.
 
     Kept apart from the frozen model (which holds no cache): `kernels_for` returns the one of a model
-    for as long as the model lives. Nothing in it holds the model itself (only a weak reference, and
-    kernels that take the model as their first argument when they are traced): a cache that held its
-    key would keep every model of a process, and its compiled programs, alive for ever.
+    for as long as the model lives, and models of equal content (`model_digest`: the same task at
+    another table point, loaded again) share one. Nothing in it holds a model (only weak references,
+    and kernels that take the model as their first argument when they are traced): a cache that held
+    its key would keep every model of a process, and its compiled programs, alive for ever.
     """
 
-    def __init__(self, mm: MapModel):
-        self._model = weakref.ref(mm)
+    def __init__(self, mm: MapModel, digest: str | None):
+        self._models: weakref.WeakSet[MapModel] = weakref.WeakSet([mm])
         self._tables: FusedTables | None = None
-        self._jitted: dict[str, Callable[..., Any]] = {}
+        self._jitted: dict[str, persist.StoredKernel] = {}
         self._device: dict[str, jax.Array] = {}
         self._compiles: dict[str, concurrent.futures.Future] = {}
+        self._digest = digest
+        self._results: dict[str, dict[str, np.ndarray]] = {}
+
+    def share_with(self, mm: MapModel) -> None:
+        """Serve ``mm`` too (a model of the same digest)."""
+        self._models.add(mm)
 
     @property
     def tables(self) -> FusedTables:
@@ -82,15 +95,18 @@ class KernelCache:
 
     @property
     def model(self) -> MapModel:
-        mm = self._model()
-        if mm is None:  # the registry drops a cache with its model: only a kept reference gets here
-            raise RuntimeError("this KernelCache outlived its MapModel; call kernels_for(mm) again")
-        return mm
+        """A live model this cache serves (they are equal in everything a kernel reads)."""
+        for mm in self._models:
+            return mm
+        # the registry drops a cache with its last model: only a kept reference gets here
+        raise RuntimeError("this KernelCache outlived its MapModel; call kernels_for(mm) again")
 
     def jitted(self, name: str, fn: Callable[..., Any]) -> Any:
         """``jax.jit(lambda *args: fn(model, *args))`` once per name, named in compile logs.
 
         ``fn(mm, *args)`` gets the model when it is traced, so the compiled function does not keep it.
+        With a kernel folder (`maps.persist`), the traced program is exported there and loaded by the
+        next process; it is keyed by the model's content and by what ``fn`` closes over.
         """
         if name not in self._jitted:
 
@@ -98,8 +114,49 @@ class KernelCache:
                 return fn(self.model, *args)
 
             named.__name__ = named.__qualname__ = name  # names it in JAX's compile logs and cache files
-            self._jitted[name] = jax.jit(named, compiler_options=compiler_options())
+            self._jitted[name] = persist.StoredKernel(name, named, self._digest_with(fn), compiler_options())
         return self._jitted[name]
+
+    def kernel(self, name: str) -> persist.StoredKernel:
+        """The kernel made by ``jitted(name, ...)`` (KeyError before)."""
+        return self._jitted[name]
+
+    def _digest_with(self, fn: Callable[..., Any]) -> str | None:
+        """The model's digest and the fingerprint of ``fn``'s closure (None: something is not data)."""
+        if self._digest is None:
+            return None
+        try:
+            cells = [c.cell_contents for c in (fn.__closure__ or ())]
+            return self._digest + persist.fingerprint(cells)
+        except (TypeError, ValueError):  # a closure over a function or a mesh: traced in every process
+            return None
+
+    def result(
+        self, kind: str, key: str, compute: Callable[[], dict[str, np.ndarray]]
+    ) -> dict[str, np.ndarray]:
+        """``compute()``'s arrays, kept per ``(kind, key)`` in memory and, with a kernel folder, on disk.
+
+        For what depends on the model and on ``key`` alone (not on the table point): the part's verdicts
+        of a map's (class, ϑ) pairs, a situation's map. The disk entry's name holds the model's digest.
+        """
+        name = f"{kind}-{key}"
+        if name not in self._results:
+            folder, digest = persist.folder(), self._digest
+            path = (
+                None if folder is None or digest is None else folder / f"{kind}-{digest[:24]}-{key[:24]}.npz"
+            )
+            arrays = None if path is None or digest is None else load_npz(path, key=digest + key)
+            if arrays is None:
+                arrays = compute()
+                if path is not None and digest is not None:
+                    try:
+                        save_npz(path, arrays, key=digest + key)
+                    except OSError:
+                        pass  # an unwritable folder costs the next process this computation, not the answer
+            if len(self._results) >= RESULTS_KEPT:
+                self._results.pop(next(iter(self._results)))
+            self._results[name] = arrays
+        return self._results[name]
 
     def device_array(self, name: str, make: Callable[[], np.ndarray]) -> jax.Array:
         """A constant table on the device, transferred once per name."""
@@ -115,13 +172,44 @@ class KernelCache:
 
 
 _KERNELS: weakref.WeakKeyDictionary[MapModel, KernelCache] = weakref.WeakKeyDictionary()
+_BY_DIGEST: weakref.WeakValueDictionary[str, KernelCache] = weakref.WeakValueDictionary()
+
+
+def model_digest(mm: MapModel) -> str | None:
+    """SHA-256 of everything the kernels and the part's verdicts read from ``mm`` (None: not hashable).
+
+    Every array and number of the map model and of its robot, and what the grasp classes' contact
+    regions are made from (the part's mesh, its scale, the gripper); the table point and the robot's
+    base are the `Layout`'s, not the model's.
+    """
+    model = mm.model
+    try:
+        return persist.fingerprint(
+            [
+                persist.fingerprint(mm, skip=("model",)),
+                persist.fingerprint(model.robot),
+                model.geometry.sha256,
+                float(model.task.object_scale),
+                model.gripper.to_dict(),
+            ]
+        )
+    except TypeError:
+        return None
 
 
 def kernels_for(mm: MapModel) -> KernelCache:
-    """The `KernelCache` of ``mm`` (one per model: its kernels compile once)."""
+    """The `KernelCache` of ``mm``: one per model content, so equal models compile their kernels once."""
     cache = _KERNELS.get(mm)
     if cache is None:
-        cache = _KERNELS[mm] = KernelCache(mm)
+        digest = model_digest(mm)
+        cache = _BY_DIGEST.get(digest) if digest is not None else None
+        if cache is None:
+            cache = KernelCache(mm, digest)
+            if digest is not None:
+                _BY_DIGEST[digest] = cache
+        else:
+            cache.share_with(mm)
+        _KERNELS[mm] = cache
     return cache
 
 
@@ -136,13 +224,15 @@ def enable_compilation_cache(folder: Path | None) -> Path | None:
 
     A command line or a user calls this explicitly (it changes JAX's global configuration); a second
     process then loads the map kernels instead of compiling them (the key covers the program, the
-    compiler options, the JAX version and the device). A folder the user gave JAX itself
+    compiler options, the JAX version and the device), and their traced programs from
+    ``folder/traced`` instead of tracing them (`maps.persist`). A folder the user gave JAX itself
     (``JAX_COMPILATION_CACHE_DIR``) is left alone.
     """
     import os
 
     from jax.experimental.compilation_cache import compilation_cache
 
+    persist.set_folder(None if folder is None else Path(folder) / "traced")
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
     want = None if folder is None else str(folder)
@@ -230,12 +320,19 @@ def grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tup
     """
     pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
-    pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
-    hand_object = hand_object_ok(mm, pi, pt, dtype)
-    area_ok = np.empty(len(pairs), dtype=bool)
-    for cls in np.unique(pi):
-        sel = pi == cls
-        area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
+    # a map and the situations of its task ask for the same pairs: the part's verdicts are kept per model
+
+    def compute() -> dict[str, np.ndarray]:
+        pi, pt = pairs[:, 0].astype(np.int32), np.ascontiguousarray(pairs[:, 1]).view(np.float64)
+        area_ok = np.empty(len(pairs), dtype=bool)
+        for cls in np.unique(pi):
+            sel = pi == cls
+            area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
+        return {"hand_object": hand_object_ok(mm, pi, pt, dtype), "area_ok": area_ok}
+
+    key = hashlib.sha256(pairs.tobytes() + jnp.dtype(dtype).name.encode()).hexdigest()
+    found = kernels_for(mm).result("verdicts", key, compute)
+    hand_object, area_ok = found["hand_object"], found["area_ok"]
     return hand_object[inverse], area_ok[inverse]
 
 
@@ -395,6 +492,20 @@ def cells_kernel(mm: MapModel) -> Callable[..., Any]:
         return code, branch, jnp.zeros(code.shape, dtype=bool)
 
     return kc.jitted("cells_reference", reference_rows)
+
+
+def flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Every IK branch of ONE flange pose (4, 4) in the root frame: q (n_branch, 6) rad, valid (n_branch,).
+
+    The robot's `ik_kernel` as a kernel of the model (kept between processes like the map's), not an
+    eager call traced anew by every process.
+    """
+    fn = kernels_for(mm).jitted(
+        f"flange_ik_{jnp.dtype(dtype).name}",
+        lambda m, T: ik_kernel(m.model.robot.ik_params, T[:3, :3], T[:3, 3])[:2],
+    )
+    q, valid = fn(host(T_root_flange, dtype))
+    return np.asarray(q, dtype=np.float64), np.asarray(valid, dtype=bool)
 
 
 def cell_margins_kernel(mm: MapModel) -> Callable[..., Any]:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -173,21 +174,37 @@ def situation_map(
     i_flat, t_flat = ii.ravel().astype(np.int32), tt.ravel()
     T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, dtype)
     T_wo = host(situation.T_world_object, dtype)
-    # Obstacles are arguments, not constants: one compile serves every situation with as many boxes.
-    fn = kernels_for(mm).jitted(
-        f"situation_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
-        lambda m, *args: jax.vmap(
-            lambda a, t, T_root, T_o, T_ob, h_ob: ref.situation_codes(m, T_root, T_o, T_ob, h_ob, a, t),
-            (0, 0, None, None, None, None),
-        )(*args),
-    )
-    codes, branch = (
-        np.asarray(x)
-        for x in fn(host(i_flat, np.int32), host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs)
-    )
-    if part_checks:
-        hand_object, area_ok = grasp_verdicts(mm, i_flat, t_flat, dtype)
-        codes = np.where(~hand_object, HAND_OBJECT, np.where(~area_ok, CONTACT_AREA, codes))
-    codes = codes.astype(np.uint8)
-    branch = np.where(codes == 0, branch, -1).astype(np.int8)
+    T_root = np.asarray(layout.T_world_root)
+
+    def compute() -> dict[str, np.ndarray]:
+        # Obstacles are arguments, not constants: one compile serves every situation with as many boxes.
+        fn = kernels_for(mm).jitted(
+            f"situation_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
+            lambda m, *args: jax.vmap(
+                lambda a, t, T_root, T_o, T_ob, h_ob: ref.situation_codes(m, T_root, T_o, T_ob, h_ob, a, t),
+                (0, 0, None, None, None, None),
+            )(*args),
+        )
+        codes, branch = (
+            np.asarray(x)
+            for x in fn(
+                host(i_flat, np.int32), host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs
+            )
+        )
+        if part_checks:
+            hand_object, area_ok = grasp_verdicts(mm, i_flat, t_flat, dtype)
+            codes = np.where(~hand_object, HAND_OBJECT, np.where(~area_ok, CONTACT_AREA, codes))
+        codes = codes.astype(np.uint8)
+        return {"codes": codes, "branch": np.where(codes == 0, branch, -1).astype(np.int8)}
+
+    # A situation does not move with the table: its map is kept per model, pose, obstacles and robot base.
+    key = hashlib.sha256(
+        b"".join(
+            np.ascontiguousarray(a).tobytes()
+            for a in (i_flat, t_flat, T_root, T_wo, np.asarray(T_obs), np.asarray(half_obs))
+        )
+        + f"{jnp.dtype(dtype).name} {T_root.dtype} {part_checks}".encode()
+    ).hexdigest()
+    found = kernels_for(mm).result("situation", key, compute)
+    codes, branch = found["codes"], found["branch"]
     return SituationMap(codes.reshape(ii.shape), branch.reshape(ii.shape))

@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from regrasp_jax.maps import types as mtypes
-from regrasp_jax.maps.driver import Rows, cell_margins_kernel, compute_rows
+from regrasp_jax.maps.driver import Rows, cell_margins_kernel, compute_rows, flange_ik
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
 from regrasp_jax.maps.store import cached_map
 from regrasp_jax.maps.types import Layout, MapModel
-from regrasp_jax.model import Model, load_model
+from regrasp_jax.model import Model, load_model, model_for
 from regrasp_jax.task import Task
 
 
@@ -66,14 +66,21 @@ def prepare(
     progress: bool = True,
     object_dir: Path | None = None,
     dtype: Any = jnp.float32,
+    model: Model | None = None,
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``.
 
     ``cache_dir``: where maps are cached (None: nowhere); ``use_cache=False`` recomputes and replaces
     the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
+    ``model``: the model of an earlier task with the same part, gripper and robot (`model.model_for`):
+    a new table point or base is then only the map, the situations and the search; the kernels of
+    the model are reused.
     """
     t0 = time.perf_counter()
-    model = load_model(task, object_dir=object_dir, cache_dir=cache_dir if use_cache else None)
+    if model is not None:
+        model = model_for(model, task)
+    else:
+        model = load_model(task, object_dir=object_dir, cache_dir=cache_dir if use_cache else None)
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
     t1 = time.perf_counter()
@@ -340,10 +347,8 @@ def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> n
         @ flange_poses(mm, np.array([cand.theta]))[cand.cls, 0]
     )
     T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
-    robot = prep.model.robot
-    assert robot is not None
-    q, _ = robot.ik(jnp.asarray(T_root_flange))
-    return np.asarray(q)[branch]
+    q, _ = flange_ik(mm, T_root_flange, layout.table_point.dtype)
+    return q[branch]
 
 
 @dataclass(frozen=True)
