@@ -167,3 +167,10 @@ def test_map_writes_the_part_stl_with_its_outputs_and_nothing_on_a_bad_pair(
     assert stl == good.resolve() / "l_bracket.stl"
     assert stl.read_bytes() == mesh_stl_bytes(builtin_part("l_bracket"))
     assert _files(good) == ["l_bracket.stl", "map.npz", "map_table.png", "pair_G0_P0.png"]
+    bare = tmp_path / "bare"
+    assert main([*_argv_into("map", bare), "--no-pictures"]) == 0
+    assert json.loads(capsys.readouterr().out)["files"] == {"map": str(bare.resolve() / "map.npz")}
+    assert _files(bare) == ["l_bracket.stl", "map.npz"]
+    assert main([*_argv_into("map", tmp_path / "both"), "--no-pictures", "--pair", "0,0"]) == 2
+    assert "--no-pictures draws nothing" in capsys.readouterr().err
+

@@ -192,20 +192,23 @@ def _print_inspect_text(report: dict[str, Any]) -> None:
 
 
 def cmd_map(args: argparse.Namespace) -> int:
-    """``regrasp map TASK --out DIR [--json] [--pair I,J]``."""
+    """``regrasp map TASK --out DIR [--json] [--pair I,J] [--no-pictures]``."""
     from regrasp_jax.files import atomic_save_npz
     from regrasp_jax.model import write_part_file
     from regrasp_jax.planning.pipeline import map_report, prepare
 
-    viz = _viz()
+    if args.no_pictures and args.pair:
+        raise RegraspInputError("--pair draws a heatmap, --no-pictures draws nothing", fix="give one of them")
     task = _load_task(args)
     out = Path(args.out).resolve()
     prep = prepare(task, progress=not args.json, object_dir=out, **_cache_args(args))
     pairs = [_parse_pair(pair, prep.mm.n_grasp, prep.mm.n_place) for pair in args.pair or []]
     write_part_file(prep.model)  # everything is computed and checked: the outputs follow
     files = {"map": str(atomic_save_npz(out / "map.npz", prep.map_arrays()))}
-    fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
-    files["table"] = str(viz.save(fig, out / "map_table.png"))
+    if not args.no_pictures:
+        viz = _viz()
+        fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
+        files["table"] = str(viz.save(fig, out / "map_table.png"))
     for i, j in pairs:
         files[f"pair_{i}_{j}"] = str(
             viz.save(viz.pair_heatmap_figure(prep.fmap, i, j), out / f"pair_G{i}_P{j}.png")
@@ -577,6 +580,11 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "map":
             p.add_argument(
                 "--pair", action="append", metavar="I,J", help="also draw the heatmap of pair (G_I, P_J)"
+            )
+            p.add_argument(
+                "--no-pictures",
+                action="store_true",
+                help="write map.npz only (no map_table.png: about a second less)",
             )
         if name == "layout":
             p.add_argument(
