@@ -7,7 +7,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from regrasp_jax.files import atomic_write_bytes
+import numpy as np
+
+from regrasp_jax.files import atomic_write_bytes, content_hash, load_npz, save_npz
 from regrasp_jax.geometry.grasps import GraspClasses, grasp_classes
 from regrasp_jax.geometry.mesh import ObjectGeometry, load_object, mesh_stl_bytes
 from regrasp_jax.geometry.parts import builtin_part
@@ -56,6 +58,35 @@ def write_part_file(model: Model) -> Path | None:
     return path
 
 
+def _grasp_classes(geometry: ObjectGeometry, gripper: Gripper, cache_dir: Path | None) -> GraspClasses:
+    """`grasp_classes`, kept in ``cache_dir/grasps`` by the part's triangles, the gripper and the code."""
+    if cache_dir is None:
+        return grasp_classes(geometry, gripper)
+    package = Path(__file__).resolve().parent
+    code = [
+        (package / rel).read_bytes()
+        for rel in ("geometry/grasps.py", "geometry/mesh.py", "gripper.py", "tolerances.py")
+    ]
+    key = content_hash(
+        "grasps",
+        *code,
+        np.asarray(geometry.mesh.vertices, dtype=np.float64),
+        np.asarray(geometry.mesh.faces, dtype=np.int64),
+        np.asarray(geometry.center_of_mass, dtype=np.float64),
+        gripper.to_dict(),
+    )
+    path = Path(cache_dir) / "grasps" / f"{key}.npz"
+    arrays = load_npz(path, key=key)
+    if arrays is not None:
+        return GraspClasses.from_arrays(arrays)
+    grasps = grasp_classes(geometry, gripper)
+    try:
+        save_npz(path, grasps.to_arrays(), key=key)
+    except OSError:
+        pass  # a cache that cannot be written costs the next run this computation, never the answer
+    return grasps
+
+
 def load_model(
     task: Task,
     *,
@@ -70,7 +101,8 @@ def load_model(
     ``object_dir``, ``object_dir/NAME.stl``, which `write_part_file` writes when the caller wants it
     (outputs then name a mesh beside them). ``check_classes`` refuses start/goal class indices that do
     not exist (``inspect`` skips it: it is how a user finds the indices). ``cache_dir``: where the
-    parsed URDF is kept (see `load_robot`).
+    parsed URDF (see `load_robot`) and the grasp classes (keyed by the part's triangles and the gripper)
+    are kept.
     """
     base_dir = task.file.parent if task.file is not None else None
     geometry = load_object(
@@ -81,7 +113,7 @@ def load_model(
         body=task.body,
     )
     gripper = load_gripper(task.gripper_source, base_dir=base_dir)
-    grasps = grasp_classes(geometry, gripper)
+    grasps = _grasp_classes(geometry, gripper, cache_dir)
     if grasps.diagnosis:
         warnings.warn(grasps.diagnosis, stacklevel=2)
     if check_classes:

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import trimesh
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -271,3 +272,58 @@ def test_a_pad_overlap_of_exactly_the_minimum_area_counts_in_every_frame() -> No
     assert a.n_grasp == b.n_grasp == 10
     assert sorted(np.round(a.widths, 9)) == sorted(np.round(b.widths, 9))
     assert np.round(a.widths, 9).tolist().count(0.04) == 2
+
+
+def _same_classes(a, b) -> None:
+    assert (a.kinds, a.features, a.pad_rectangle, a.diagnosis, a.rejected) == (
+        b.kinds,
+        b.features,
+        b.pad_rectangle,
+        b.diagnosis,
+        b.rejected,
+    )
+    assert a.min_contact_area == b.min_contact_area
+    for name in (
+        "T_object_grasp",
+        "widths",
+        "eccentricity",
+        "max_contact_area",
+        "theta_coverage",
+        "T_hand_flange",
+    ):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for ra, rb in zip(a.contact_regions + a.force_regions, b.contact_regions + b.force_regions, strict=True):
+        assert ra.equals_exact(rb, tolerance=0.0)
+
+
+@pytest.mark.parametrize("part", ["l_bracket", "t_part", "hex_prism", "u_channel", "wedge"])
+def test_grasp_classes_read_back_from_their_arrays_bit_for_bit(part) -> None:
+    from regrasp_jax.geometry.grasps import GraspClasses
+
+    classes = grasp_classes(load_object(f"builtin:{part}"), load_gripper("builtin:parallel_jaw"))
+    _same_classes(GraspClasses.from_arrays(classes.to_arrays()), classes)
+
+
+def test_load_model_keeps_the_grasp_classes_and_recomputes_for_another_gripper(tmp_path, monkeypatch) -> None:
+    import dataclasses
+
+    import regrasp_jax.model as model_module
+    from regrasp_jax.task import load_task
+    from tests.conftest import L_BRACKET_TASK
+
+    calls = []
+    real = model_module.grasp_classes
+    monkeypatch.setattr(model_module, "grasp_classes", lambda *a, **k: calls.append(1) or real(*a, **k))
+    task = load_task(L_BRACKET_TASK)
+    first = model_module.load_model(task, with_robot=False, cache_dir=tmp_path)
+    again = model_module.load_model(task, with_robot=False, cache_dir=tmp_path)
+    assert len(calls) == 1 and len(list((tmp_path / "grasps").glob("*.npz"))) == 1
+    _same_classes(again.grasps, first.grasps)
+    wider = tmp_path / "wide.yaml"
+    wider.write_text(
+        yaml.safe_dump({**first.gripper.to_dict(), "max_opening": first.gripper.max_opening + 0.01})
+    )
+    model_module.load_model(
+        dataclasses.replace(task, gripper_source=str(wider)), with_robot=False, cache_dir=tmp_path
+    )
+    assert len(calls) == 2

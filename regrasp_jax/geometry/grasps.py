@@ -10,6 +10,7 @@ Three kinds, in this order: two parallel faces (``face-face``), a face and a par
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -67,6 +68,67 @@ class GraspClasses:
     def n_grasp(self) -> int:
         """Number of classes."""
         return len(self.kinds)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The classes as plain arrays (regions as WKB bytes, the rest as JSON): `from_arrays` reads them."""
+        n = self.n_grasp
+        meta = {
+            "kinds": list(self.kinds),
+            "features": [[list(f) for f in pair] for pair in self.features],
+            "pad_rectangle": [list(r) for r in self.pad_rectangle],
+            "min_contact_area": self.min_contact_area,
+            "diagnosis": self.diagnosis,
+            "rejected": self.rejected,
+        }
+        out = {
+            "meta": np.array(json.dumps(meta)),
+            "T_object_grasp": self.T_object_grasp.reshape(n, 4, 4),
+            "widths": self.widths,
+            "eccentricity": self.eccentricity,
+            "max_contact_area": self.max_contact_area,
+            "theta_coverage": self.theta_coverage,
+            "T_hand_flange": self.T_hand_flange,
+        }
+        for name, regions in (("contact", self.contact_regions), ("force", self.force_regions)):
+            blobs = [shapely.to_wkb(g) for g in regions]
+            out[f"{name}_wkb"] = np.frombuffer(b"".join(blobs), dtype=np.uint8).copy()
+            out[f"{name}_lengths"] = np.array([len(b) for b in blobs], dtype=np.int64)
+        return out
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> GraspClasses:
+        """The classes `to_arrays` wrote (coordinates bit for bit)."""
+        meta = json.loads(str(a["meta"]))
+        pad = meta["pad_rectangle"]
+
+        def regions(name: str) -> tuple[BaseGeometry, ...]:
+            data = a[f"{name}_wkb"].tobytes()
+            ends = np.cumsum(a[f"{name}_lengths"])
+            return tuple(
+                shapely.from_wkb(data[e - n : e]) for e, n in zip(ends, a[f"{name}_lengths"], strict=True)
+            )
+
+        return cls(
+            kinds=tuple(meta["kinds"]),
+            features=tuple(
+                ((str(p[0][0]), int(p[0][1])), (str(p[1][0]), int(p[1][1]))) for p in meta["features"]
+            ),
+            T_object_grasp=np.asarray(a["T_object_grasp"], dtype=np.float64),
+            widths=np.asarray(a["widths"], dtype=np.float64),
+            eccentricity=np.asarray(a["eccentricity"], dtype=np.float64),
+            contact_regions=regions("contact"),
+            force_regions=regions("force"),
+            max_contact_area=np.asarray(a["max_contact_area"], dtype=np.float64),
+            theta_coverage=np.asarray(a["theta_coverage"], dtype=np.float64),
+            T_hand_flange=np.asarray(a["T_hand_flange"], dtype=np.float64),
+            pad_rectangle=(
+                (float(pad[0][0]), float(pad[0][1])),
+                (float(pad[1][0]), float(pad[1][1])),
+            ),
+            min_contact_area=float(meta["min_contact_area"]),
+            diagnosis=str(meta["diagnosis"]),
+            rejected={str(k): int(v) for k, v in meta["rejected"].items()},
+        )
 
     @property
     def normals(self) -> np.ndarray:
