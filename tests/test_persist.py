@@ -158,3 +158,10 @@ def test_kernels_on_several_devices_are_not_stored(folder, monkeypatch) -> None:
     k = persist.StoredKernel("h", jnp.sin, "digest", None)
     k(jnp.ones(3))
     assert (k.exported, k.loaded) == (0, 0)
+
+
+def test_batches_are_padded_to_a_few_shapes() -> None:
+    assert [driver.bucket(n) for n in (0, 1, 8, 9, 3600, 4096, 4097)] == [8, 8, 8, 16, 4096, 4096, 8192]
+    x = np.arange(5)
+    np.testing.assert_array_equal(driver.padded(x, 8), [0, 1, 2, 3, 4, 0, 0, 0])
+    assert driver.padded(x, 5) is x

@@ -46,6 +46,9 @@ IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dis
 RESULTS_KEPT = 16  # results kept in memory per model (`KernelCache.result`): a map's verdicts, situations
 
 
+MIN_BUCKET = 8  # smallest padded batch of `bucket` (a single query stays small)
+
+
 HAND_OBJECT_CHUNK = 256  # (class, ϑ) pairs per call (fixed shape: one compile)
 
 
@@ -263,6 +266,23 @@ def host(x, dtype) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=jnp.dtype(dtype))
 
 
+def bucket(n: int) -> int:
+    """The padded length of a batch of ``n``: the next power of two, at least ``MIN_BUCKET``.
+
+    Kernels called on whole batches (all rows of a map, all pairs of a situation) then compile for a
+    few shapes, not one per task (a task with another number of classes or another resolution).
+    """
+    return max(MIN_BUCKET, 1 << max(n - 1, 0).bit_length())
+
+
+def padded(x: np.ndarray, n: int) -> np.ndarray:
+    """``x`` (m, ...) padded to ``n`` rows by repeating its first one (outputs of the padding are dropped)."""
+    x = np.asarray(x)
+    if len(x) == n or len(x) == 0:
+        return x
+    return np.concatenate([x, np.repeat(x[:1], n - len(x), axis=0)])
+
+
 def device_mesh() -> Mesh:
     return Mesh(np.array(jax.devices()), ("rows",))
 
@@ -360,7 +380,15 @@ def row_stage(
             lambda a, b, t, lay: fused.row_hand_table(m, lay, a, b, t), (0, 0, 0, None)
         )(*args),
     )
-    status = np.asarray(rh(host(i, np.int32), host(np.asarray(j), np.int32), host(theta, dtype), layout))
+    n = bucket(len(i))
+    status = np.asarray(
+        rh(
+            host(padded(i, n), np.int32),
+            host(padded(np.asarray(j), n), np.int32),
+            host(padded(theta, n), dtype),
+            layout,
+        )
+    )[: len(i)]
     codes[(codes == 0) & (status == ROW_BLOCKED)] = HAND_TABLE
     return codes, status
 

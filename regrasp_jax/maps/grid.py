@@ -14,7 +14,15 @@ import numpy as np
 
 from regrasp_jax.frames import grid_angles
 from regrasp_jax.maps import reference as ref
-from regrasp_jax.maps.driver import MEMORY_BUDGET, compute_rows, grasp_verdicts, host, kernels_for
+from regrasp_jax.maps.driver import (
+    MEMORY_BUDGET,
+    bucket,
+    compute_rows,
+    grasp_verdicts,
+    host,
+    kernels_for,
+    padded,
+)
 from regrasp_jax.maps.types import CONTACT_AREA, HAND_OBJECT, REJECTED_BY_NAMES, Layout, MapModel
 
 
@@ -185,10 +193,16 @@ def situation_map(
                 (0, 0, None, None, None, None),
             )(*args),
         )
+        n = bucket(len(i_flat))  # padded: a task with other classes or angles reuses the compiled kernel
         codes, branch = (
-            np.asarray(x)
+            np.asarray(x)[: len(i_flat)]
             for x in fn(
-                host(i_flat, np.int32), host(t_flat, dtype), layout.T_world_root, T_wo, T_obs, half_obs
+                host(padded(i_flat, n), np.int32),
+                host(padded(t_flat, n), dtype),
+                layout.T_world_root,
+                T_wo,
+                T_obs,
+                half_obs,
             )
         )
         if part_checks:
