@@ -10,8 +10,10 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from regrasp_jax.maps import endpoints as mendpoints
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import Rows, cell_margins_kernel, compute_rows, flange_ik
+from regrasp_jax.maps.endpoints import RefinedRows
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
 from regrasp_jax.maps.store import cached_map
 from regrasp_jax.maps.types import Layout, MapModel
@@ -32,6 +34,9 @@ class Prepared:
     start_situation: SituationMap | None
     goal_situation: SituationMap | None
     seconds: dict[str, float] = field(default_factory=dict)
+    # the map's and the exact rows' φ intervals with endpoints to 1e-6 rad (`refined_phi_rows`)
+    phi_rows: RefinedRows | None = None
+    refine_phi: bool = True  # False: the search runs on the half-step grid intervals
 
     def map_arrays(self) -> dict[str, np.ndarray]:
         """``map.npz`` arrays: the map, plus ``start_ok``/``goal_ok`` at the task's situations."""
@@ -67,6 +72,7 @@ def prepare(
     object_dir: Path | None = None,
     dtype: Any = jnp.float32,
     model: Model | None = None,
+    refine_phi: bool = True,
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``.
 
@@ -74,7 +80,8 @@ def prepare(
     the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
     ``model``: the model of an earlier task with the same part, gripper and robot (`model.model_for`):
     a new table point or base is then only the map, the situations and the search; the kernels of
-    the model are reused.
+    the model are reused. ``refine_phi``: locate the ends of the map's φ intervals to 1e-6 rad
+    (`refined_phi_rows`) for the search; False: it runs on the grid's half-step intervals.
     """
     t0 = time.perf_counter()
     if model is not None:
@@ -88,6 +95,9 @@ def prepare(
         mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
     )
     t2 = time.perf_counter()
+    mapped = mm.n_grasp > 0 and mm.n_place > 0
+    if refine_phi and mapped:  # compiles while the exact rows and the situations are computed
+        mendpoints.compile_in_background(mm, layout)
     wanted = exact_rows_wanted(task)
     n_place = mm.n_place
     ii = np.array([c for c, _ in wanted for _ in range(n_place)], dtype=np.int32)
@@ -101,7 +111,28 @@ def prepare(
         goal_sit = situation_map(mm, layout, task.goal.place, fmap.theta)
     t3 = time.perf_counter()
     seconds = {"model": t1 - t0, "map": t2 - t1, "rows_and_situations": t3 - t2}
-    return Prepared(model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds)
+    prep = Prepared(
+        model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds, refine_phi=refine_phi
+    )
+    if refine_phi and mapped:
+        refined_phi_rows(prep)
+    return prep
+
+
+def refined_phi_rows(prep: Prepared) -> RefinedRows:
+    """The φ-row intervals of the map and of the exact rows, endpoints to 1e-6 rad (computed once).
+
+    `maps.endpoints.refine_map_intervals` on the prepared map and exact rows (the layout's dtype);
+    kept in ``prep.phi_rows``, its wall time in ``prep.seconds["endpoints"]``.
+    """
+    if prep.phi_rows is None:
+        n_place = prep.mm.n_place
+        n_wanted = len(prep.extra.i) // max(n_place, 1)
+        prep.phi_rows = mendpoints.refine_map_intervals(
+            prep.mm, prep.layout, prep.fmap, extra=prep.extra, extra_shape=(n_wanted, n_place)
+        )
+        prep.seconds["endpoints"] = prep.phi_rows.seconds
+    return prep.phi_rows
 
 
 def map_report(prep: Prepared, files: dict[str, str]) -> dict[str, Any]:
@@ -132,18 +163,34 @@ def map_report(prep: Prepared, files: dict[str, str]) -> dict[str, Any]:
 
 
 def grasp_rows(prep: Prepared) -> Any:
-    """The search's ``GraspRows``: the grid plus the exact-angle rows."""
+    """The search's ``GraspRows``: the grid plus the exact-angle rows, their φ intervals refined.
+
+    With ``prep.refine_phi`` the φ-rows the search unites and intersects are `refined_phi_rows` (ends
+    to 1e-6 rad); otherwise the grid's half-step intervals.
+    """
     from regrasp_jax.planning.search import GraspRows
 
     wanted = exact_rows_wanted(prep.model.task)
     n_phi = len(prep.fmap.phi)
     extra = (prep.extra.codes == 0).reshape(len(wanted), prep.mm.n_place, n_phi)
+    refined = refined_phi_rows(prep) if prep.refine_phi else None
     return GraspRows(
         grid=prep.fmap.grid,
         extra_class=np.array([c for c, _ in wanted], dtype=np.int64),
         extra_theta=np.array([a for _, a in wanted], dtype=np.float64),
         extra=extra,
+        row_intervals=None if refined is None else refined.intervals,
+        extra_intervals=None if refined is None else refined.extra,
     )
+
+
+def _info(prep: Prepared, result: Any) -> dict[str, Any]:
+    """The plan's ``info``: reachable classes, seconds per stage, how the φ intervals were refined."""
+    info: dict[str, Any] = {"reachable_from_start": result.reachable_from_start, "seconds": prep.seconds}
+    r = prep.phi_rows
+    if prep.refine_phi and r is not None:
+        info["phi_endpoints"] = {"tol": r.tol, "refined": r.endpoints, "kept_on_grid": r.disagreements}
+    return info
 
 
 def endpoints(prep: Prepared, rows: Any) -> tuple[Any, Any]:
@@ -224,7 +271,7 @@ def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
 
     model = prep.model
     base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
-    info = {"reachable_from_start": result.reachable_from_start, "seconds": prep.seconds}
+    info = _info(prep, result)
     if result.status != "solved":
         diagnosis = "; ".join(p for p in (map_diagnosis(prep), result.diagnosis) if p)
         plan = Plan("infeasible", None, base["task"], base["gripper"], diagnosis=diagnosis, info=info)
@@ -261,7 +308,7 @@ def candidate_plans(prep: Prepared, rows: Any, result: Any, limit: int = 2) -> l
         return []
     model = prep.model
     base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
-    info = {"reachable_from_start": result.reachable_from_start, "seconds": prep.seconds}
+    info = _info(prep, result)
     out: list[tuple[Any, list]] = []
     with jax.enable_x64(True):
         layout = mtypes.layout_of(model, jnp.float64)
@@ -286,16 +333,16 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     """Poses and joint vectors for chosen angles (float64); _NoBranch when no clear IK branch exists."""
     from regrasp_jax.planning.plan import GraspStep, PlacementStep, Plan
 
-    mm, fmap, model = prep.mm, prep.fmap, prep.model
+    mm, model = prep.mm, prep.model
     gc = model.grasps
     grasps = []
     for c in cands:
         T_of = flange_poses(mm, np.array([c.theta]))[c.cls, 0]
         grasps.append(GraspStep(c.cls, gc.kinds[c.cls], float(c.theta), float(gc.widths[c.cls]), T_of))
     placements = []
-    for s, b in enumerate(phis):
+    for s, choice in enumerate(phis):
         j = int(path[2 * s + 1].cls)
-        phi = float(fmap.phi[b])
+        phi = float(choice.phi)
         m_a = cell_margins_kernel(mm)(layout, cands[s].cls, j, cands[s].theta, phi)
         m_b = cell_margins_kernel(mm)(layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
         ok_a = (
@@ -315,7 +362,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
         qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
         ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
         T_wo = object_poses(mm, np.asarray(layout.table_point), np.array([phi]))[j, 0]
-        placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb]))
+        placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb], phi_range=choice.range))
     task = model.task
     q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
     q_goal = _situation_q(prep, layout, task.goal.place, cands[-1]) if task.goal.place is not None else None

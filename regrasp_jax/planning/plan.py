@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from regrasp_jax.frames import grid_angles
+from regrasp_jax.planning.intervals import IntervalSet
 from regrasp_jax.tolerances import CLEARANCE, CONTACT_TOL, POSE_TOL
 from regrasp_jax.verify.checks import Check, VerificationError
 
@@ -34,13 +36,19 @@ class GraspStep:
 
 @dataclass(frozen=True)
 class PlacementStep:
-    """One put-down: class, φ (rad), ``T_world_object`` (4, 4), arm with grasp s and with grasp s+1 (6,)."""
+    """One put-down: class, φ (rad), ``T_world_object`` (4, 4), arm with grasp s and with grasp s+1 (6,).
+
+    phi_range: (lo, hi) rad, the stretch of φ around ``phi`` (phi or phi + 2π lies in it; 0 ≤ lo < 2π,
+    lo < hi ≤ lo + 2π) where the map holds both grasps in this placement, its ends located to 1e-6 rad
+    on the map's predicate (`maps.endpoints`); None when not known (a half-step grid map).
+    """
 
     cls: int
     phi: float
     T_world_object: np.ndarray
     q_place: np.ndarray
     q_pick: np.ndarray
+    phi_range: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -93,16 +101,7 @@ class Plan:
                 }
                 for g in self.grasps
             ],
-            "placements": [
-                {
-                    "class": p.cls,
-                    "phi": float(p.phi),
-                    "T_world_object": _mat(p.T_world_object),
-                    "q_place": _vec(p.q_place),
-                    "q_pick": _vec(p.q_pick),
-                }
-                for p in self.placements
-            ],
+            "placements": [_placement_json(p) for p in self.placements],
             "q_start": None if self.q_start is None else _vec(self.q_start),
             "q_goal": None if self.q_goal is None else _vec(self.q_goal),
         }
@@ -167,6 +166,9 @@ class Plan:
                     np.asarray(p["T_world_object"]),
                     np.asarray(p["q_place"]),
                     np.asarray(p["q_pick"]),
+                    None
+                    if p.get("phi_range") is None
+                    else (float(p["phi_range"][0]), float(p["phi_range"][1])),
                 )
                 for p in data["placements"]
             ),
@@ -186,6 +188,19 @@ class Plan:
     def verify(self, model: Any = None) -> list[Check]:
         """Every check of the plan, recomputed from scratch from the files it names (`verify_plan`)."""
         return verify_plan(self, model)
+
+
+def _placement_json(p: PlacementStep) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "class": p.cls,
+        "phi": float(p.phi),
+        "T_world_object": _mat(p.T_world_object),
+        "q_place": _vec(p.q_place),
+        "q_pick": _vec(p.q_pick),
+    }
+    if p.phi_range is not None:
+        out["phi_range"] = [float(p.phi_range[0]), float(p.phi_range[1])]
+    return out
 
 
 def _mat(T: np.ndarray) -> list[list[float]]:
@@ -258,25 +273,66 @@ def _ranked(mask: np.ndarray, limit: int) -> list[int]:
     return [int(k) for k in order if mask[k]][:limit]
 
 
+@dataclass(frozen=True)
+class PhiChoice:
+    """The φ of one put-down: the angle (rad) and, with refined φ-rows, the stretch around it (lo, hi) rad
+    where both neighbouring grasps hold the part (see `PlacementStep.phi_range`); None on a half-step map."""
+
+    phi: float
+    range: tuple[float, float] | None = None
+
+
+def _pieces(s: Any) -> list[tuple[float, float]]:
+    """The intervals (lo, hi) rad of an IntervalSet, widest first."""
+    order = np.argsort(-(s.hi - s.lo), kind="stable")
+    return [(float(s.lo[k]), float(s.hi[k])) for k in order]
+
+
+def _piece_at(s: Any, phi: float) -> tuple[float, float] | None:
+    """The interval (lo, hi) rad of an IntervalSet that holds phi (or phi + 2π), or None."""
+    for lo, hi in zip(s.lo, s.hi, strict=True):
+        if lo <= phi <= hi or lo <= phi + 2.0 * np.pi <= hi:
+            return float(lo), float(hi)
+    return None
+
+
+def _middle(lo: float, hi: float) -> float:
+    """The middle of [lo, hi] (rad), in [0, 2π)."""
+    return float(np.mod(0.5 * (lo + hi), 2.0 * np.pi))
+
+
 def choose_angles(
     path: list[Any], grid: np.ndarray, extra: Any, theta: np.ndarray, *, breadth: int = 4
-) -> list[tuple[list[_Cand], list[int]]]:
-    """Concrete (grasp candidates, φ indices) along a search path, largest margins first.
+) -> list[tuple[list[_Cand], list[PhiChoice]]]:
+    """Concrete (grasp candidates, φ of each put-down) along a search path, largest margins first.
 
     path: the search's steps (grasp, placement, ..., grasp); grid bool (n_grasp, n_place, n_theta,
-    n_phi); extra: the search's ``GraspRows`` (exact-angle rows); theta (n_theta,) rad. Returns up to
-    ``breadth`` alternatives, each a grasp candidate per grasp step and the φ grid index of each
-    placement, such that consecutive grasps share a feasible cell; exact rows come first, then grid
-    angles in the middle of the widest feasible run.
+    n_phi); extra: the search's ``GraspRows`` (exact-angle rows, refined φ-rows); theta (n_theta,) rad.
+    Returns up to ``breadth`` alternatives, each a grasp candidate per grasp step and a `PhiChoice` per
+    placement, such that consecutive grasps hold the part at that φ; exact rows come first, then grid
+    angles in the middle of the widest feasible run. With refined φ-rows (``extra.refined_phi``) φ is
+    the middle of the widest stretch both grasps share (between grid samples too), its ends certified;
+    on a half-step map it is the grid sample in the middle of the widest run of samples both share.
     """
     grasps = path[0::2]
     places = path[1::2]
     n = len(places)
+    refined = bool(getattr(extra, "row_intervals", None) is not None)
+    sets: dict[tuple[int, int | None, int | None, int], Any] = {}
 
     def row(c: _Cand, j: int) -> np.ndarray:
         if c.grid_index is not None:
             return grid[c.cls, j, c.grid_index]
         return extra.extra[c.extra_index, j]
+
+    def phi_set(c: _Cand, j: int) -> Any:
+        key = (c.cls, c.grid_index, c.extra_index, j)
+        if key not in sets:
+            sets[key] = extra.phi_set(c.cls, j, grid_index=c.grid_index, extra_index=c.extra_index)
+        return sets[key]
+
+    def holds(c: _Cand, j: int, phi: PhiChoice, b: int | None) -> bool:
+        return bool(phi_set(c, j).contains(phi.phi)) if b is None else bool(row(c, j)[b])
 
     def cands(s: int) -> list[_Cand]:
         step = grasps[s]
@@ -285,7 +341,7 @@ def choose_angles(
         return out
 
     all_cands = [cands(s) for s in range(n + 1)]
-    solutions: list[tuple[list[_Cand], list[int]]] = []
+    solutions: list[tuple[list[_Cand], list[PhiChoice]]] = []
 
     def rank(cs: list[_Cand]) -> list[_Cand]:
         grid_cs = [c for c in cs if c.grid_index is not None]
@@ -295,26 +351,48 @@ def choose_angles(
         exact = [c for c in cs if c.extra_index is not None]
         return exact + sorted(grid_cs, key=lambda c: order.get(int(c.grid_index or 0), 10**9))
 
-    def extend(s: int, prev_b: int | None, chosen: list[_Cand], phis: list[int]) -> None:
+    def options(s: int, c: _Cand) -> list[tuple[PhiChoice, int | None]]:
+        """φ candidates of put-down s after grasp c: (choice, grid index or None)."""
+        j = places[s].cls
+        if refined:
+            nxt = IntervalSet.empty()
+            for c2 in all_cands[s + 1]:
+                nxt = nxt | phi_set(c2, j)
+            shared = phi_set(c, j) & nxt
+            return [(PhiChoice(_middle(lo, hi)), None) for lo, hi in _pieces(shared)[:breadth]]
+        allowed = np.zeros(grid.shape[3], dtype=bool)
+        allowed[list(places[s].samples)] = True
+        nxt_b = np.zeros_like(allowed)
+        for c2 in all_cands[s + 1]:
+            nxt_b |= row(c2, j)
+        phi_grid = grid_angles(grid.shape[3])
+        return [
+            (PhiChoice(float(phi_grid[b])), int(b)) for b in _ranked(row(c, j) & allowed & nxt_b, breadth)
+        ]
+
+    def extend(
+        s: int, prev: tuple[PhiChoice, int | None] | None, chosen: list[_Cand], phis: list[PhiChoice]
+    ) -> None:
         if len(solutions) >= breadth:
             return
         cs = all_cands[s]
-        if prev_b is not None:
-            cs = [c for c in cs if row(c, places[s - 1].cls)[prev_b]]
+        if prev is not None:
+            cs = [c for c in cs if holds(c, places[s - 1].cls, *prev)]
         for c in rank(cs)[:breadth]:
+            done = list(phis)
+            if prev is not None and refined:
+                # φ of the put-down before: the middle of the stretch this grasp and the one before share
+                j = places[s - 1].cls
+                piece = _piece_at(phi_set(chosen[-1], j) & phi_set(c, j), prev[0].phi)
+                if piece is not None:
+                    done[-1] = PhiChoice(_middle(*piece), piece)
             if s == n:
-                solutions.append(([*chosen, c], list(phis)))
+                solutions.append(([*chosen, c], done))
                 if len(solutions) >= breadth:
                     return
                 continue
-            j = places[s].cls
-            allowed = np.zeros(grid.shape[3], dtype=bool)
-            allowed[list(places[s].samples)] = True
-            nxt = np.zeros_like(allowed)
-            for c2 in all_cands[s + 1]:
-                nxt |= row(c2, j)
-            for b in _ranked(row(c, j) & allowed & nxt, breadth):
-                extend(s + 1, b, [*chosen, c], [*phis, b])
+            for option in options(s, c):
+                extend(s + 1, option, [*chosen, c], [*done, option[0]])
                 if len(solutions) >= breadth:
                     return
 

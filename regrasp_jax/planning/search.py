@@ -45,7 +45,11 @@ class GraspRows:
 
     grid bool (n_grasp, n_place, n_theta, n_phi); extra_class int (n_extra,); extra_theta (n_extra,)
     rad; extra bool (n_extra, n_place, n_phi); refine: optional exact `CellPredicate`, used to refine
-    the interval endpoints before the search.
+    the interval endpoints (φ-rows and ϑ-columns) before the search. row_intervals, extra_intervals:
+    optional φ-row interval sets already refined (rad; `maps.endpoints.refine_map_intervals`) of the
+    grid rows, shape (n_grasp, n_place, n_theta), and of the exact rows, shape (n_extra, n_place), each
+    with n = n_phi and the runs of grid / extra (one interval per run); used instead of the half-step
+    rows (and of ``refine`` for those rows).
     """
 
     grid: Bool[np.ndarray, "n_grasp n_place n_theta n_phi"]
@@ -55,6 +59,8 @@ class GraspRows:
     extra_theta: Float[np.ndarray, " n_extra"] = dataclasses.field(default_factory=lambda: np.zeros(0))
     extra: Bool[np.ndarray, "n_extra n_place n_phi"] | None = None
     refine: CellPredicate | None = None
+    row_intervals: RowIntervals | None = None
+    extra_intervals: RowIntervals | None = None
 
     def __post_init__(self) -> None:
         grid = np.asarray(self.grid, dtype=bool)
@@ -78,6 +84,15 @@ class GraspRows:
             raise RegraspInputError(f"extra rows: a class is outside 0..{grid.shape[0] - 1}")
         if not np.all(np.isfinite(theta)):
             raise RegraspInputError("extra rows: an angle is not finite")
+        for name, ri, want in (
+            ("row_intervals", self.row_intervals, grid.shape[:3]),
+            ("extra_intervals", self.extra_intervals, (cls.size, n_place)),
+        ):
+            if ri is not None and (tuple(ri.shape) != tuple(want) or ri.n != n_phi):
+                raise RegraspInputError(
+                    f"{name}: rows of shape {tuple(ri.shape)} over {ri.n} φ samples, "
+                    f"expected {tuple(want)} over {n_phi}"
+                )
         object.__setattr__(self, "grid", grid)
         object.__setattr__(self, "extra_class", cls)
         object.__setattr__(self, "extra_theta", theta)
@@ -93,6 +108,33 @@ class GraspRows:
     def n_extra(self) -> int:
         """Number of exact-angle rows."""
         return int(self.extra_class.size)
+
+    @property
+    def refined_phi(self) -> bool:
+        """The φ-rows' endpoints are refined (precomputed intervals or an exact predicate)."""
+        return self.row_intervals is not None or self.refine is not None
+
+    def phi_set(
+        self, cls: int, j: int, *, grid_index: int | None = None, extra_index: int | None = None
+    ) -> IntervalSet:
+        """The φ set (rad) of one row at placement j as the search sees it.
+
+        The grid row (cls, j, grid_index) or the exact row extra_index; refined (and kept
+        `SAMPLE_MARGIN` beyond its grid samples) when `row_intervals` / `extra_intervals` are given,
+        else the half-step row.
+        """
+        index: tuple[int, ...]
+        if grid_index is not None:
+            grid_row, ri, index = self.grid[cls, j, grid_index], self.row_intervals, (cls, j, grid_index)
+        else:
+            assert extra_index is not None and self.extra is not None
+            grid_row, ri, index = self.extra[extra_index, j], self.extra_intervals, (extra_index, j)
+        half = grid_to_intervals(grid_row)
+        if ri is None:
+            return half.row(())
+        one = ri.row(index)
+        fine = RowIntervals(one.lo, one.hi, np.array([0, one.count], np.int64), (), ri.n)
+        return _sample_margin(fine, half).row(())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,6 +304,8 @@ class _Index:
     row: _Family  # shape (n_grasp, n_place, n_theta), n = n_phi
     col: _Family  # shape (n_grasp, n_place, n_phi), n = n_theta
     ext: _Family  # shape (n_extra, n_place), n = n_phi
+    refined_rows: bool  # φ-rows (and exact rows) have refined endpoints
+    refined_cols: bool  # ϑ-columns have refined endpoints
 
     @classmethod
     def build(cls, rows: GraspRows, tol: float = REFINE_TOL) -> _Index:
@@ -270,6 +314,14 @@ class _Index:
         row = grid_to_intervals(rows.grid)
         col = grid_to_intervals(np.swapaxes(rows.grid, 2, 3))
         ext = grid_to_intervals(rows.extra) if rows.n_extra else _no_rows(n_place, n_phi)
+        row_done = ext_done = False
+        if rows.row_intervals is not None:
+            row, row_done = _sample_margin(_same_runs(rows.row_intervals, row, "row_intervals"), row), True
+        if rows.extra_intervals is not None and rows.n_extra:
+            ext, ext_done = (
+                _sample_margin(_same_runs(rows.extra_intervals, ext, "extra_intervals"), ext),
+                True,
+            )
         pred = rows.refine
         if pred is not None:
             th, ph = grid_angles(n_theta), grid_angles(n_phi)
@@ -286,11 +338,14 @@ class _Index:
                 k, j = np.unravel_index(flat, (max(rows.n_extra, 1), n_place))
                 return np.asarray(pred(rows.extra_class[k], j, rows.extra_theta[k], ang), dtype=bool)
 
-            row = _sample_margin(row.refine(on_rows, tol=tol)[0], row)
+            if not row_done:
+                row = _sample_margin(row.refine(on_rows, tol=tol)[0], row)
             col = _sample_margin(col.refine(on_cols, tol=tol)[0], col)
-            if rows.n_extra:
+            if rows.n_extra and not ext_done:
                 ext = _sample_margin(ext.refine(on_ext, tol=tol)[0], ext)
-        return cls(rows, _Family.of(row), _Family.of(col), _Family.of(ext))
+        return cls(
+            rows, _Family.of(row), _Family.of(col), _Family.of(ext), rows.refined_phi, pred is not None
+        )
 
     def row_ids(self, i: np.ndarray | int, j: np.ndarray | int, a: np.ndarray | int) -> np.ndarray:
         _, n_place, n_theta, _ = self.rows.shape
@@ -299,6 +354,16 @@ class _Index:
     def ext_ids(self, k: np.ndarray | int, j: np.ndarray | int) -> np.ndarray:
         n_place = self.rows.shape[1]
         return np.asarray(np.asarray(k) * n_place + j, dtype=np.int64).reshape(-1)
+
+
+def _same_runs(refined: RowIntervals, grid: RowIntervals, name: str) -> RowIntervals:
+    """``refined``, checked to hold one interval per run of the grid rows (same layout as ``grid``)."""
+    if refined.n != grid.n or not np.array_equal(refined.offsets, grid.offsets):
+        raise RegraspInputError(
+            f"{name}: the refined intervals do not match the grid's runs row for row",
+            fix="refine the intervals of this grid (maps.endpoints.refine_map_intervals)",
+        )
+    return dataclasses.replace(refined, shape=grid.shape)
 
 
 def _no_rows(n_place: int, n_phi: int) -> RowIntervals:
@@ -360,7 +425,7 @@ def _chain(
             k_ext = ix.ext.gather(ix.ext_ids(xk, j))
             if not (ia.size or k_ext.size):
                 continue
-            if rows.refine is None:
+            if not ix.refined_rows:
                 # Half-step rows unite to the half-step intervals of their OR: one row to convert
                 # instead of sorting every row's intervals.
                 g = grid_to_intervals(rows.grid[ia, j, aa].any(axis=0)).row(())
@@ -386,7 +451,7 @@ def _chain(
         for i in range(n_grasp):
             if not cj.size:
                 continue
-            if rows.refine is None:
+            if not ix.refined_cols:
                 g = grid_to_intervals(rows.grid[i][cj, :, cb].any(axis=0)).row(())
                 theta[i] = theta[i].union(g)
             else:
