@@ -5,6 +5,9 @@ Each command runs in a fresh process, three times, with one new cache folder per
 - ``warm, new H``: the compilation cache and the parsed URDF from the cold run, another table point
   (so the map itself is computed again: what a user moving the table waits for);
 - ``warm, same H``: the same command again (the map comes from the cache).
+``api`` is the Python API in one process: ``solve`` at one table point, then at two others (the
+seconds of the last; with the model of the first where the checkout's ``prepare`` takes one), i.e.
+what a notebook or the explorer waits for when the table moves.
 With ``--baseline DIR`` the same runs are made for another checkout (its package on ``PYTHONPATH``),
 interleaved with this one's, and the table gives the ratio baseline / this. The map kernel's own time
 is in ``python scripts/bench.py``; the numbers here are end to end (imports, parsing, compiling,
@@ -32,6 +35,30 @@ except ImportError:  # a checkout from before the apps/ package
 sys.exit(main(sys.argv[1:]))
 """
 H1, H2 = "0.55,0.0,0.35", "0.58,0.04,0.35"
+API = """
+import inspect, sys, time
+from regrasp_jax.planning import pipeline
+from regrasp_jax.task import load_task
+task = load_task(sys.argv[1], resolution=sys.argv[2], table_point=sys.argv[3])
+first = pipeline.solve(task, progress=False)
+reuse = {"model": first.model} if "model" in inspect.signature(pipeline.prepare).parameters else {}
+for point in sys.argv[4:]:
+    t0 = time.perf_counter()
+    pipeline.solve(task.with_overrides(table_point=point), progress=False, **reuse)
+    seconds = time.perf_counter() - t0
+print(seconds)
+"""
+
+
+def api_second_solve(root: Path, resolution: int) -> float:
+    """Seconds of the Python API's third `solve` in one process, at a new table point each time."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    res = f"{resolution},{resolution}"
+    argv = [sys.executable, "-c", API, str(demo_task(root)), res, H1, H2, "0.56,0.03,0.35"]
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=root)
+    if proc.returncode != 0:
+        raise SystemExit(f"the API run failed in {root}:\n{proc.stderr[-2000:]}")
+    return float(proc.stdout.strip().splitlines()[-1])
 
 
 def demo_task(root: Path) -> Path:
@@ -97,6 +124,7 @@ def main() -> None:
                 argv = commands(root, tmp / label, args.resolution)[name]
                 results[label] = measure(root, name, argv, tmp)
             rows.append((name, results))
+        api = {label: api_second_solve(root, args.resolution) for label, root in roots}
     header = f"{'command':8} {'checkout':9} {'cold':>8} {'warm, new H':>12} {'warm, same H':>13}"
     print(header)
     for name, results in rows:
@@ -108,6 +136,10 @@ def main() -> None:
             print(
                 f"{name:8} {'ratio':9} {ratios[0]:7.2f}× {ratios[1]:11.2f}× {ratios[2]:12.2f}×  (baseline / this)"
             )
+    for label, seconds in api.items():
+        print(f"{'api':8} {label:9} {'':>8} {seconds:12.2f}   (solve at a new table point, in one process)")
+    if "baseline" in api:
+        print(f"{'api':8} {'ratio':9} {'':>8} {api['baseline'] / api['this']:11.2f}×")
 
 
 if __name__ == "__main__":
