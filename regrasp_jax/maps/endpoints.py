@@ -2,7 +2,7 @@
 
 The dense map (`maps.grid.compute_map`) samples each row (grasp class i, placement j, ϑ) at the n_phi
 grid angles, so a run of feasible samples (`planning.intervals.grid_to_intervals`) is reported to half
-a grid step of where it really ends. The paper's search (Tournassoud, Lozano-Pérez & Mazer 1987, §4)
+a grid step of where it really ends. The regrasp search of Tournassoud, Lozano-Pérez & Mazer (1987)
 works on the intervals of feasible φ themselves; here each endpoint of each run is located between its
 two bracketing grid samples (the last feasible and the first infeasible one) to ``tol`` rad, on the
 map's own predicate evaluated at that φ, and nowhere else: only boundary cells are evaluated.
@@ -12,11 +12,15 @@ fixed-shape jitted kernel (padded to ``PROBE_CHUNK``), never a call per endpoint
 is `maps.reference.cell_codes` == 0 in the map's dtype (the one definition of each constraint, which the
 fused map equals cell for cell, tests/test_fast_kernel.py); the same call returns the cell's deciding
 margin g (min(hand-table, max over branches of min(IK, arm-table, arm-part)); g > 0 exactly where the
-verdict is feasible), which places the next probes: a regula-falsi estimate of the root of g inside the
-bracket, probed at ±0.45·tol so that one round closes the bracket when the estimate is good, a plain
-bisection step when a round did not halve the bracket. Every bracket end is a verdict, never a margin,
-so the result is the same certificate bisection gives: a point seen feasible within ``tol`` of one seen
-infeasible (`planning.intervals.bisect_boundaries`), in a few rounds instead of ~15.
+verdict is feasible), which places the next probes (`guided_bisection`): once at the regula-falsi root
+of g between the bracket's ends, then three probes 0.9·tol apart around the next root (two neighbours
+that disagree close the bracket; float32 margins put the root a few 1e-7 rad off), a plain bisection
+step whenever a round did not halve the bracket. Every bracket end is a verdict, never a margin, so the
+result is the certificate bisection gives (`planning.intervals.bisect_boundaries`): a point seen
+feasible within ``tol`` of one seen infeasible, in about 7 probes per endpoint on the demo map (the
+bracket check included; ~14 where the margin is flat) where bisection takes 17. Where a margin sits
+at its threshold along a whole bracket (`RefinedRows.flat`) the verdict flips with round-off and any
+flip found is the boundary; in float32 a shallow boundary is blurred over ~1e-6 rad the same way.
 
 `MapRowPredicate` is the verdict as a `planning.intervals.RowPredicate`, for `RowIntervals.refine`
 (plain lockstep bisection): the reference, or the fused kernel with its close calls re-decided by the
@@ -29,7 +33,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import time
-from typing import Any
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -299,8 +303,14 @@ def _pad(x: np.ndarray, n: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------- the bisection
 
 
+class Prober(Protocol):
+    """What `guided_bisection` probes: verdicts (m,) bool and deciding margins (m,) of rows at angles (rad)."""
+
+    def probe(self, rows: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 def guided_bisection(
-    pred: MapRowPredicate,
+    pred: Prober,
     rows: Int[np.ndarray, " m"],
     a_in: Float[np.ndarray, " m"],
     a_out: Float[np.ndarray, " m"],
@@ -566,6 +576,7 @@ __all__ = [
     "MAX_ROUNDS",
     "PROBE_CHUNK",
     "MapRowPredicate",
+    "Prober",
     "RefinedRows",
     "compile_in_background",
     "compiled",

@@ -283,9 +283,11 @@ class PhiChoice:
 
 
 def _pieces(s: Any) -> list[tuple[float, float]]:
-    """The intervals (lo, hi) rad of an IntervalSet, widest first."""
+    """The intervals (lo, hi) rad of an IntervalSet, widest first (rounding slivers left out)."""
+    from regrasp_jax.planning.search import SLIVER
+
     order = np.argsort(-(s.hi - s.lo), kind="stable")
-    return [(float(s.lo[k]), float(s.hi[k])) for k in order]
+    return [(float(s.lo[k]), float(s.hi[k])) for k in order if s.hi[k] - s.lo[k] > SLIVER]
 
 
 def _piece_at(s: Any, phi: float) -> tuple[float, float] | None:

@@ -6,7 +6,8 @@ with refinement, a stretch between samples that the exact predicate confirms). L
 grasps that reach the goal with at most L table put-downs: Φ_j = union of the φ-rows of level L over
 placement j, and level L + 1 adds, for each class k, the union of the ϑ-columns of q_kj at the grid φ
 samples in Φ_j, plus each exact row whose φ-row meets Φ_j. The first level that holds the start gives
-the fewest regrasps.
+the fewest regrasps. The φ-rows are the grid's half-step intervals, or refined ones: ends located to
+1e-6 rad on the map's predicate (`GraspRows.row_intervals`, `maps.endpoints`), or by ``refine``.
 """
 
 from __future__ import annotations
