@@ -166,7 +166,9 @@ def run_once(variant: str, command: str | None, ref: str, rnd: int, args, work: 
     script = ['stamp() { echo "$1 $2 $EPOCHREALTIME" >> "$STAMPS"; }', "stamp -1 0"]
     for i, step in enumerate(steps):
         script += [step, f"rc=$?; stamp {i} $rc", '[ "$rc" -eq 0 ] || exit "$rc"']
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
+    # a new user's shell: no venv, no PYTHONPATH, and Python writes its bytecode (.pyc) as it imports
+    dropped = ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME", "PYTHONDONTWRITEBYTECODE")
+    env = {k: v for k, v in os.environ.items() if k not in dropped}
     if os.environ.get("VIRTUAL_ENV"):  # the caller's activated venv is not the new user's
         venv_bin = str(Path(os.environ["VIRTUAL_ENV"]) / "bin")
         env["PATH"] = os.pathsep.join(d for d in env.get("PATH", "").split(os.pathsep) if d != venv_bin)
