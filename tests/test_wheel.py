@@ -61,7 +61,7 @@ def wheel(tmp_path_factory) -> Path:
     src = tmp / "src"
     shutil.copytree(REPO, src, symlinks=True, ignore=COPY_IGNORE)
     dist = tmp / "dist"
-    # `python -m build` with the venv's setuptools (the dev extras install both): nothing is downloaded
+    # `python -m build` with the venv's setuptools (the test extra installs both): nothing is downloaded
     _run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", dist, src])
     wheels = sorted(dist.glob("regrasp_jax-*.whl"))
     assert len(wheels) == 1, wheels
