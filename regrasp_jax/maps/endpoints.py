@@ -66,6 +66,9 @@ MAX_ROUNDS = 64
 _COMB = 3
 _SPACING = 0.9
 
+#: At most this many extra, evenly spaced probes per bracket in the slots a round's last call would pad.
+_SPARE_MAX = 31
+
 #: One float below 2π: where a refined lower end that reached 2π is put, to keep lo < 2π.
 _BELOW_TAU = float(np.nextafter(TAU, 0.0))
 
@@ -319,6 +322,7 @@ def guided_bisection(
     g_out: Float[np.ndarray, " m"] | None = None,
     tol: float = ENDPOINT_TOL,
     max_rounds: int = MAX_ROUNDS,
+    chunk: int = PROBE_CHUNK,
 ) -> tuple[Float[np.ndarray, " m"], Bool[np.ndarray, " m"], int]:
     """Boundaries (m,) rad of rows ``rows`` between a_in (seen feasible) and a_out (seen infeasible).
 
@@ -327,7 +331,9 @@ def guided_bisection(
     every open bracket (`pred.probe`) near the regula-falsi root of the margin between its ends: once
     on the first round, then ``_COMB`` probes ``_SPACING``·tol apart around it (any two neighbours that
     disagree close the bracket; the margins' own round-off puts the root's estimate a few 1e-7 rad off),
-    once at the middle when the bracket is nearly closed or the last round did not halve it. Brackets
+    once at the middle when the bracket is nearly closed or the last round did not halve it; the slots
+    that the round's last call of ``chunk`` probes would pad get evenly spaced probes across the
+    brackets (up to ``_SPARE_MAX`` each: a round of few brackets shrinks them many times over). Brackets
     narrow on the verdicts only. Returns the feasible ends (a point seen feasible within tol of one seen
     infeasible; a_in where nothing was probed), which brackets are still wider than tol after
     max_rounds (bool (m,)), and the rounds run.
@@ -364,11 +370,20 @@ def guided_bisection(
         frac = np.where(middle, 0.5, falsi)
         half_span = np.where(comb, 0.5 * (_COMB - 1) * spacing, 0.0)
         clear = (1.001 * half_span + 1e-3 * spacing) / width  # every probe strictly inside the bracket
-        t = np.clip(frac, clear, 1.0 - clear) * width
-        used = np.where(
-            comb[:, None], True, slot[None, :] == slot[_COMB // 2]
-        )  # the single probe: middle slot
-        pos = xi[:, None] + d[:, None] * (t[:, None] + np.where(comb[:, None], slot[None, :] * spacing, 0.0))
+        t = np.clip(frac, clear, 1.0 - clear)
+        # probe positions as fractions of the bracket from its feasible end: the comb, or one probe
+        frac_at = t[:, None] + np.where(comb[:, None], slot[None, :] * spacing / width[:, None], 0.0)
+        used = comb[:, None] | (slot[None, :] == slot[_COMB // 2])
+        # slots the last call of the round would pad: evenly spaced probes (a small round's brackets
+        # shrink many times over instead of one round after another)
+        spare = min(int(-np.count_nonzero(used) % chunk) // k.size, _SPARE_MAX)
+        if spare:
+            even = np.broadcast_to((np.arange(spare) + 1.0) / (spare + 1.0), (k.size, spare))
+            frac_at = np.concatenate([frac_at, even], axis=1)
+            used = np.concatenate([used, np.ones((k.size, spare), dtype=bool)], axis=1)
+        frac_at = np.sort(np.where(used, frac_at, np.inf), axis=1)  # in order, unused slots last
+        used = np.isfinite(frac_at)
+        pos = xi[:, None] + d[:, None] * np.where(used, frac_at, 0.0) * width[:, None]
         qi, qs = np.nonzero(used)
         ok_f, g_f = pred.probe(rows[k][qi], np.mod(pos[qi, qs], TAU))
         ok = np.ones(used.shape, dtype=bool)
@@ -378,14 +393,11 @@ def guided_bisection(
         out_mask = ~ok & used
         has_out = out_mask.any(axis=1)
         f = np.argmax(out_mask, axis=1)
-        last = _COMB - 1 - np.argmax(used[:, ::-1], axis=1)  # the last probe used
         rr = np.arange(k.size)
-        prev = np.maximum(f - 1, 0)
-        prev_used = (f > 0) & used[rr, prev]
+        in_at = np.where(has_out, np.maximum(f - 1, 0), used.sum(axis=1) - 1)
+        moved_in = ~has_out | (f > 0)
         new_out = np.where(has_out, pos[rr, f], xo)
         new_gout = np.where(has_out, g[rr, f], go)
-        in_at = np.where(has_out, prev, last)
-        moved_in = np.where(has_out, prev_used, True)
         new_in = np.where(moved_in, pos[rr, in_at], xi)
         new_gin = np.where(moved_in, g[rr, in_at], gi)
         slow[k] = ~first[k] & (np.abs(new_out - new_in) > 0.5 * width)
