@@ -26,7 +26,7 @@ from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.planning.intervals import grid_to_intervals
-from regrasp_jax.planning.pipeline import prepare, solve
+from regrasp_jax.planning.pipeline import prepare, refined_phi_rows, solve
 from regrasp_jax.resources import example_task
 from regrasp_jax.task import load_task
 from regrasp_jax.tolerances import close_call_band
@@ -40,7 +40,10 @@ SAMPLED = 24  # endpoints checked against the independent bisection
 def prep(tmp_path_factory):
     """The Figure 1 task prepared at 36 x 36 (float32 map, refined φ intervals), no map cache."""
     task = load_task(example_task("l_bracket_fig1")).with_overrides(resolution=(N, N))
-    return prepare(task, progress=False, object_dir=tmp_path_factory.mktemp("part"))
+    prep = prepare(task, progress=False, object_dir=tmp_path_factory.mktemp("part"), refine_ahead=True)
+    assert prep.phi_rows is None  # computed when the search first needs them
+    refined_phi_rows(prep)
+    return prep
 
 
 def _oracle(mm, layout):

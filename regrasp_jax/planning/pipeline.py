@@ -73,6 +73,7 @@ def prepare(
     dtype: Any = jnp.float32,
     model: Model | None = None,
     refine_phi: bool = True,
+    refine_ahead: bool = False,
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``.
 
@@ -80,8 +81,10 @@ def prepare(
     the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
     ``model``: the model of an earlier task with the same part, gripper and robot (`model.model_for`):
     a new table point or base is then only the map, the situations and the search; the kernels of
-    the model are reused. ``refine_phi``: locate the ends of the map's φ intervals to 1e-6 rad
-    (`refined_phi_rows`) for the search; False: it runs on the grid's half-step intervals.
+    the model are reused. ``refine_phi``: the search locates the ends of the map's φ intervals to
+    1e-6 rad (`refined_phi_rows`, when it first needs them); False: it runs on the grid's half-step
+    intervals. ``refine_ahead``: start compiling that refinement's kernel now, while the exact rows and
+    the situations are computed (`solve` does; a caller that only wants the map leaves it off).
     """
     t0 = time.perf_counter()
     if model is not None:
@@ -95,8 +98,7 @@ def prepare(
         mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
     )
     t2 = time.perf_counter()
-    mapped = mm.n_grasp > 0 and mm.n_place > 0
-    if refine_phi and mapped:  # compiles while the exact rows and the situations are computed
+    if refine_phi and refine_ahead and mm.n_grasp > 0 and mm.n_place > 0:
         mendpoints.compile_in_background(mm, layout)
     wanted = exact_rows_wanted(task)
     n_place = mm.n_place
@@ -111,12 +113,9 @@ def prepare(
         goal_sit = situation_map(mm, layout, task.goal.place, fmap.theta)
     t3 = time.perf_counter()
     seconds = {"model": t1 - t0, "map": t2 - t1, "rows_and_situations": t3 - t2}
-    prep = Prepared(
+    return Prepared(
         model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds, refine_phi=refine_phi
     )
-    if refine_phi and mapped:
-        refined_phi_rows(prep)
-    return prep
 
 
 def refined_phi_rows(prep: Prepared) -> RefinedRows:
@@ -420,7 +419,7 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
     """
     from regrasp_jax.planning.search import search
 
-    prep = task if isinstance(task, Prepared) else prepare(task, **options)
+    prep = task if isinstance(task, Prepared) else prepare(task, **{"refine_ahead": True, **options})
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
@@ -430,6 +429,9 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
             "infeasible", None, prep.model.resolved_task(), prep.model.gripper.to_dict(), diagnosis=diagnosis
         )
         return Solution(prep, None, plan, verify_plan(plan, prep.model))
+    if prep.refine_phi:
+        refined_phi_rows(prep)  # timed on its own, as seconds["endpoints"]
+    t0 = time.perf_counter()
     rows = grasp_rows(prep)
     start, goal = endpoints(prep, rows)
     result = search(rows, start, goal)
