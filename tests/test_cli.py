@@ -173,4 +173,3 @@ def test_map_writes_the_part_stl_with_its_outputs_and_nothing_on_a_bad_pair(
     assert _files(bare) == ["l_bracket.stl", "map.npz"]
     assert main([*_argv_into("map", tmp_path / "both"), "--no-pictures", "--pair", "0,0"]) == 2
     assert "--no-pictures draws nothing" in capsys.readouterr().err
-

@@ -214,7 +214,9 @@ def test_the_verifiers_chain_is_pytorch_kinematics_chain(urdf: Path) -> None:
         ours = arm.link_poses(q, T_world_root)
         theirs = chain.forward_kinematics(torch.tensor(q)[None], end_only=False)
         for name, tf in theirs.items():
-            np.testing.assert_allclose(ours[name], T_world_root @ tf.get_matrix()[0].numpy(), atol=PK_POSE_TOL)
+            np.testing.assert_allclose(
+                ours[name], T_world_root @ tf.get_matrix()[0].numpy(), atol=PK_POSE_TOL
+            )
 
 
 def test_an_unreadable_urdf_is_a_scene_error_that_says_what_is_wrong() -> None:
