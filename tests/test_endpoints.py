@@ -1,4 +1,4 @@
-"""Interval endpoints to 1e-6 rad (`maps.endpoints`), against oracles, on the Figure 1 scene at 36 x 36.
+"""Interval endpoints to 1e-6 rad (`planning.endpoints`), against oracles, on the Figure 1 scene at 36 x 36.
 
 (a) sampled refined endpoints of the map in float64 lie within 1e-6 rad of the boundary an independent
 bisection finds on `maps.reference.cell_codes` (one cell, jitted here): feasible 1e-6 inside, infeasible
@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from regrasp_jax.frames import TAU
-from regrasp_jax.maps import endpoints
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.grid import compute_map
+from regrasp_jax.planning import endpoints
 from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.planning.pipeline import prepare, refined_phi_rows, solve
 from regrasp_jax.resources import example_task

@@ -10,14 +10,14 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.maps import endpoints as mendpoints
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import Rows, cell_margins_kernel, compute_rows, flange_ik
-from regrasp_jax.maps.endpoints import RefinedRows
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
 from regrasp_jax.maps.store import cached_map
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model, load_model, model_for
+from regrasp_jax.planning import endpoints as mendpoints
+from regrasp_jax.planning.endpoints import RefinedRows
 from regrasp_jax.task import Task
 
 
@@ -121,7 +121,7 @@ def prepare(
 def refined_phi_rows(prep: Prepared) -> RefinedRows:
     """The φ-row intervals of the map and of the exact rows, endpoints to 1e-6 rad (computed once).
 
-    `maps.endpoints.refine_map_intervals` on the prepared map and exact rows (the layout's dtype);
+    `planning.endpoints.refine_map_intervals` on the prepared map and exact rows (the layout's dtype);
     kept in ``prep.phi_rows``, its wall time in ``prep.seconds["endpoints"]``.
     """
     if prep.phi_rows is None:

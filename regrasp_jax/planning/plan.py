@@ -40,7 +40,7 @@ class PlacementStep:
 
     phi_range: (lo, hi) rad, the stretch of φ around ``phi`` (phi or phi + 2π lies in it; 0 ≤ lo < 2π,
     lo < hi ≤ lo + 2π) where the map holds both grasps in this placement, its ends located to 1e-6 rad
-    on the map's predicate (`maps.endpoints`); None when not known (a half-step grid map).
+    on the map's predicate (`planning.endpoints`); None when not known (a half-step grid map).
     """
 
     cls: int

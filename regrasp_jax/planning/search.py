@@ -7,7 +7,7 @@ grasps that reach the goal with at most L table put-downs: Φ_j = union of the �
 placement j, and level L + 1 adds, for each class k, the union of the ϑ-columns of q_kj at the grid φ
 samples in Φ_j, plus each exact row whose φ-row meets Φ_j. The first level that holds the start gives
 the fewest regrasps. The φ-rows are the grid's half-step intervals, or refined ones: ends located to
-1e-6 rad on the map's predicate (`GraspRows.row_intervals`, `maps.endpoints`), or by ``refine``.
+1e-6 rad on the map's predicate (`GraspRows.row_intervals`, `planning.endpoints`), or by ``refine``.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ class GraspRows:
     grid bool (n_grasp, n_place, n_theta, n_phi); extra_class int (n_extra,); extra_theta (n_extra,)
     rad; extra bool (n_extra, n_place, n_phi); refine: optional exact `CellPredicate`, used to refine
     the interval endpoints (φ-rows and ϑ-columns) before the search. row_intervals, extra_intervals:
-    optional φ-row interval sets already refined (rad; `maps.endpoints.refine_map_intervals`) of the
+    optional φ-row interval sets already refined (rad; `planning.endpoints.refine_map_intervals`) of the
     grid rows, shape (n_grasp, n_place, n_theta), and of the exact rows, shape (n_extra, n_place), each
     with n = n_phi and the runs of grid / extra (one interval per run); used instead of the half-step
     rows (and of ``refine`` for those rows).
@@ -362,7 +362,7 @@ def _same_runs(refined: RowIntervals, grid: RowIntervals, name: str) -> RowInter
     if refined.n != grid.n or not np.array_equal(refined.offsets, grid.offsets):
         raise RegraspInputError(
             f"{name}: the refined intervals do not match the grid's runs row for row",
-            fix="refine the intervals of this grid (maps.endpoints.refine_map_intervals)",
+            fix="refine the intervals of this grid (planning.endpoints.refine_map_intervals)",
         )
     return dataclasses.replace(refined, shape=grid.shape)
 
