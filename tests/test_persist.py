@@ -91,9 +91,14 @@ def test_without_a_folder_or_a_digest_nothing_is_written(tmp_path) -> None:
         persist.set_folder(before)
 
 
-def _fresh(task=None):
+# A clearance no other test uses: models of equal content share one kernel cache, and other tests keep
+# the L-bracket's model alive (conftest), so these tests' models must be of a content of their own.
+OWN_CLEARANCE = 0.0012345
+
+
+def _fresh(task=None, clearance: float = OWN_CLEARANCE):
     model = load_model(task or load_task(L_BRACKET_TASK))
-    mm = mtypes.map_model(model)
+    mm = dataclasses.replace(mtypes.map_model(model), clearance=clearance)
     return mm, mtypes.layout_of(model, jnp.float32)
 
 
@@ -116,8 +121,8 @@ def test_a_new_model_of_the_same_task_loads_the_map_kernels_and_gets_the_same_ma
 
 
 def test_models_of_equal_content_share_their_kernels_and_others_do_not() -> None:
-    mm1, _ = _fresh()
-    mm2, _ = _fresh(load_task(L_BRACKET_TASK, table_point="0.6,0.05,0.3"))  # a query, not the model
+    mm1, _ = _fresh(clearance=0.0023456)
+    mm2, _ = _fresh(load_task(L_BRACKET_TASK, table_point="0.6,0.05,0.3"), clearance=0.0023456)  # a query
     assert driver.model_digest(mm1) == driver.model_digest(mm2)
     assert driver.kernels_for(mm1) is driver.kernels_for(mm2)
     for changed in (
@@ -139,7 +144,7 @@ def test_models_of_equal_content_share_their_kernels_and_others_do_not() -> None
 
 def test_a_situation_map_is_computed_once_per_model_and_situation(folder) -> None:
     task = load_task(rj.example_task("l_bracket_fig1"), resolution="12,24")
-    mm, layout = _fresh(task)
+    mm, layout = _fresh(task, clearance=0.0034567)
     theta = np.linspace(0.0, 2 * np.pi, 12, endpoint=False)
     first = grid.situation_map(mm, layout, task.start.pick, theta)
     name = f"situation_{len(task.start.pick.obstacles)}_float32"
