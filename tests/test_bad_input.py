@@ -18,7 +18,7 @@ Legal but suspicious inputs exit 0 with one ``warning:`` line saying what was as
   the larger is kept, with a warning naming the other;
 - a part in mm read as metres (40 m across) or in m read with ``object_scale: 0.001`` (0.04 mm):
   a warning that names the size and the unit it is likely in (``object_units: mm``, ``object_units: m``);
-- a non-spherical wrist: the numeric IK fallback, with a warning;
+- an arm without a closed form (neither OPW nor UR): the numeric IK fallback, with a warning;
 - a collision ``<mesh>`` in a URDF whose file does not exist: mesh files are never opened (collision
   models are primitives), so this is a warning naming the link and the missing file.
 
@@ -389,10 +389,10 @@ CASES: dict[str, Case] = {
         "urdf_prismatic.urdf",
         ("prismatic",),
     ),
-    "urdf non-spherical wrist (warning)": Case(
+    "urdf without a closed-form IK (warning)": Case(
         "map",
-        lambda t: _write_task(t, _task_dict(robot=str(DATA / "robot_ur5_like.urdf"))),
-        "robot_ur5_like.urdf",
+        lambda t: _write_task(t, _task_dict(robot=str(DATA / "robot_skew_wrist.urdf"))),
+        "robot_skew_wrist.urdf",
         ("spherical wrist", "numeric IK fallback"),
         code=0,
     ),

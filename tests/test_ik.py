@@ -3,8 +3,8 @@ their gradients, the numeric fallback."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-import warnings
 from pathlib import Path
 
 import jax
@@ -15,6 +15,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.kinematics import ik as IK
+from regrasp_jax.kinematics import numeric
 from regrasp_jax.kinematics import opw as OPW
 from regrasp_jax.kinematics.robot import load_robot
 from regrasp_jax.tolerances import IK_POS_TOL
@@ -231,9 +232,10 @@ def test_soft_max_margin_is_smooth_upper_bound():
 
 
 def test_numeric_fallback_complete_on_99_percent():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        robot = load_robot(DATA / "robot_ur5_like.urdf")
+    # the UR5-like arm has the UR closed form (kinematics.ur); the fallback is tested on it by hand
+    ur_like = load_robot(DATA / "robot_ur5_like.urdf")
+    params, _ = numeric.FAMILY.build(ur_like.chain, ur_like.lower, ur_like.upper)
+    robot = dataclasses.replace(ur_like, ik_params=params, opw_reason="")
     rng = np.random.default_rng(11)
     q = rng.uniform(robot.lower, robot.upper, size=(400, 6))
     T = np.asarray(robot.fk(q))

@@ -125,15 +125,15 @@ def test_unknown_builtin_is_refused():
         load_robot("builtin:nonesuch")
 
 
-def test_non_opw_arm_warns_and_falls_back():
+def test_arm_without_closed_form_warns_and_falls_back():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        robot = load_robot(DATA / "robot_ur5_like.urdf")
-    assert not robot.is_opw
+        robot = load_robot(DATA / "robot_skew_wrist.urdf")
+    assert not robot.is_opw and robot.ik_params.family == "numeric"
     assert any(
-        "numeric IK fallback" in str(w.message) and "robot_ur5_like.urdf" in str(w.message) for w in caught
+        "numeric IK fallback" in str(w.message) and "robot_skew_wrist.urdf" in str(w.message) for w in caught
     )
-    assert "spherical wrist" in robot.opw_reason
+    assert "spherical wrist" in robot.opw_reason and "not a UR-type arm" in robot.opw_reason
 
 
 _CACHED_LOAD = """
@@ -159,7 +159,7 @@ def test_a_parsed_urdf_is_read_back_without_torch_and_keeps_its_warnings(tmp_pat
     import subprocess
     import sys
 
-    urdf = (DATA / "robot_ur5_like.urdf").read_text()  # numeric IK: a warning at every load
+    urdf = (DATA / "robot_skew_wrist.urdf").read_text()  # numeric IK: a warning at every load
     path = tmp_path / "arm.urdf"
     path.write_text(urdf)
 

@@ -53,7 +53,7 @@ class IKParams:
     p_tool_flange: Array
     seeds: Array
     chain: Chain
-    family: str  # the `IKFamily` name: "opw", "numeric"
+    family: str  # the `IKFamily` name: "opw", "ur", "numeric"
     reach_scale: float
     # A closed form fitted to a URDF whose numbers are rounded misses its FK by ``model_error`` (m and
     # rotation entries); ``polish`` Gauss-Newton steps on the URDF's own chain then make FK(q) = T exact.

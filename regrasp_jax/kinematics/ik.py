@@ -1,10 +1,10 @@
 """Inverse kinematics of 6R arms behind one interface: the first `IKFamily` whose builder accepts the chain.
 
 Families, tried in order: OPW (`kinematics.opw`, the closed form of ortho-parallel arms with a spherical
-wrist), then the numeric fallback (`kinematics.numeric`), which accepts any 6R chain. Every kernel
+wrist), UR (`kinematics.ur`, the closed form of arms with three parallel middle axes and an offset wrist),
+then the numeric fallback (`kinematics.numeric`), which accepts any 6R chain. Every kernel
 returns, for one pose, q (n_branch, 6) rad, valid (n_branch,) and margin (n_branch,) rad, > 0 exactly
-where valid. A new family (e.g. the UR family's three parallel axes) is one module with a ``FAMILY``
-added to ``FAMILIES``.
+where valid. A new family is one module with a ``FAMILY`` added to ``FAMILIES``.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.kinematics import numeric, opw
+from regrasp_jax.kinematics import numeric, opw, ur
 from regrasp_jax.kinematics.chain import Chain
 from regrasp_jax.kinematics.family import IKFamily, IKParams
 
-FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, numeric.FAMILY)
+FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY)
 _BY_NAME = {f.name: f for f in FAMILIES}
 
 

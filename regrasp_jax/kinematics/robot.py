@@ -143,9 +143,9 @@ def load_robot(
     path = _resolve(path_or_builtin)
     arm = read_arm(path, cache_dir, package_paths)
     params, reason = build_ik_params(arm.chain, arm.lower, arm.upper)
-    if not params.is_opw:
+    if params.family == "numeric":
         warnings.warn(
-            f"{path}: not an ortho-parallel arm with a spherical wrist ({reason}); using the numeric IK "
+            f"{path}: no closed-form IK family fits ({reason}); using the numeric IK "
             "fallback (damped least squares from 8 seeds: slower, and may miss solutions)",
             stacklevel=2,
         )
