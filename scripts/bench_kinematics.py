@@ -2,12 +2,15 @@
 
 Prints, per arm, FK poses/s at batches 1e3, 1e5, 1e6 (torch chunked by 1e5), and IK-feasibility decisions/s
 (ours: analytic, all 8 branches + FK check; pk: PseudoInverseIK on a small sample, extrapolated), with the
-agreement of the two feasibility verdicts. Run: ``python scripts/bench_kinematics.py [--quick]``.
+agreement of the two feasibility verdicts; then the UR5e's IK solves/s, the UR closed form
+(`kinematics.ur`) against the numeric fallback (`kinematics.numeric`) on the same chain and targets.
+Run: ``python scripts/bench_kinematics.py [--quick]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -20,6 +23,7 @@ import numpy as np  # noqa: E402
 import pytorch_kinematics as pk  # noqa: E402
 import torch  # noqa: E402
 
+from regrasp_jax.kinematics import numeric  # noqa: E402
 from regrasp_jax.kinematics.robot import load_robot  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -84,6 +88,28 @@ def bench_arm(name: str, batches: list[int], n_ik: int, n_pk: int) -> list[tuple
     return rows
 
 
+def bench_ur(n_ik: int, n_numeric: int) -> tuple[str, float, float]:
+    """UR5e IK solves/s (all 8 branches + FK check): analytic, and the numeric fallback on its chain."""
+    robot = load_robot("builtin:ur5e")
+    params, _ = numeric.FAMILY.build(robot.chain, robot.lower, robot.upper)
+    fallback = dataclasses.replace(robot, ik_params=params)
+    rng = np.random.default_rng(0)
+    T = np.asarray(robot.fk(rng.uniform(robot.lower, robot.upper, size=(n_ik, 6))))
+    rates = []
+    for arm, n in ((robot, n_ik), (fallback, n_numeric)):
+        Tj = jax.device_put(T[:n])
+        arm.ik(Tj)[1].block_until_ready()  # compile for this shape
+        rates.append(n / _best_of(lambda arm=arm, Tj=Tj: arm.ik(Tj)[1].block_until_ready()))
+    va = np.asarray(robot.ik(T[:n_numeric])[1])
+    vn = np.asarray(fallback.ik(T[:n_numeric])[1])
+    print(
+        f"  ur5e: analytic feasible on {va.any(-1).mean():.1%} of {n_numeric} reachable targets, "
+        f"numeric on {vn.any(-1).mean():.1%}; valid branches per target {va.sum(-1).mean():.2f} vs "
+        f"{vn.sum(-1).mean():.2f} (numeric seeds may land on the same branch)"
+    )
+    return (f"ur5e ik n={n_ik:.0e} (numeric: {n_numeric:.0e})", rates[0], rates[1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small batches (smoke test)")
@@ -97,6 +123,9 @@ def main() -> None:
     print(f"\n{'case':<34}{'ours /s':>14}{'pk /s':>14}{'ratio':>10}")
     for case, ours, theirs in rows:
         print(f"{case:<34}{ours:>14.3g}{theirs:>14.3g}{ours / theirs:>9.0f}x")
+    case, analytic, fallback = bench_ur(n_ik, 2_000 if args.quick else 10_000)
+    print(f"\n{'case':<34}{'UR analytic /s':>14}{'numeric /s':>14}{'ratio':>10}")
+    print(f"{case:<34}{analytic:>14.3g}{fallback:>14.3g}{analytic / fallback:>9.0f}x")
 
 
 if __name__ == "__main__":

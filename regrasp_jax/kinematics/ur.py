@@ -31,8 +31,10 @@ Joint angles: q1 = θ1, q2 = θ2, q3 = s3 θ3, q4 = s4 θ4, q5 = θ5, q6 = θ6 (
 q = 0). Branch order as OPW (`kinematics.opw`): index = 4 wrist + 2 shoulder + elbow.
 
 Conventions at singularities (never NaN):
-- wrist (axis 6 parallel to axes 2–4, sin(θ5 − γ) ≈ 0): joint 6 at the centre of its range, joints 2–4
-  take the rotation about the parallel axes;
+- wrist (axis 6 parallel to axes 2–4, sin(θ5 − γ) ≈ 0): joints 2–4 and 6 share one rotation and θ234
+  moves the forearm's wrist offset about W; θ234 puts the meeting point of axes 4 and 5 as near the
+  middle of the elbow's reachable annulus as it can (the two wrist branches: the two such points), θ6
+  takes the rest of the rotation;
 - shoulder (W on the cylinder of radius |b| about axis 1): both shoulder branches meet; inside it the
   target is unreachable (reach slack < 0); with b = 0 and W on axis 1, joint 1 at its range's centre;
 - reach limit (elbow stretched or folded): the acos arguments are clipped, the reach slack is ≤ 0.
@@ -52,6 +54,7 @@ from jaxtyping import Array, Bool, Float
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.kinematics.chain import Chain, chain_fk_numpy
 from regrasp_jax.kinematics.family import (
+    TINY,
     IKFamily,
     IKParams,
     finish,
@@ -228,6 +231,8 @@ def ur_branches(
     # axis 5 = (sβ, 0, cβ); y × axis 5 = (cβ, 0, -sβ); axis 6 = cγ y + sγ (y × axis 5)
     u6 = (jnp.sin(gamma) * cb_, jnp.cos(gamma), -jnp.sin(gamma) * sb_)
     _, _, sing_eps = ik_tolerances(p_rf.dtype)
+    wrist_sign = jnp.asarray(_WRIST_SIGN, dtype=p_rf.dtype)
+    elbow_sign = jnp.asarray(_ELBOW_SIGN, dtype=p_rf.dtype)
 
     # θ1: W at height b along the (turned) axis of joints 2-4
     rho2 = wx * wx + wy * wy
@@ -243,39 +248,59 @@ def ur_branches(
         [c1 * Rbt[1][j] - s1 * Rbt[0][j] for j in rr],
         [Rbt[2][j] + 0.0 * t1 for j in rr],
     ]
-    # θ5: axis 6's component along y is kept by joints 2-4: cos(θ5 - γ) = (Q u6)_y
-    vy = sum(Q[1][j] * u6[j] for j in rr)
-    t5 = gamma + _WRIST_SIGN * safe_acos(vy)
-    s_wrist = safe_sqrt(1.0 - jnp.clip(vy, -1.0, 1.0) ** 2)
+    # θ5: axis 6's component along y is kept by joints 2-4: cos(θ5 - γ) = (Q u6)_y = a·u6 with a = Qᵀ y;
+    # sin(θ5 - γ) = ±|a ⟂ u6|, read in the basis e1 = u5, e2 = u6 × u5 of the plane ⟂ u6 (first-order
+    # accurate near the singularity, where 1 - cos² would lose half the digits)
+    sg, cg = jnp.sin(gamma), jnp.cos(gamma)
+    av = [Q[1][j] for j in rr]
+    vy = sum(av[j] * u6[j] for j in rr)
+    a1_ = av[0] * sb_ + av[2] * cb_
+    a2_ = -sg * av[1] + cg * (av[0] * cb_ - av[2] * sb_)
+    s_wrist = safe_sqrt(a1_ * a1_ + a2_ * a2_)
+    t5 = gamma + wrist_sign * jnp.arctan2(s_wrist, vy)
     sing = s_wrist < sing_eps
     c5, s5 = jnp.cos(t5), jnp.sin(t5)
-    # θ6: Rot(u6, -θ6) b = a with a = Qᵀ y and b = Rot(u5, -θ5) y = (cβ s5, c5, -sβ s5)
-    av = [Q[1][j] for j in rr]
-    bv = [cb_ * s5, c5, -sb_ * s5]
-    bxa = [bv[1] * av[2] - bv[2] * av[1], bv[2] * av[0] - bv[0] * av[2], bv[0] * av[1] - bv[1] * av[0]]
-    u6b = sum(u6[j] * bv[j] for j in rr)
-    u6a = sum(u6[j] * av[j] for j in rr)
-    sin6 = sum(u6[j] * bxa[j] for j in rr)
-    cos6 = sum(bv[j] * av[j] for j in rr) - u6b * u6a
-    t6_reg = -safe_atan2(jnp.where(sing, 0.0, sin6), jnp.where(sing, 1.0, cos6), 0.0)
-    t6 = jnp.where(sing, centre[5], t6_reg)
+    # θ6: Rot(u6, -θ6) b = a with b = Rot(u5, -θ5) y, whose part ⟂ u6 is (0, sin(θ5 - γ)) in (e1, e2)
+    t6_reg = wrist_sign * (0.5 * jnp.pi) - safe_atan2(
+        jnp.where(sing, 0.0, a2_), jnp.where(sing, 1.0, a1_), 0.0
+    )
+    t6_reg = jnp.where(sing, 0.0, t6_reg)
     # Ry(θ234) = Q (Rot5 Rot6)ᵀ
     R5 = _rot_entries(sb_, 0.0, cb_, c5, s5)
-    R6 = _rot_entries(u6[0], u6[1], u6[2], jnp.cos(t6), jnp.sin(t6))
+    R6 = _rot_entries(u6[0], u6[1], u6[2], jnp.cos(t6_reg), jnp.sin(t6_reg))
     N = [[sum(R5[i][m] * R6[m][j] for m in rr) for j in rr] for i in rr]
     M = lambda i, j: sum(Q[i][m] * N[j][m] for m in rr)  # noqa: E731
-    t234 = safe_atan2(M(0, 2) - M(2, 0), M(0, 0) + M(2, 2), 0.0)
+    t234_reg = safe_atan2(M(0, 2) - M(2, 0), M(0, 0) + M(2, 2), 0.0)
+    # Wrist singular: joints 2, 3, 4 and 6 are parallel, θ234 + θ6 is fixed and θ234 turns the forearm's
+    # offset c4 about W. Convention: the θ234 that puts where axes 4 and 5 meet at the distance
+    # max(c2, k) from joint 2's axis (the middle of the 2R's reachable annulus) or as near it as the
+    # circle of radius |c4| about W allows; the wrist branches take the two such points.
+    k = jnp.sqrt(P.a2 * P.a2 + P.c3 * P.c3)
+    wpx, wpz = c1 * wx + s1 * wy - P.a1, wz - P.c1
+    Dw = safe_sqrt(wpx * wpx + wpz * wpz)
+    c4a = jnp.abs(P.c4)
+    D_aim = jnp.clip(jnp.maximum(P.c2, k), jnp.abs(Dw - c4a), Dw + c4a)
+    alpha = safe_acos((Dw * Dw + c4a * c4a - D_aim * D_aim) / jnp.maximum(2.0 * c4a * Dw, TINY))
+    ang_e = safe_atan2(wpx, wpz, 0.0) + wrist_sign * alpha  # direction of c4·axis 5
+    t234_sing = ang_e + jnp.where(P.c4 >= 0, 0.0, jnp.pi) - beta
+    # θ6 = the angle about axis 6 of Z = Rot5ᵀ Ry(θ234)ᵀ Q
+    cs, ss = jnp.cos(t234_sing), jnp.sin(t234_sing)
+    Y = [[cs * Q[0][j] - ss * Q[2][j] for j in rr], Q[1], [ss * Q[0][j] + cs * Q[2][j] for j in rr]]
+    Z = [[sum(R5[m][i] * Y[m][j] for m in rr) for j in rr] for i in rr]
+    vee = (Z[2][1] - Z[1][2], Z[0][2] - Z[2][0], Z[1][0] - Z[0][1])
+    t6_sing = safe_atan2(sum(u6[j] * vee[j] for j in rr), Z[0][0] + Z[1][1] + Z[2][2] - 1.0, 0.0)
+    t6 = jnp.where(sing, t6_sing, t6_reg)
+    t234 = jnp.where(sing, t234_sing, t234_reg)
     # θ2, θ3: planar 2R from joint 2's axis to where axes 4 and 5 meet (x-z plane of the turned base)
     dx = c1 * wx + s1 * wy - P.a1 - P.c4 * jnp.sin(t234 + beta)
     dz = wz - P.c1 - P.c4 * jnp.cos(t234 + beta)
     D2 = dx * dx + dz * dz
     D = safe_sqrt(D2)
     k2 = P.a2 * P.a2 + P.c3 * P.c3
-    k = jnp.sqrt(k2)
     off2 = P.offsets[1]
     ang3 = jnp.arctan2(P.a2, P.c3)
     elbow = safe_acos((D2 - P.c2 * P.c2 - k2) / (2.0 * P.c2 * k))
-    t3 = off2 - ang3 + _ELBOW_SIGN * elbow
+    t3 = off2 - ang3 + elbow_sign * elbow
     ux = P.c2 * jnp.sin(off2) + k * jnp.sin(ang3 + t3)
     uz = P.c2 * jnp.cos(off2) + k * jnp.cos(ang3 + t3)
     t2 = safe_atan2(dx, dz, 0.0) - safe_atan2(ux, uz, 0.0)
