@@ -575,6 +575,17 @@ def _parse(text: str, is_json: bool, label: str) -> Any:
         raise RegraspInputError(f"not valid YAML: {what}{where}", file=label, fix=fix) from None
 
 
+def parse_document(text: str, label: str, *, is_json: bool = False) -> Any:
+    """The data of a yaml (or json) document, read as task files are read.
+
+    Duplicate keys are refused and YAML aliases bounded (``MAX_TASK_VALUES``); every failure is one
+    `RegraspInputError` naming ``label``. Other files in the task-file style (catalogues) use it.
+    """
+    data = _parse(text, is_json, label)
+    _check_size(data, label)
+    return data
+
+
 def _check_size(data: Any, label: str) -> None:
     """Refuse a parsed file of more than ``MAX_TASK_VALUES`` values or ``MAX_TASK_DEPTH`` levels.
 

@@ -28,6 +28,10 @@ PACKAGE = ROOT / "regrasp_jax"
 # modules the package imports that its main dependencies need not provide, each with its reason
 OPTIONAL_IMPORTS = {
     "IPython": "only in Explorer.show(), which draws into a notebook: the notebook's kernel has it",
+    # regrasp sweep's own extra; without it the command says `pip install "regrasp_jax[sweep]"` (exit 2)
+    "dask": "the sweep extra (regrasp_jax/apps/sweep.py)",
+    "distributed": "the sweep extra (regrasp_jax/apps/sweep.py)",
+    "pyarrow": "the sweep extra (regrasp_jax/apps/sweep.py)",
 }
 
 

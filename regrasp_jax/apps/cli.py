@@ -1,4 +1,4 @@
-"""The ``regrasp`` command: demo, inspect, map, plan, show, layout, explore (docs/cli.md).
+"""The ``regrasp`` command: demo, inspect, map, plan, show, layout, explore, sweep (docs/cli.md).
 
 Exit codes: 0 success (an infeasible plan is a success), 2 bad input (one line on stderr naming the
 file and the problem), 1 internal error, 130 interrupted. The command line owns what a library must
@@ -517,6 +517,13 @@ def cmd_explore(args: argparse.Namespace) -> int:
         explorer.stop()
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``regrasp sweep CATALOGUE --out DIR [--workers N | --scheduler ADDRESS]`` (`apps.sweep`)."""
+    from regrasp_jax.apps.sweep import sweep_command
+
+    return sweep_command(args, **_cache_args(args))
+
+
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "demo": (cmd_demo, "run the paper's Figure 1 scene (L-bracket, PUMA 560, parallel jaw) end to end"),
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
@@ -525,6 +532,7 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "layout": (cmd_layout, "optimise the table point H by gradients on smooth maps, against a grid search"),
     "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
     "explore": (cmd_explore, "serve the cell, its maps and its plan live in the browser (viser)"),
+    "sweep": (cmd_sweep, "every part of a catalogue at every layout, on dask.distributed (results.parquet)"),
 }
 
 
@@ -609,6 +617,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--animate", action="store_true", help="write plan_animation.gif of a regrasp-plan/2's motions"
     )
+    p = sub.add_parser("sweep", help=COMMANDS["sweep"][1])
+    p.add_argument("catalogue", help="catalogue file (.yaml): the cell, the layouts and the parts")
+    p.add_argument(
+        "--out", metavar="DIR", required=True, help="folder for results.parquet, rows/ and the pictures"
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local cluster of N worker processes (default: the cores, at most 4)",
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="an existing dask scheduler, e.g. tcp://host:8786"
+    )
+    p.add_argument("--no-pictures", action="store_true", help="write results.parquet only (no sweep_*.png)")
+    p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
     for sp in sub.choices.values():  # --debug anywhere on the line
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser

@@ -675,6 +675,30 @@ def search(rows: GraspRows, start: Endpoint, goal: Endpoint, *, max_regrasps: in
     )
 
 
+def class_regrasps(rows: GraspRows, *, max_regrasps: int | None = None) -> Int[np.ndarray, "n_grasp n_grasp"]:
+    """Fewest table put-downs from each grasp class to each other, any ϑ at either end; −1: not joined.
+
+    out[a, b] is what `search` answers from ``{a: any angle}`` to ``{b: any angle}``, for every ordered
+    pair at once: one backward chain per goal class b (the search's own levels, run until nothing is
+    new or ``max_regrasps``), class a's count being the first level that holds one of its rows.
+    The diagonal is 0. rows: the grid (n_grasp, n_place, n_theta, n_phi) and exact rows.
+    """
+    ix = _Index.build(rows)
+    n_grasp, _, n_theta, _ = rows.shape
+    limit = n_grasp * n_theta + rows.n_extra + 1 if max_regrasps is None else int(max_regrasps)
+    never = np.iinfo(np.int64).max
+    out = np.full((n_grasp, n_grasp), -1, dtype=np.int64)
+    for b in range(n_grasp):
+        cl = _chain(ix, _seed(ix, Endpoint({b: IntervalSet.full()})), None, limit)
+        first = np.where(cl.row_lev >= 0, cl.row_lev, never).min(axis=1)
+        for k in np.flatnonzero(cl.x_lev >= 0):  # exact rows count for their class too
+            c = int(rows.extra_class[k])
+            first[c] = min(int(first[c]), int(cl.x_lev[k]))
+        out[:, b] = np.where(first < never, first, -1)
+        out[b, b] = 0
+    return out
+
+
 def _diagnose(
     rows: GraspRows,
     start: Endpoint,
@@ -776,5 +800,6 @@ __all__ = [
     "SearchResult",
     "Step",
     "brute_force_bfs",
+    "class_regrasps",
     "search",
 ]
