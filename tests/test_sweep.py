@@ -284,3 +284,15 @@ def test_cli_exit_codes(client, catalogue_file, swept, tmp_path, monkeypatch, ca
     assert main(["sweep", str(catalogue_file), "--out", str(tmp_path / "o3")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'pip install "regrasp_jax[sweep]"' in err[0], err
+
+
+def test_the_shipped_catalogue_loads():
+    """scripts/catalogues/ (scripts/make_catalogue.py): at least 20 real mesh files, some in millimetres."""
+    catalogue = load_catalogue(
+        Path(__file__).resolve().parent.parent / "scripts" / "catalogues" / "catalogue.yaml"
+    )
+    assert len(catalogue.parts) >= 20 and len(catalogue.layouts) >= 2
+    suffixes = {Path(p.name).suffix for p in catalogue.parts}
+    assert suffixes == {".stl", ".off"}
+    assert any(p.task.object_scale == 0.001 for p in catalogue.parts)
+    assert all(Path(p.name).stat().st_size < 20_000 for p in catalogue.parts)
