@@ -296,3 +296,21 @@ def test_the_shipped_catalogue_loads():
     assert suffixes == {".stl", ".off"}
     assert any(p.task.object_scale == 0.001 for p in catalogue.parts)
     assert all(Path(p.name).stat().st_size < 20_000 for p in catalogue.parts)
+
+
+def test_class_regrasps_equal_the_brute_force_oracle():
+    """`class_regrasps` (all ordered pairs at once) against `brute_force_bfs` pair by pair, random grids."""
+    from regrasp_jax.planning.search import class_regrasps
+
+    rng = np.random.default_rng(7)
+    for density in (0.02, 0.05, 0.15):
+        grid = rng.random((5, 3, 8, 8)) < density
+        counts = class_regrasps(GraspRows(grid=grid))
+        for a in range(5):
+            for b in range(5):
+                want = (
+                    0
+                    if a == b
+                    else brute_force_bfs(grid, [(a, t) for t in range(8)], [(b, t) for t in range(8)])
+                )
+                assert counts[a, b] == (-1 if want is None else want), (density, a, b)
