@@ -1,11 +1,15 @@
 """Benchmark of the feasibility map kernel, one run, one table.
 
 The demo task's full map (scripts/tasks/l_bracket_fig1.yaml, every pair, 360 x 360) through
-- ``fast f32`` / ``fast f64``: ``grid.compute_map`` (the product), whole map, cold (compile) then warm,
-  twice, each in a fresh process sharing one new persistent compilation cache folder: the first compiles
-  from nothing (``compile cold``), the second finds the compiled kernels on disk (``compile warm``);
+- ``fast f32`` / ``fast f64`` / ``f64 by recheck``: ``grid.compute_map`` (the product), whole map, cold
+  (compile) then warm (best of ``WARM_RUNS``), twice, each in a fresh process sharing one new persistent
+  compilation cache folder: the first compiles from nothing (``compile cold``), the second finds the
+  compiled kernels on disk (``compile warm``). ``fast f64`` runs in float64 throughout; ``f64 by recheck``
+  (what a float64 map is by default) runs the fused tests in float32 and re-decides in float64 the
+  cells within float32's band of a threshold, and its verdicts are compared with ``fast f64``'s, cell
+  for cell;
 - ``naive JAX``: the reference predicate ``jit(vmap(maps.reference.cell_codes))``, everything per cell
-  and nothing hoisted, on a random sample of cells, extrapolated;
+  and nothing hoisted, on a random sample of cells, extrapolated, in float64 and in float32;
 - ``numpy OPW IK``: scripts/_numpy_ik.py on the sample's flange poses (IK verdicts only), extrapolated;
 - ``pytorch-kinematics``: batched ``PseudoInverseIK`` on a small sample (IK verdicts only), extrapolated,
 with agreement of verdicts against ours. Each variant runs in its own subprocess (peak RSS = its VmHWM).
@@ -29,7 +33,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 TASK = HERE / "tasks" / "l_bracket_fig1.yaml"
 N = 360
-VARIANTS = ("fast32", "fast64", "naive", "numpy_ik", "pk_ik")
+VARIANTS = ("fast32", "fast64", "fast64r", "naive", "naive32", "numpy_ik", "pk_ik")
+FAST = ("fast32", "fast64", "fast64r")
+WARM_RUNS = 5  # warm maps per process, the best counts (the machine is shared: its noise only adds)
 
 
 def machine() -> str:
@@ -139,25 +145,26 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
     import numpy as np
 
     cells_total = None
-    if name in ("fast32", "fast64"):
+    if name in FAST:
         from regrasp_jax.maps import grid
         from regrasp_jax.maps.driver import enable_compilation_cache
 
-        model, mm, layout = _setup(name == "fast64")
+        model, mm, layout = _setup(name != "fast32")
+        recheck = name != "fast64"
         # in $REGRASP_CACHE_DIR: empty (cold) or filled by the cold run (warm)
         enable_compilation_cache(Path(os.environ["REGRASP_CACHE_DIR"]) / "xla")
         log = _compile_log()
         t0 = time.perf_counter()
-        grid.compute_map(mm, layout, N, N, progress=False)
+        grid.compute_map(mm, layout, N, N, progress=False, recheck=recheck)
         cold = time.perf_counter() - t0
         warm = []
-        for _ in range(2):
+        for _ in range(WARM_RUNS):
             t0 = time.perf_counter()
-            fmap = grid.compute_map(mm, layout, N, N, progress=False)
+            fmap = grid.compute_map(mm, layout, N, N, progress=False, recheck=recheck)
             warm.append(time.perf_counter() - t0)
         t = min(warm)
         cells_total = fmap.rejected_by.size
-        np.save(f"/tmp/bench_{name}_codes.npy", fmap.rejected_by)
+        np.save(Path(os.environ["REGRASP_BENCH_OUT"]) / f"{name}_codes.npy", fmap.rejected_by)
         return {
             "cells_per_s": cells_total / t,
             "map_s": t,
@@ -166,10 +173,10 @@ def run_variant(name: str, sample: int, pk_sample: int) -> dict:
             "n": cells_total,
             "breakdown": log.table(),
         }
-    model, mm, layout = _setup(True)  # the references run in float64
+    model, mm, layout = _setup(name != "naive32")  # the other references run in float64
     cells_total = mm.n_grasp * mm.n_place * N * N
     cells = _sample_cells(mm, sample)
-    if name == "naive":
+    if name in ("naive", "naive32"):
         from regrasp_jax.maps import reference as ref
 
         k = ref.ReferenceCells(mm, layout)
@@ -232,8 +239,10 @@ def _extrapolated(per_cell: float, cells_total: int, n: int, agree: float) -> di
 
 LABELS = {
     "fast32": "fast kernel, float32 (grid.compute_map)",
-    "fast64": "fast kernel, float64",
+    "fast64": "fast kernel, float64 throughout",
+    "fast64r": "fast kernel, float64 by float32 recheck",
     "naive": "naive JAX jit(vmap(cell)), float64",
+    "naive32": "naive JAX jit(vmap(cell)), float32",
     "numpy_ik": "numpy OPW IK only, float64",
     "pk_ik": "pytorch-kinematics PseudoInverseIK only",
 }
@@ -256,6 +265,7 @@ def main() -> None:
     print(f"task: {TASK.name}, all pairs, {N} x {N}; peak RSS per variant (own subprocess)")
     res = {}
     warm_cache: dict[str, dict] = {}
+    out_dir = Path(tempfile.mkdtemp(prefix="regrasp-bench-out-"))  # each variant's map codes
     for v in args.only.split(","):
         cmd = [
             sys.executable,
@@ -274,7 +284,8 @@ def main() -> None:
                 if k not in ("REGRASP_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")
             }
             env["REGRASP_CACHE_DIR"] = cache  # a new, empty cache: the first run compiles everything
-            runs = 2 if v in ("fast32", "fast64") else 1
+            env["REGRASP_BENCH_OUT"] = str(out_dir)
+            runs = 2 if v in FAST else 1
             for k in range(runs):
                 out = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
                 if out.returncode != 0:
@@ -302,6 +313,20 @@ def main() -> None:
         )
     if "fast32" in res and "fast64" in res:
         print(f"float64 / float32 map time: {res['fast64']['map_s'] / res['fast32']['map_s']:.2f}")
+    if "fast32" in res and "fast64r" in res:
+        speed = res["fast32"]["map_s"] / res["fast64r"]["map_s"]
+        print(f"float64 by recheck: {speed:.2f}x the speed of float32", end="")
+        if "fast64" in res:
+            import numpy as np
+
+            a, b = (np.load(out_dir / f"{v}_codes.npy") for v in ("fast64r", "fast64"))
+            print(
+                f"; verdicts equal to float64 throughout in {int((a == b).sum())} of {a.size} cells", end=""
+            )
+        print()
+    for v in ("naive", "naive32"):
+        if "fast32" in res and v in res:
+            print(f"fast float32 / {LABELS[v]}: {res[v]['map_s'] / res['fast32']['map_s']:.0f}x")
     print("compile s = first map - warm map in one process, from an empty persistent compilation cache;")
     print("warm-cache = the same in a second process, its kernels loaded from that cache (tracing remains).")
     print("map s of sampled variants = cost per sampled cell × all cells (naive: + its (i, ϑ) part stage);")

@@ -13,10 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from regrasp_jax import frames
 from regrasp_jax.kinematics import opw as OPW
-from regrasp_jax.maps import grid
+from regrasp_jax.maps import driver, grid
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
@@ -24,7 +26,6 @@ from regrasp_jax.task import load_task
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
 DEMO = TASKS / "l_bracket_fig1.yaml"
-N_DEMO = 36  # θ and φ samples of the demo comparison
 N_RANDOM = 24  # and of the random tasks
 ZERO_TOL = {jnp.float64: 1e-9, jnp.float32: 1e-4}  # m / rad: a margin this close to 0 is round-off
 MAX_DIFFER = 3  # cells allowed to differ per map (only at such margins)
@@ -67,17 +68,6 @@ def _compare(mm, layout, n):
     ]
     assert len(idx) <= MAX_DIFFER
     return fmap, codes
-
-
-@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
-def test_fast_map_equals_naive_on_the_demo(dtype):
-    model = load_model(load_task(DEMO))
-    mm = mtypes.map_model(model)
-    _, codes = _compare(mm, mtypes.layout_of(model, dtype), N_DEMO)
-    # every constraint decides some cells
-    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE} <= set(
-        np.unique(codes).tolist()
-    )
 
 
 @pytest.mark.parametrize(("task", "seed"), [("t_part.yaml", 1), ("u_channel.yaml", 2), ("wedge.yaml", 3)])
@@ -133,22 +123,60 @@ def _random_table_point(model, seed: int) -> np.ndarray:
     return H
 
 
-@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+PRECISIONS = {  # the layout's dtype, and whether a float64 map is float32 re-decided (recheck)
+    "float64": (jnp.float64, False),
+    "float64-by-recheck": (jnp.float64, True),
+    "float32": (jnp.float32, True),
+}
+
+
+@pytest.mark.parametrize("precision", list(PRECISIONS))
 @pytest.mark.parametrize("seed", [None, 21, 22], ids=["demo", "random-21", "random-22"])
-def test_fused_equals_reference_cell_for_cell(dtype, seed):
+def test_fused_equals_reference_cell_for_cell(precision, seed):
     """The fused map and the reference predicate give the same code and branch in EVERY cell.
 
     On the demo task at its own table point and at two random table points, in each precision: the
     fused kernel re-decides its close calls through the reference, so not one cell may differ.
     """
+    dtype, recheck = PRECISIONS[precision]
     model = load_model(load_task(DEMO))
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
     if seed is not None:
         H = _random_table_point(model, seed)
         layout = mtypes.Layout(jnp.asarray(H, dtype=dtype), layout.table_center, layout.T_world_root)
-    fmap = grid.compute_map(mm, layout, N_RANDOM, N_RANDOM, progress=False)
+    fmap = grid.compute_map(mm, layout, N_RANDOM, N_RANDOM, progress=False, recheck=recheck)
     codes, branch = ref.reference_map(mm, layout, N_RANDOM, N_RANDOM)
     np.testing.assert_array_equal(fmap.rejected_by, codes)
     np.testing.assert_array_equal(fmap.branch, branch)
     assert len(np.unique(codes)) >= 3  # the comparison decides between several constraints
+    if seed is None:  # at the demo's own table point every constraint decides some cells
+        assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.IK, mtypes.ARM_TABLE} <= set(
+            np.unique(codes).tolist()
+        )
+
+
+@settings(max_examples=4, deadline=None, derandomize=True)
+@given(
+    task=st.sampled_from(["l_bracket_fig1.yaml", "t_part.yaml", "wedge.yaml"]),
+    seed=st.integers(0, 2**16),
+)
+def test_float64_by_recheck_equals_the_float64_map(task, seed):
+    """float32 fused tests with float64 thresholds, close calls re-decided in float64: the float64 map.
+
+    Cell for cell, code and branch, against the map computed in float64 throughout, at a random table
+    point; and the float64 map did run its fused kernel in float32 (the check is not vacuous).
+    """
+    model = load_model(load_task(TASKS / task))
+    mm = mtypes.map_model(model)
+    base = mtypes.layout_of(model, jnp.float64)
+    layout = mtypes.Layout(
+        jnp.asarray(_random_table_point(model, seed)), base.table_center, base.T_world_root
+    )
+    assert driver.fast_precision(mm, jnp.float64) == np.float32
+    full = grid.compute_map(mm, layout, N_RANDOM, N_RANDOM, progress=False, recheck=False)
+    rechecked = grid.compute_map(mm, layout, N_RANDOM, N_RANDOM, progress=False)
+    assert "cells_for_float64" in driver.kernels_for(mm).names()
+    np.testing.assert_array_equal(rechecked.rejected_by, full.rejected_by)
+    np.testing.assert_array_equal(rechecked.branch, full.branch)
+    assert (full.rejected_by == 0).any() and (full.rejected_by != 0).any()

@@ -175,8 +175,9 @@ def test_row_hand_table_shortcuts_agree_with_every_cell(mm, layout, shifted_layo
     lay = layout if where == "task" else shifted_layout
     i, j, t = _rows(mm)
     phi = frames.grid_angles(N)
+    tables = fused.fused_tables(mm)
     status = np.asarray(
-        jax.jit(jax.vmap(lambda a, b, th: fused.row_hand_table(mm, lay, a, b, th)))(
+        jax.jit(jax.vmap(lambda a, b, th: fused.row_hand_table(mm, tables, lay, a, b, th)))(
             jnp.asarray(i), jnp.asarray(j), jnp.asarray(t)
         )
     )

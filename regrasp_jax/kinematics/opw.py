@@ -424,18 +424,29 @@ def opw_trig(K: OPWConstants, R_bt, p_bt, dtype, band: float | None = None) -> d
 
 
 def opw_trig_variant(
-    K: OPWConstants, R_bt, p_bt, dtype, sigma, e, band: float | None = None
+    K: OPWConstants,
+    R_bt,
+    p_bt,
+    dtype,
+    sigma,
+    e,
+    band: float | None = None,
+    sing_eps: float | None = None,
+    resolve: float = 0.0,
 ) -> dict[str, Any]:
     """``opw_trig`` for one shoulder (σ = +1, −1) and elbow (e = +1, −1) variant: its two wrist branches.
 
     σ and e may be traced scalars, so one traced copy of this function serves all four variants (a
     ``lax.map`` over them keeps the map kernel's program small). Returns ``valid``: 2 bool arrays, the
     wrist flip 0 and 1 (branch 4·wrist + 2·shoulder + elbow), ``trig``: their six (cos, sin) pairs, and
-    ``close`` as ``opw_trig``.
+    ``close`` as ``opw_trig``. ``sing_eps``: the wrist singularity's threshold (default ``dtype``'s);
+    with a ``band``, a wrist with sin θ5 below ``resolve`` is a close call too (``dtype`` cannot resolve
+    θ4 and θ6 there to the accuracy of a finer precision's verdict).
     """
     cl = CloseCalls(band)
     tiny = jnp.asarray(TINY, dtype=dtype)
-    _, _, sing_eps = ik_tolerances(dtype)
+    if sing_eps is None:
+        sing_eps = ik_tolerances(dtype)[2]
     sq = lambda x: jnp.sqrt(jnp.maximum(x, tiny))  # noqa: E731
     cx = p_bt[0] - K.c4 * R_bt[0][2]
     cy = p_bt[1] - K.c4 * R_bt[1][2]
@@ -488,6 +499,8 @@ def opw_trig_variant(
     w21 = s23 * X[1] + c23 * Z[1]
     sb = sq(w02 * w02 + w12 * w12)
     sing = ~cl.slack(sb - sing_eps)
+    if band is not None and resolve > sing_eps:
+        cl.flag = cl.flag | (sb < resolve)
     n5 = 1.0 / sq(sb * sb + w22 * w22)
     cos5, sin5 = w22 * n5, sb * n5
     inv_sb = 1.0 / sb

@@ -30,6 +30,7 @@ from regrasp_jax.maps import fused, persist
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED, FusedTables
 from regrasp_jax.maps.types import CONTACT_AREA, HAND_OBJECT, HAND_TABLE, Layout, MapModel
+from regrasp_jax.tolerances import close_call_band
 
 MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (the peak is a few of these)
 
@@ -119,6 +120,10 @@ class KernelCache:
             named.__name__ = named.__qualname__ = name  # names it in JAX's compile logs and cache files
             self._jitted[name] = persist.StoredKernel(name, named, self._digest_with(fn), compiler_options())
         return self._jitted[name]
+
+    def names(self) -> list[str]:
+        """The names of the kernels made so far."""
+        return list(self._jitted)
 
     def kernel(self, name: str) -> persist.StoredKernel:
         """The kernel made by ``jitted(name, ...)`` (KeyError before)."""
@@ -294,10 +299,15 @@ def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BU
     return max(n_dev, (rows // n_dev) * n_dev)
 
 
-def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np.ndarray:
-    """(n,) bool: ``hand_object_margin(mm, i, ϑ) > 0``, close calls through that function itself."""
+def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: Any = None) -> np.ndarray:
+    """(n,) bool: ``hand_object_margin(mm, i, ϑ) > 0`` in ``dtype``, close calls through that function itself.
+
+    ``fast``: the precision of the fast test (default ``dtype``); its close calls are re-decided in ``dtype``.
+    """
     n = len(i)
     chunk = HAND_OBJECT_CHUNK
+    decide = jnp.dtype(dtype).name
+    dtype = decide if fast is None else fast
     name = jnp.dtype(dtype).name
     kc = kernels_for(mm)
     tables = kc.tables
@@ -326,17 +336,20 @@ def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> np.
     idx = np.flatnonzero(close)
     if len(idx):
         ho = kernels_for(mm).jitted(
-            f"hand_object_{name}",
-            lambda m, a_, t_: jax.vmap(lambda a, t: ref.hand_object_margin(m, a, t, dtype))(a_, t_),
+            f"hand_object_{decide}",
+            lambda m, a_, t_: jax.vmap(lambda a, t: ref.hand_object_margin(m, a, t, decide))(a_, t_),
         )
-        ok[idx] = np.asarray(ho(host(i[idx], np.int32), host(theta[idx], dtype))) > 0
+        ok[idx] = np.asarray(ho(host(i[idx], np.int32), host(theta[idx], decide))) > 0
     return ok
 
 
-def grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+def grasp_verdicts(
+    mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(1), (2) of (class, ϑ) pairs (n,): hand clear of the part, pad area reached (bool each).
 
-    Computed once per distinct pair (a map's rows repeat each (i, ϑ) for every placement).
+    Computed once per distinct pair (a map's rows repeat each (i, ϑ) for every placement); ``fast``
+    as `hand_object_ok`.
     """
     pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
@@ -348,8 +361,9 @@ def grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tup
         for cls in np.unique(pi):
             sel = pi == cls
             area_ok[sel] = mm.model.grasps.area_ok(int(cls), pt[sel])
-        return {"hand_object": hand_object_ok(mm, pi, pt, dtype), "area_ok": area_ok}
+        return {"hand_object": hand_object_ok(mm, pi, pt, dtype, fast), "area_ok": area_ok}
 
+    # the verdicts are those of ``dtype`` whatever the fast precision: one entry serves both
     key = hashlib.sha256(pairs.tobytes() + jnp.dtype(dtype).name.encode()).hexdigest()
     found = kernels_for(mm).result("verdicts", key, compute)
     hand_object, area_ok = found["hand_object"], found["area_ok"]
@@ -357,13 +371,14 @@ def grasp_verdicts(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype) -> tup
 
 
 def row_stage(
-    mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray
+    mm: MapModel, layout: Layout, i: np.ndarray, j: np.ndarray, theta: np.ndarray, decide: Any = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The tests of rows (i, j, ϑ) that do not depend on φ: row codes (n_row,) uint8 and hand-table status.
 
     Codes: hand-object and contact area on the distinct (i, ϑ), then the hand against the table top
     (``HAND_TABLE`` where the row test blocks every φ); 0 leaves the row to the cell stage. Status
-    (n_row,) uint8: ``ROW_CLEAR``, ``ROW_BLOCKED`` or ``ROW_UNDECIDED`` (checked per cell).
+    (n_row,) uint8: ``ROW_CLEAR``, ``ROW_BLOCKED`` or ``ROW_UNDECIDED`` (checked per cell). ``decide``:
+    the precision of the verdicts when the layout's is only that of the fast tests (`fast_precision`).
     """
     dtype = layout.table_point.dtype
     i = np.asarray(i, dtype=np.int32)
@@ -371,13 +386,19 @@ def row_stage(
     codes = np.zeros(len(i), dtype=np.uint8)
     if len(i) == 0:
         return codes, codes.copy()
-    hand_object, area_ok = grasp_verdicts(mm, i, theta, dtype)
+    if decide is None or jnp.dtype(decide) == jnp.dtype(dtype):
+        hand_object, area_ok = grasp_verdicts(mm, i, theta, dtype)
+    else:
+        hand_object, area_ok = grasp_verdicts(mm, i, theta, decide, fast=dtype)
     codes[~hand_object] = HAND_OBJECT
     codes[hand_object & ~area_ok] = CONTACT_AREA
-    rh = kernels_for(mm).jitted(
-        "row_hand_table",
+    kc = kernels_for(mm)
+    tables = kc.tables
+    band = close_call_band(dtype)
+    rh = kc.jitted(
+        f"row_hand_table_{jnp.dtype(dtype).name}",
         lambda m, *args: jax.vmap(
-            lambda a, b, t, lay: fused.row_hand_table(m, lay, a, b, t), (0, 0, 0, None)
+            lambda a, b, t, lay: fused.row_hand_table(m, tables, lay, a, b, t, band), (0, 0, 0, None)
         )(*args),
     )
     n = bucket(len(i))
@@ -405,12 +426,19 @@ def compute_rows(
     progress: bool = True,
     desc: str = "map",
     stage: tuple[np.ndarray, np.ndarray] | None = None,
+    recheck: bool = True,
 ) -> Rows:
     """Per-cell codes for arbitrary rows (i, j, ϑ) over the φ samples, all constraints applied.
 
-    ``stage``: these rows' ``row_stage`` when the caller has it already (it does not depend on φ).
+    The verdicts are those of the layout's precision. ``stage``: these rows' ``row_stage`` when the
+    caller has it already (it does not depend on φ). ``recheck``: a float64 map of an arm with the fused
+    kernel runs that kernel in float32 and re-decides in float64 the cells within float32's band of a
+    threshold (`fast_precision`); False runs it in float64 throughout (the same verdicts, slower).
     """
-    dtype = layout.table_point.dtype
+    decide = layout.table_point.dtype
+    dtype = fast_precision(mm, decide) if recheck else decide
+    rechecked = jnp.dtype(dtype) != jnp.dtype(decide)
+    fast_layout = layout_as(layout, dtype) if rechecked else layout
     n_row, n_phi = len(i), len(phi)
     i = np.asarray(i, dtype=np.int32)
     j = np.asarray(j, dtype=np.int32)
@@ -424,7 +452,7 @@ def compute_rows(
     mesh = device_mesh()
     rows_sharding = NamedSharding(mesh, PartitionSpec("rows"))
 
-    row_codes, status = row_stage(mm, layout, i, j, theta) if stage is None else stage
+    row_codes, status = row_stage(mm, fast_layout, i, j, theta, decide) if stage is None else stage
     codes[:] = row_codes[:, None]
     alive = row_codes == 0
     c_phi = host(np.cos(phi), dtype)
@@ -462,7 +490,7 @@ def compute_rows(
         "hand_table_cells",
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
     )
-    cell_fn = cells_kernel(mm)
+    cell_fn = cells_kernel(mm, decide if rechecked else None)
     for idx, hand in todo:
         if hand:
             fn = hand_fn
@@ -479,7 +507,7 @@ def compute_rows(
                 jax.device_put(host(j[padded], np.int32), rows_sharding),
                 jax.device_put(host(theta[padded], dtype), rows_sharding),
             ]
-            pending.append((sel, hand, fn(*args, layout, c_phi, s_phi)))  # dispatched, not waited for
+            pending.append((sel, hand, fn(*args, fast_layout, c_phi, s_phi)))  # dispatched, not waited for
             if len(pending) > IN_FLIGHT:
                 collect(*pending.pop(0))
     for item in pending:
@@ -501,16 +529,21 @@ def compute_rows(
     return Rows(i, j, theta, codes, branch)
 
 
-def cells_kernel(mm: MapModel) -> Callable[..., Any]:
+def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
     The fused kernel for an OPW arm; for an arm of another IK family, the reference predicate per cell
     (`maps.reference.cell_codes`, exact and slower), never a kernel that assumes a closed form it lacks.
+    ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
+    layout's own).
     """
     kc = kernels_for(mm)
     tables = kc.tables
     if tables.opw is not None:
-        return kc.jitted("cells", lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s))
+        name = "cells" if decide is None else f"cells_for_{jnp.dtype(decide).name}"
+        return kc.jitted(
+            name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
+        )
 
     def reference_rows(m, a, b, t, lay, c, s):
         phi = jnp.arctan2(s, c)
@@ -520,6 +553,28 @@ def cells_kernel(mm: MapModel) -> Callable[..., Any]:
         return code, branch, jnp.zeros(code.shape, dtype=bool)
 
     return kc.jitted("cells_reference", reference_rows)
+
+
+def fast_precision(mm: MapModel, dtype: Any) -> Any:
+    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW arm.
+
+    Every fast float32 test reports the cells it decides within ``CLOSE_CALL_F32`` of a float64
+    threshold (and the wrist within float32's resolution of its singularity), and those cells are
+    re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
+    the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
+    """
+    if jnp.dtype(dtype) == jnp.float64 and kernels_for(mm).tables.opw is not None:
+        return np.dtype(np.float32)
+    return jnp.dtype(dtype)
+
+
+def layout_as(layout: Layout, dtype: Any) -> Layout:
+    """``layout`` with arrays of ``dtype``, converted on the host (no one-op kernels)."""
+    # numpy leaves: a kernel takes them as it takes device arrays
+    arrays: list[Any] = [
+        host(x, dtype) for x in (layout.table_point, layout.table_center, layout.T_world_root)
+    ]
+    return Layout(*arrays)
 
 
 def flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -23,7 +23,7 @@ from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, joint_trig, opw
 from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
-from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band
+from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
 
 ROW_UNDECIDED, ROW_CLEAR, ROW_BLOCKED = 0, 1, 2
 
@@ -39,31 +39,68 @@ def row_frames(mm: MapModel, i, j, theta, dtype):
     return T_rest_object @ ref.T_object_flange_at(mm, i, theta, dtype)
 
 
-def row_hand_table(mm: MapModel, layout: Layout, i, j, theta):
+def hand_corner_table(mm: MapModel) -> np.ndarray:
+    """Every hand box corner of every class, in the terms of the object frame at ϑ (float64 numpy).
+
+    The three hand states of `maps.reference.hand_boxes` per class (closed on the part, opened, opened
+    and backed off), their 8 corners each; in the hand frame of class i at ϑ ([c·u + s·v, c·v − s·u, w |
+    C], ``grasps.hand_frame``) a corner at hand coordinates (x, y, z) is at P0 + cos ϑ·Pc + sin ϑ·Ps with
+    P0 = C + z·w, Pc = x·u + y·v, Ps = x·v − y·u. Returns (n_grasp, 3, 3, K): P0, Pc, Ps, then the
+    coordinate, of K corners.
+    """
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    T_fb = np.asarray(mm.T_flange_box, dtype=np.float64)
+    half = np.asarray(mm.box_half, dtype=np.float64)
+    sign = np.asarray(mm.box_open_sign, dtype=np.float64)
+    k, i_axis = np.asarray(mm.hand_k, dtype=np.float64), np.asarray(mm.hand_i, dtype=np.float64)
+    T_hf = np.asarray(mm.T_hand_flange, dtype=np.float64)
+    T_og = np.asarray(mm.T_object_grasp, dtype=np.float64)
+    out = np.empty((mm.n_grasp, 3, 3, 3 * len(half) * 8))
+    for g in range(mm.n_grasp):
+        width = float(mm.widths[g])
+        opened = min(width + 2.0 * mm.retreat, mm.max_opening)
+        corners = []
+        for w, back in ((width, 0.0), (opened, 0.0), (opened, mm.retreat)):
+            for b in range(len(half)):
+                T = T_fb[b].copy()
+                T[:3, 3] += 0.5 * w * sign[b] * k - back * i_axis
+                local = signs * half[b][None, :]
+                corners.append(local @ T[:3, :3].T + T[:3, 3])  # flange frame
+        c_flange = np.concatenate(corners)
+        x, y, z = (c_flange @ T_hf[:3, :3].T + T_hf[:3, 3]).T  # hand frame
+        u, v, w_, C = T_og[g, :3, 0], T_og[g, :3, 1], T_og[g, :3, 2], T_og[g, :3, 3]
+        out[g, 0] = C[:, None] + w_[:, None] * z[None, :]
+        out[g, 1] = u[:, None] * x[None, :] + v[:, None] * y[None, :]
+        out[g, 2] = v[:, None] * x[None, :] - u[:, None] * y[None, :]
+    return out
+
+
+def row_hand_table(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, band: float = 0.0):
     """Row status of the hand against the table: clear for every φ, blocked for every φ, or undecided.
 
     In the rest frame the table top is z = 0 and φ turns about the z axis, so the lowest hand corner and
-    the widest horizontal reach of the hand around H do not depend on φ.
+    the widest horizontal reach of the hand around H do not depend on φ. A row whose tests come within
+    ``band`` (m) of their thresholds is undecided: its cells are tested one by one, with close calls.
     """
     dtype = layout.table_point.dtype
-    T_rest_flange = row_frames(mm, i, j, theta, dtype)
-    T_boxes, halves = ref.hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
-    signs = jnp.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=dtype)
-
-    def corners(T_fb, h):
-        T = T_rest_flange @ T_fb
-        return (signs * h[None, :]) @ T[:3, :3].T + T[None, :3, 3]
-
-    pts = jax.vmap(corners)(T_boxes, halves).reshape(-1, 3)
-    lowest = jnp.min(pts[:, 2])
-    reach = jnp.sqrt(jnp.max(pts[:, 0] ** 2 + pts[:, 1] ** 2))
+    corners = jnp.asarray(tables.hand_corners, dtype=dtype)[i]  # (3, 3, K): P0, Pc, Ps by coordinate
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    R_j = jnp.asarray(mm.R_rest, dtype=dtype)[j]
+    H_j = jnp.asarray(mm.H_object, dtype=dtype)[j]
+    # from H, in the object frame, per coordinate (K,)
+    d = [corners[0, m] + c * corners[1, m] + s * corners[2, m] - H_j[m] for m in range(3)]
+    x, y, z = (R_j[k, 0] * d[0] + R_j[k, 1] * d[1] + R_j[k, 2] * d[2] for k in range(3))  # rest frame
+    lowest = jnp.min(z)
+    reach = jnp.sqrt(jnp.max(x * x + y * y))
     H = layout.table_point
     half = 0.5 * jnp.asarray(mm.table_size, dtype=dtype) + mm.clearance
     inside = jnp.min(
         jnp.concatenate([H[:2] - (layout.table_center - half), (layout.table_center + half) - H[:2]])
     )
-    clear = lowest >= mm.clearance
-    blocked = (~clear) & (reach <= inside) & (lowest + H[2] >= -mm.clearance)
+    clear = lowest >= mm.clearance + band
+    blocked = (
+        (lowest < mm.clearance - band) & (reach <= inside - band) & (lowest + H[2] >= -mm.clearance + band)
+    )
     return jnp.where(clear, ROW_CLEAR, jnp.where(blocked, ROW_BLOCKED, ROW_UNDECIDED)).astype(jnp.uint8)
 
 
@@ -253,15 +290,20 @@ def point_clear(a, center, half, t, close=None):
     return clear
 
 
-def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
+def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, decide=None):
     """Codes (n_row, n_phi) uint8, branches int8 and close calls (bool) of rows over all φ: IK, arm-table, arm-part.
 
     Everything that does not depend on φ is computed once per row: the flange in the placement's rest
     frame M, and the OPW base-frame tool pose as cos φ·P_c + sin φ·P_s + P_0. IK limits are tested on
     (cos, sin) pairs (``kinematics.opw.opw_trig``); link capsules that only the shoulder and elbow move are placed
-    once per (shoulder, elbow) pair, wrist points that no wrist joint moves once per cell.
+    once per (shoulder, elbow) pair, wrist points that no wrist joint moves once per cell. ``decide``: the
+    precision whose verdicts these are (default: the layout's); computing in a coarser one, the
+    thresholds are ``decide``'s and the close calls its band's (`maps.driver.fast_precision`).
     """
     dtype = layout.table_point.dtype
+    decide = dtype if decide is None else decide
+    # a wrist within the computing precision's resolution of its singularity cannot be told from one
+    sing_eps, resolve = ik_tolerances(decide)[2], ik_tolerances(dtype)[2]
     robot = mm.model.robot
     assert robot is not None
     K = tables.opw
@@ -337,7 +379,7 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
         """IK and the arm's capsules for shoulder se >> 1, elbow se & 1: both wrist branches."""
         sigma = 1.0 - 2.0 * (se >> 1).astype(dtype)
         e = 1.0 - 2.0 * (se & 1).astype(dtype)
-        res = opw_trig_variant(K, R_terms, p_terms, dtype, sigma, e, band)
+        res = opw_trig_variant(K, R_terms, p_terms, dtype, sigma, e, band, sing_eps, resolve)
         close = CloseCalls(band)
         close.flag = res["close"]
         valid, trig = res["valid"], res["trig"]
@@ -518,7 +560,8 @@ class FusedTables:
     """Static tables of the fused kernels for one model, built once (numpy and Python floats).
 
     ``opw``: the arm's OPW constants (None for another IK family: its maps use the reference kernel);
-    ``capsules``: how each link capsule moves (`capsule_plan`); ``hand_object``: `hand_object_tables`.
+    ``capsules``: how each link capsule moves (`capsule_plan`); ``hand_object``: `hand_object_tables`;
+    ``hand_corners``: `hand_corner_table`.
     """
 
     opw: OPWConstants | None
@@ -526,6 +569,7 @@ class FusedTables:
     hand_object_rot: np.ndarray  # (n_box, 3, 3)
     hand_object_samples: np.ndarray  # (n_box, n_grasp, P, 5)
     box_half: np.ndarray  # (n_box, 3)
+    hand_corners: np.ndarray  # (n_grasp, 3, 3, K): `hand_corner_table`
 
 
 def fused_tables(mm: MapModel) -> FusedTables:
@@ -534,4 +578,4 @@ def fused_tables(mm: MapModel) -> FusedTables:
     assert robot is not None
     rot, samples, half = hand_object_tables(mm)
     opw = OPWConstants.of(robot.ik_params) if robot.is_opw else None
-    return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half)
+    return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half, hand_corner_table(mm))

@@ -110,8 +110,9 @@ def compute_map(
     *,
     budget: int = MEMORY_BUDGET,
     progress: bool = True,
+    recheck: bool = True,
 ) -> FeasibilityMap:
-    """The dense map of every (i, j, ϑ_a, φ_b) at this layout."""
+    """The dense map of every (i, j, ϑ_a, φ_b) at this layout, in its precision (``recheck``: `compute_rows`)."""
     t0 = time.perf_counter()
     theta, phi = grid_angles(n_theta), grid_angles(n_phi)
     if mm.n_grasp == 0 or mm.n_place == 0:  # a part the gripper cannot hold, or that rests nowhere: no cells
@@ -128,7 +129,15 @@ def compute_map(
         )
     ii, jj, aa = np.meshgrid(np.arange(mm.n_grasp), np.arange(mm.n_place), np.arange(n_theta), indexing="ij")
     rows = compute_rows(
-        mm, layout, ii.ravel(), jj.ravel(), theta[aa.ravel()], phi, budget=budget, progress=progress
+        mm,
+        layout,
+        ii.ravel(),
+        jj.ravel(),
+        theta[aa.ravel()],
+        phi,
+        budget=budget,
+        progress=progress,
+        recheck=recheck,
     )
     shape = (mm.n_grasp, mm.n_place, n_theta, n_phi)
     T_of = flange_poses(mm, theta)

@@ -109,7 +109,7 @@ def _fused_cells(m: MapModel, layout: Layout, i, j, theta, cos_phi, sin_phi):
 
     def one(a, b, t, c, s):
         code, _branch, close = fused.cells(m, tables, layout, a[None], b[None], t[None], c[None], s[None])
-        status = fused.row_hand_table(m, layout, a, b, t)
+        status = fused.row_hand_table(m, tables, layout, a, b, t, close_call_band(layout.table_point.dtype))
         clear, h_close = fused.hand_table_verdicts(m, layout, a[None], b[None], t[None], c[None], s[None])
         undecided = status == ROW_UNDECIDED
         open_ = status != ROW_BLOCKED
