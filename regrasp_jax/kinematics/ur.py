@@ -239,8 +239,8 @@ def ur_branches(
     r = safe_sqrt(rho2 - P.b * P.b)
     rho_slack = safe_sqrt(rho2) - jnp.abs(P.b)
     phi = safe_atan2(wy, wx, centre[0])
-    th1_pair = jnp.stack([phi - safe_atan2(P.b, r, 0.0), phi - safe_atan2(P.b, -r, jnp.pi)])
-    t1 = th1_pair[_SHOULDER]  # (8,)
+    th1_front, th1_back = phi - safe_atan2(P.b, r, 0.0), phi - safe_atan2(P.b, -r, jnp.pi)
+    t1 = jnp.where(jnp.asarray(_SHOULDER == 1), th1_back, th1_front)  # (8,)
     c1, s1 = jnp.cos(t1), jnp.sin(t1)
     # Q = Rz(-θ1) R_base_tool = Ry(θ234) Rot5 Rot6, rows as (8,) arrays
     Q = [
