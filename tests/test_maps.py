@@ -530,3 +530,18 @@ def test_load_npz_never_raises_on_a_flipped_byte(mm, layout, cache_env):
             for k in got:
                 np.testing.assert_array_equal(got[k], original[k])
     assert not raised, json.dumps(raised[:10])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    a=st.lists(st.integers(0, 4), max_size=40),
+    b=st.lists(st.integers(-(2**62), 2**62), min_size=40, max_size=40),
+)
+def test_unique_pairs_is_numpys_unique_of_the_rows(a, b):
+    """The (class, ϑ bits) pairs of a map's rows: what ``np.unique(axis=0, return_inverse=True)`` gives."""
+    a_, b_ = np.asarray(a, dtype=np.int64), np.asarray(b[: len(a)], dtype=np.int64) % 7  # repeats likely
+    pairs, inverse = driver.unique_pairs(a_, b_)
+    want, want_inverse = np.unique(np.stack([a_, b_], axis=1).reshape(-1, 2), axis=0, return_inverse=True)
+    np.testing.assert_array_equal(pairs.reshape(-1, 2), want)
+    np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
+    np.testing.assert_array_equal(pairs[inverse].reshape(-1, 2), np.stack([a_, b_], axis=1).reshape(-1, 2))

@@ -291,3 +291,48 @@ def test_pads_off_the_faces_from_a_bug_in_grasps_py_fail_verification(monkeypatc
     assert "grasp 0: finger+ touches the part: the finger+ pad does not touch the part" in message
     assert "2.000 mm in front of the pad face" in message
     assert "grasp 0: width" in message
+
+
+# --------------------------------------------------------------------------------------------------
+# The verifier's box gap against fcl
+
+
+SAT_TOL = 1e-9  # m: a gap this close to 0 is a touching pair, whose verdict is round-off
+
+
+def _random_pose(rng: np.random.Generator, spread: float) -> np.ndarray:
+    q = rng.normal(size=4)
+    T = np.eye(4)
+    T[:3, :3] = trimesh.transformations.quaternion_matrix(q / np.linalg.norm(q))[:3, :3]
+    T[:3, 3] = rng.uniform(-spread, spread, size=3)
+    return T
+
+
+def test_box_separation_is_positive_exactly_where_fcl_finds_no_contact():
+    """Random box pairs (half extents 1–30 cm, centres within 40 cm): the gap's sign is fcl's verdict,
+    and a positive gap never exceeds fcl's distance (a separating axis bounds the distance from below)."""
+    import fcl
+
+    from regrasp_jax.verify.checks import box_separation
+
+    rng = np.random.default_rng(7)
+    signs = []
+    for _ in range(300):
+        T_a, T_b = _random_pose(rng, 0.2), _random_pose(rng, 0.2)
+        half_a, half_b = rng.uniform(0.01, 0.3, size=3), rng.uniform(0.01, 0.3, size=3)
+        if rng.uniform() < 0.2:  # axis-aligned pairs: the parallel-edge axes are dropped
+            T_b[:3, :3] = T_a[:3, :3]
+        gap = box_separation(T_a, half_a, T_b, half_b)
+        objs = [
+            fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform(T[:3, :3], T[:3, 3]))
+            for T, h in ((T_a, half_a), (T_b, half_b))
+        ]
+        result = fcl.DistanceResult()
+        distance = fcl.distance(objs[0], objs[1], fcl.DistanceRequest(), result)
+        contact = fcl.collide(objs[0], objs[1], fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+        if abs(gap) > SAT_TOL:
+            assert (gap > 0) == (not contact), (gap, distance)
+        if gap > 0:
+            assert gap <= distance + 1e-9
+        signs.append(gap > 0)
+    assert 0.2 < np.mean(signs) < 0.8  # both verdicts are exercised

@@ -343,6 +343,20 @@ def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: 
     return ok
 
 
+def unique_pairs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of (a, b) (int64 each, (n,)), sorted, (m, 2), and where each row went, (n,).
+
+    ``np.unique(..., axis=0)`` on the same rows, by one lexicographic sort (several times faster).
+    """
+    order = np.lexsort((b, a))
+    sa, sb = a[order], b[order]
+    first = np.ones(len(a), dtype=bool)
+    first[1:] = (sa[1:] != sa[:-1]) | (sb[1:] != sb[:-1])
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return np.stack([sa[first], sb[first]], axis=1), inverse
+
+
 def grasp_verdicts(
     mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: Any = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -351,8 +365,9 @@ def grasp_verdicts(
     Computed once per distinct pair (a map's rows repeat each (i, ϑ) for every placement); ``fast``
     as `hand_object_ok`.
     """
-    pairs, inverse = np.unique(np.stack([i, theta.view(np.int64)], axis=1), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    pairs, inverse = unique_pairs(
+        np.asarray(i, dtype=np.int64), np.asarray(theta, dtype=np.float64).view(np.int64)
+    )
     # a map and the situations of its task ask for the same pairs: the part's verdicts are kept per model
 
     def compute() -> dict[str, np.ndarray]:

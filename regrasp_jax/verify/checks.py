@@ -30,22 +30,20 @@ class VerificationError(RuntimeError):
 
 
 def box_separation(T_a: np.ndarray, half_a: np.ndarray, T_b: np.ndarray, half_b: np.ndarray) -> float:
-    """Separating-axis gap (m) between two boxes: > 0 iff disjoint (numpy, 15 axes)."""
-    A, B = T_a[:3, :3].T, T_b[:3, :3].T
-    axes = [*A, *B]
-    for a in A:
-        for b in B:
-            c = np.cross(a, b)
-            n = np.linalg.norm(c)
-            if n > 1e-9:
-                axes.append(c / n)
+    """Separating-axis gap (m) between two boxes: > 0 iff disjoint (numpy, 15 axes).
+
+    The axes: both boxes' own (3 + 3) and the 9 cross products of one's with the other's, those of
+    parallel edges (length ≤ 1e-9) left out; all projected at once.
+    """
+    R_a, R_b = T_a[:3, :3], T_b[:3, :3]
+    cross = np.cross(R_a.T[:, None, :], R_b.T[None, :, :]).reshape(9, 3)
+    length = np.linalg.norm(cross, axis=1)
+    keep = length > 1e-9
+    axes = np.concatenate([R_a.T, R_b.T, cross[keep] / length[keep, None]])
     d = T_b[:3, 3] - T_a[:3, 3]
-    best = -np.inf
-    for n in axes:
-        r_a = np.abs(T_a[:3, :3].T @ n) @ half_a
-        r_b = np.abs(T_b[:3, :3].T @ n) @ half_b
-        best = max(best, abs(n @ d) - r_a - r_b)
-    return float(best)
+    r_a = np.abs(axes @ R_a) @ half_a
+    r_b = np.abs(axes @ R_b) @ half_b
+    return float(np.max(np.abs(axes @ d) - r_a - r_b))
 
 
 def segment_box_distance(a: np.ndarray, b: np.ndarray, T_box: np.ndarray, half: np.ndarray) -> float:
