@@ -1,6 +1,12 @@
 """Layout optimiser vs grid search: exact metric at the initial, optimised and grid-best H, evaluations.
 
     python scripts/bench_layout.py [TASK ...] [--resolution 36,36] [--grid 15] [--json OUT]
+    python scripts/bench_layout.py --family DIR [--family DIR ...] [--params x,y,z] [--grid 6]
+
+Families (``--family``; ``--families``: every folder of scripts/tasks/families/): the family metric
+(``regrasp_jax.layout.family.FAMILY_METRIC``, the mean over the tasks of 1/(1 + regrasps) from the
+planner) at the initial layout, the optimiser's, and the best of the grid search (≤ 3 parameters) or
+a Halton design of the same budget (more), with the evaluations each used and per-task regrasps.
 
 Per task, in one run: the exact one-regrasp connectivity (``regrasp_jax.layout.METRIC``) at the task's
 H, at the optimiser's H, and at the best H of a grid search over the table, with the number of map
@@ -23,6 +29,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
+from regrasp_jax.layout.family import family_report  # noqa: E402
 from regrasp_jax.layout.optimise import layout_report  # noqa: E402
 from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
@@ -52,6 +59,31 @@ def _cell_key(task) -> str:
     )
 
 
+def bench_family(folder: Path, names: tuple[str, ...], res: tuple[int, int], grid: int) -> dict:
+    """One family's report and the target ratios, printed."""
+    paths = sorted(str(p) for p in folder.glob("*.yaml"))
+    tasks = [load_task(p) for p in paths]
+    t0 = time.perf_counter()
+    rep = family_report(tasks, names, res, files=[Path(p).name for p in paths], grid=grid)
+    seconds = time.perf_counter() - t0
+    ini, opt, grd = rep["initial"], rep["optimised"], rep["grid_search"]
+    ratio = opt["metric"] / grd["metric"] if grd["metric"] > 0 else float("nan")
+    ev_ratio = opt["evaluations"] / grd["evaluations"]
+    ok = opt["metric"] >= ini["metric"] and ratio >= 0.95 and ev_ratio <= 0.1
+    print(
+        f"{folder.name}: initial {ini['metric']:.4f} | optimised {opt['metric']:.4f} at "
+        f"{ {k: round(v, 3) for k, v in opt['values'].items()} } ({opt['evaluations']} evals) | "
+        f"{rep['baseline']} best {grd['metric']:.4f} at { {k: round(v, 3) for k, v in grd['values'].items()} } "
+        f"({grd['evaluations']} evals) | optimised/baseline {ratio:.3f}, evals {ev_ratio:.3f} | "
+        f"{'PASS' if ok else 'MISS'} | {seconds:.0f} s"
+    )
+    for row in rep["tasks"]:
+        print(
+            f"    {row['task']}: regrasps {row['initial']} -> {row['optimised']} (baseline {row['grid_search']})"
+        )
+    return {"family": folder.name, "report": rep, "ratio": ratio, "evaluation_ratio": ev_ratio, "pass": ok}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tasks", nargs="*", default=[str(HERE / "tasks" / t) for t in DEFAULT_TASKS])
@@ -59,9 +91,20 @@ def main() -> None:
     ap.add_argument("--grid", type=int, default=15)
     ap.add_argument("--params", default="x,y")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--family", type=Path, action="append", default=[], help="a folder of task files")
+    ap.add_argument("--families", action="store_true", help="every folder of scripts/tasks/families/")
     args = ap.parse_args()
     res = tuple(int(v) for v in args.resolution.split(","))
     names = tuple(args.params.split(","))
+    families = list(args.family)
+    if args.families:
+        families += sorted(p for p in (HERE / "tasks" / "families").iterdir() if p.is_dir())
+    if families:
+        print(f"resolution {res[0]}x{res[1]}, grid {args.grid}^{len(names)}, parameters {names}")
+        out = [bench_family(f, names, res, args.grid) for f in families]
+        if args.json is not None:
+            args.json.write_text(json.dumps(out, indent=1))
+        return
     print(
         f"resolution {res[0]}x{res[1]}, grid {args.grid}^{len(names)}, parameters {names}, {jax.devices()[0]}"
     )

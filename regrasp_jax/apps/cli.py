@@ -243,21 +243,28 @@ def _parse_pair(text: str, n_grasp: int, n_place: int) -> tuple[int, int]:
 
 
 def cmd_layout(args: argparse.Namespace) -> int:
-    """``regrasp layout TASK [--json] [--pictures DIR] [--params x,y] [--grid N]``."""
-    from regrasp_jax.layout.optimise import layout_figures, layout_report
+    """``regrasp layout TASK [TASK ...] [--json] [--pictures DIR] [--parameters x,y,z] [--grid N]``."""
+    from regrasp_jax.layout.optimise import PARAMETER_NAMES, layout_figures, layout_report
     from regrasp_jax.task import load_task
 
-    task = load_task(args.task, table_point=args.table_point, **_mesh_options(args))
+    paths = [args.task, *args.more_tasks]
+    tasks = [load_task(p, table_point=args.table_point, **_mesh_options(args)) for p in paths]
+    task = tasks[0]
     resolution = (36, 36)  # coarse maps by default: the optimiser evaluates many of them
     if args.resolution:
         coarse = task.with_overrides(resolution=args.resolution)
         resolution = (coarse.n_theta, coarse.n_phi)
-    params = tuple(p.strip() for p in args.params.split(",") if p.strip())
-    allowed = {"x", "y", "z", "yaw"}
-    if not params or not set(params) <= allowed:
+    text = args.params if args.params is not None else ("x,y" if len(tasks) == 1 else "x,y,z")
+    params = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not params or not set(params) <= set(PARAMETER_NAMES) or len(set(params)) != len(params):
         raise RegraspInputError(
-            f"--params {args.params!r}: choose from {sorted(allowed)}", fix="e.g. --params x,y"
+            f"--parameters {text!r}: choose distinct names from {list(PARAMETER_NAMES)}",
+            fix="e.g. --parameters x,y,z,table_yaw",
         )
+    if {"yaw", "base_yaw"} <= set(params):
+        raise RegraspInputError("--parameters: yaw is another name of base_yaw; give one of them")
+    if len(tasks) > 1:
+        return _layout_family(args, tasks, paths, params, resolution)
     report = layout_report(task, params, resolution, grid=args.grid)
     if args.pictures:
         from regrasp_jax.maps import grid
@@ -289,6 +296,47 @@ def cmd_layout(args: argparse.Namespace) -> int:
                 evals = f", {entry['evaluations']} map evaluations" if entry.get("evaluations") else ""
                 point = [round(v, 3) for v in entry["table_point"]]
                 print(f"  {label:10s} H = {point}: metric {entry['metric']:.3f}{evals}")
+        for name, path in report.get("files", {}).items():
+            print(f"  {name}: {path}")
+    return EXIT_OK
+
+
+def _layout_family(
+    args: argparse.Namespace,
+    tasks: list,
+    paths: list[str],
+    params: tuple[str, ...],
+    resolution: tuple[int, int],
+) -> int:
+    """``regrasp layout A B ...``: the family's regrasp score (``layout.family``), per-task regrasps."""
+    from regrasp_jax.layout.family import check_family, family_report
+    from regrasp_jax.layout.optimise import layout_figures
+
+    check_family(tasks)  # before any model is loaded: a wrong file fails in a second
+    report = family_report(
+        tasks, params, resolution, files=paths, grid=args.grid, n_starts=args.starts, steps=args.steps
+    )
+    if args.pictures:
+        viz = _viz()
+        out = Path(args.pictures).resolve()
+        report["files"] = {
+            name: str(viz.save(fig, out / f"layout_{name}.png"))
+            for name, fig in layout_figures(report).items()
+        }
+    public = {k: v for k, v in report.items() if k not in ("grid", "path", "resolution")}
+    if args.json:
+        _print_json({**public, "resolution": report["resolution"]})
+    else:
+        print(f"metric: {report['metric']}")
+        for label in ("initial", "optimised", "grid_search"):
+            entry = report.get(label)
+            if entry:
+                evals = f", {entry['evaluations']} evaluations" if entry.get("evaluations") else ""
+                print(f"  {label:10s} {entry['values']}: metric {entry['metric']:.3f}{evals}")
+        for row in report["tasks"]:
+            print(
+                f"  {row['task']}: regrasps {row['initial']} -> {row['optimised']} (grid {row['grid_search']})"
+            )
         for name, path in report.get("files", {}).items():
             print(f"  {name}: {path}")
     return EXIT_OK
@@ -529,7 +577,10 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
     "plan": (cmd_plan, "find the fewest regrasps from the start grasp to the goal grasp, verified"),
     "show": (cmd_show, "draw the steps of a written plan"),
-    "layout": (cmd_layout, "optimise the table point H by gradients on smooth maps, against a grid search"),
+    "layout": (
+        cmd_layout,
+        "optimise the cell layout (one task or a family) by gradients on smooth maps, against a grid search",
+    ),
     "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
     "explore": (cmd_explore, "serve the cell, its maps and its plan live in the browser (viser)"),
     "sweep": (cmd_sweep, "every part of a catalogue at every layout, on dask.distributed (results.parquet)"),
@@ -596,13 +647,24 @@ def build_parser() -> argparse.ArgumentParser:
             )
         if name == "layout":
             p.add_argument(
+                "more_tasks",
+                nargs="*",
+                metavar="TASK",
+                help="more task files of the same robot, gripper and cell: a product family, optimised together",
+            )
+            p.add_argument(
+                "--parameters",
                 "--params",
-                default="x,y",
-                help="layout parameters to optimise: x, y, z (table height), yaw (robot base)",
+                dest="params",
+                default=None,
+                help="what may move: x, y, z (H and the table height), table_yaw, base_x, base_y, base_yaw "
+                "(yaw: the same as base_yaw); default x,y for one task, x,y,z for a family",
             )
             p.add_argument(
                 "--grid", type=int, default=15, help="grid-search samples per parameter (baseline)"
             )
+            p.add_argument("--starts", type=int, default=3, help="optimiser starts (a family's run)")
+            p.add_argument("--steps", type=int, default=5, help="gradient steps per start (a family's run)")
     p = sub.add_parser("explore", help=COMMANDS["explore"][1])
     _add_task_options(p)
     p.add_argument(

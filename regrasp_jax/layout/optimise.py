@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +49,7 @@ from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model
-from regrasp_jax.task import Task
+from regrasp_jax.task import Situation, Task
 from regrasp_jax.tolerances import AREA_ROUNDOFF
 
 SCHEMA = "regrasp-layout/1"
@@ -58,7 +58,8 @@ METRIC = (
     "a != b, joined by at most one put-down on the table (some placement j and angle phi that both a "
     "and b can hold at some theta), on the exact map at the given resolution; higher is better"
 )
-PARAMETER_NAMES = ("x", "y", "z", "yaw")
+PARAMETER_NAMES = ("x", "y", "z", "yaw", "table_yaw", "base_x", "base_y", "base_yaw")
+BASE_RANGE = 0.3  # m: the base may move this far from the task's along x and y
 LENGTH_SCALE = 0.5  # m per rad-like unit: a metre of clearance reads as 2 rad (cf. the IK reach scale)
 TABLE_MARGIN = 0.05  # m: H stays this far inside the table footprint
 Z_BOUNDS = (0.1, 1.0)  # m, table height
@@ -84,15 +85,22 @@ def _rz(yaw: Any) -> Array:
 class LayoutParams:
     """The chosen layout parameters: names ↔ a vector (n,) ↔ ``Layout``, with bounds and projection.
 
-    ``lower``/``upper`` (n,) are box bounds (x, y: m; z: m; yaw: rad); x, y are also kept in the reach
-    annulus r_min ≤ |H_xy − base_xy| ≤ r_max(z) around the robot base.
+    ``lower``/``upper`` (n,) are box bounds (x, y, z, base_x, base_y: m; yaw, base_yaw, table_yaw: rad);
+    H's x, y (or the base's, when only the base moves) are also kept in the reach annulus
+    r_min ≤ |H_xy − base_xy| ≤ r_max(z) around the robot base.
+
+    ``table_yaw`` ψ turns the table about the vertical through H. The kernels hold the table as an
+    axis-aligned box (``maps.reference.table_box``), so it is implemented in the table's frame: the
+    robot base and both situations (poses and obstacles) turn by −ψ about that vertical. Gravity is
+    along that axis, so the two cells differ by a rigid motion of the whole cell and every map, search
+    and plan is the same: the equivalence is exact, not an approximation.
     """
 
     names: tuple[str, ...]
     task: Task
     lower: np.ndarray
     upper: np.ndarray
-    base_xy: np.ndarray  # (2,) robot base position in the world
+    base_xy: np.ndarray  # (2,) the task's robot base position in the world
     shoulder_z: float  # m, the shoulder height in the world
     reach: float  # m, radius of the reachable sphere about the shoulder for H
     r_min: float  # m, inner radius of the annulus
@@ -105,8 +113,8 @@ class LayoutParams:
     def initial(self) -> np.ndarray:
         """(n,) the task's own values."""
         H = np.asarray(self.task.table.point, dtype=np.float64)
-        full = {"x": H[0], "y": H[1], "z": H[2], "yaw": 0.0}
-        return np.array([full[k] for k in self.names], dtype=np.float64)
+        full = {"x": H[0], "y": H[1], "z": H[2], "base_x": self.base_xy[0], "base_y": self.base_xy[1]}
+        return np.array([full.get(k, 0.0) for k in self.names], dtype=np.float64)
 
     def values(self, vec: Any) -> dict[str, float]:
         """{name: float} of a vector (n,)."""
@@ -131,8 +139,52 @@ class LayoutParams:
         return H
 
     def yaw(self, vec: Any) -> float:
-        """The base yaw (rad) of a vector (0 when yaw is not a parameter)."""
-        return float(self._get(np.asarray(vec, dtype=np.float64), "yaw", 0.0))
+        """The base yaw (rad) of a vector (``yaw`` or ``base_yaw``; 0 when neither is a parameter)."""
+        v = np.asarray(vec, dtype=np.float64)
+        return float(self._get(v, "base_yaw", self._get(v, "yaw", 0.0)))
+
+    def T_table_world(self, vec: Any) -> Any:
+        """(4, 4) the rigid turn by −table_yaw about the vertical through H (identity without it).
+
+        Maps the cell's world frame to the table's, in which the kernels' table is axis-aligned; numpy
+        for a numpy ``vec``, jax (differentiable) otherwise.
+        """
+        xp: Any = np if isinstance(vec, np.ndarray) else jnp
+        v = xp.asarray(vec)
+        dtype = v.dtype if xp is jnp else np.float64
+        psi = self._get(v, "table_yaw", None)
+        if psi is None:
+            return xp.eye(4, dtype=dtype)
+        H0 = xp.asarray(self.task.table.point, dtype=dtype)
+        H = xp.stack([self._get(v, k, H0[a]) for a, k in enumerate("xyz")])
+        c, s = xp.cos(-psi), xp.sin(-psi)
+        z, o = xp.zeros_like(c), xp.ones_like(c)
+        R = xp.stack([xp.stack([c, -s, z]), xp.stack([s, c, z]), xp.stack([z, z, o])])
+        p = H - R @ H
+        top = xp.concatenate([R, p[:, None]], axis=1)
+        return xp.concatenate([top, xp.asarray([[0.0, 0.0, 0.0, 1.0]], dtype=dtype)], axis=0)
+
+    def T_world_root(self, vec: Any) -> Any:
+        """(4, 4) the robot root in the table's frame: base_x, base_y, then the base yaw about the
+        root's vertical, then ``T_table_world`` (numpy or jax as ``vec``)."""
+        xp: Any = np if isinstance(vec, np.ndarray) else jnp
+        v = xp.asarray(vec)
+        dtype = v.dtype if xp is jnp else np.float64
+        T = xp.asarray(self.task.T_world_root, dtype=dtype)
+        p = xp.stack([self._get(v, "base_x", T[0, 3]), self._get(v, "base_y", T[1, 3]), T[2, 3]])
+        R = T[:3, :3]
+        yaw = self._get(v, "base_yaw", self._get(v, "yaw", None))
+        if yaw is not None:
+            R = (_rz(yaw) if xp is jnp else np.asarray(_rz(float(yaw)), dtype=np.float64)) @ R
+        top = xp.concatenate([R, p[:, None]], axis=1)
+        T = xp.concatenate([top, xp.asarray([[0.0, 0.0, 0.0, 1.0]], dtype=dtype)], axis=0)
+        return self.T_table_world(v) @ T
+
+    def base_xy_of(self, vec: Any) -> np.ndarray:
+        """(2,) the robot base position in the table's frame, m (numpy)."""
+        return np.asarray(self.T_world_root(np.asarray(vec, dtype=np.float64)), dtype=np.float64)[
+            :2, 3
+        ].copy()
 
     def layout(self, vec: Float[Array, " n"]) -> Layout:
         """The ``Layout`` of a vector (differentiable; dtype of ``vec``)."""
@@ -140,21 +192,20 @@ class LayoutParams:
         H0 = jnp.asarray(self.task.table.point, dtype=dtype)
         H = jnp.stack([self._get(vec, k, H0[a]) for a, k in enumerate("xyz")])
         center = H[:2] if self.task.table.center_follows_point else jnp.asarray(self.task.table.center, dtype)
-        T0 = jnp.asarray(self.task.T_world_root, dtype=dtype)
-        if "yaw" in self.names:
-            R = _rz(vec[self.names.index("yaw")]) @ T0[:3, :3]
-            T0 = T0.at[:3, :3].set(R)
-        return Layout(H, center, T0)
+        return Layout(H, center, self.T_world_root(vec))
 
     def task_at(self, vec: Any) -> Task:
-        """The task with this vector's H (``with_overrides``) and base yaw (composed on ``robot_base``)."""
-        task = self.task.with_overrides(table_point=self.table_point(vec))
-        yaw = self.yaw(vec)
-        if yaw != 0.0:
-            T = np.asarray(task.T_world_root, dtype=np.float64).copy()
-            c, s = math.cos(yaw), math.sin(yaw)
-            T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T[:3, :3]
-            task = replace(task, T_world_root=T)
+        """The task of a vector, in the table's frame: H (``with_overrides``), the base pose, and both
+        situations turned by ``T_table_world`` (the ``table_yaw`` equivalence of the class doc)."""
+        v = np.asarray(vec, dtype=np.float64)
+        task = self.task.with_overrides(table_point=self.table_point(v))
+        task = replace(task, T_world_root=np.asarray(self.T_world_root(v), dtype=np.float64))
+        if "table_yaw" in self.names:
+            T = np.asarray(self.T_table_world(v), dtype=np.float64)
+            if task.start.pick is not None:
+                task = replace(task, start=replace(task.start, pick=turn_situation(task.start.pick, T)))
+            if task.goal.place is not None:
+                task = replace(task, goal=replace(task.goal, place=turn_situation(task.goal.place, T)))
         return task
 
     def r_max(self, z: float) -> float:
@@ -162,19 +213,37 @@ class LayoutParams:
         dz = z - self.shoulder_z
         return math.sqrt(max(self.reach**2 - dz**2, 0.0))
 
+    @property
+    def moves_h(self) -> bool:
+        """Whether H's x or y is a parameter."""
+        return "x" in self.names or "y" in self.names
+
+    @property
+    def moves_base(self) -> bool:
+        """Whether the base's x or y is a parameter."""
+        return "base_x" in self.names or "base_y" in self.names
+
     def project(self, vec: Any) -> np.ndarray:
         """The nearest point (approximately: box, then radial) of the bounds."""
         v = np.clip(np.asarray(vec, dtype=np.float64), self.lower, self.upper)
-        if "x" in self.names or "y" in self.names:
+        if self.moves_h or self.moves_base:
             H = self.table_point(v)
-            d = H[:2] - self.base_xy
+            base = self.base_xy_of(v)
+            d = H[:2] - base
             r = float(np.hypot(*d))
             lo, hi = self.r_min, max(self.r_max(float(H[2])), self.r_min)
             if r < lo or r > hi:
-                d = d * (np.clip(r, lo, hi) / max(r, 1e-12)) if r > 1e-12 else np.array([lo, 0.0])
-                for a, k in enumerate("xy"):
-                    if k in self.names:
-                        v[self.names.index(k)] = self.base_xy[a] + d[a]
+                d_new = d * (np.clip(r, lo, hi) / max(r, 1e-12)) if r > 1e-12 else np.array([lo, 0.0])
+                if self.moves_h:  # H moves radially about the base
+                    for a, k in enumerate("xy"):
+                        if k in self.names:
+                            v[self.names.index(k)] = base[a] + d_new[a]
+                else:  # the base moves radially about H (in the task's frame: table_yaw keeps |d|)
+                    T0 = np.asarray(self.T_table_world(v), dtype=np.float64)
+                    shift = T0[:2, :2].T @ (d - d_new)
+                    for a, k in enumerate(("base_x", "base_y")):
+                        if k in self.names:
+                            v[self.names.index(k)] += shift[a]
             v = np.clip(v, self.lower, self.upper)
         return v
 
@@ -183,9 +252,9 @@ class LayoutParams:
         v = np.asarray(vec, dtype=np.float64)
         if np.any(v < self.lower - tol) or np.any(v > self.upper + tol):
             return False
-        if "x" in self.names or "y" in self.names:
+        if self.moves_h or self.moves_base:
             H = self.table_point(v)
-            r = float(np.hypot(*(H[:2] - self.base_xy)))
+            r = float(np.hypot(*(H[:2] - self.base_xy_of(v))))
             return self.r_min - tol <= r <= self.r_max(float(H[2])) + tol
         return True
 
@@ -198,25 +267,51 @@ class LayoutParams:
         return self.lower + np.asarray(u, dtype=np.float64) * (self.upper - self.lower)
 
 
+def turn_situation(situation: Situation, T: np.ndarray) -> Situation:
+    """``situation`` moved rigidly by ``T`` (4, 4): the object's pose and every obstacle's."""
+    return Situation(
+        T @ np.asarray(situation.T_world_object, dtype=np.float64),
+        tuple(
+            replace(b, T_world_box=T @ np.asarray(b.T_world_box, dtype=np.float64))
+            for b in situation.obstacles
+        ),
+    )
+
+
 def layout_params(
     model: Model, names: tuple[str, ...] | list[str] = ("x", "y"), *, margin: float = TABLE_MARGIN
 ):
-    """``LayoutParams`` for ``names`` ⊆ {x, y, z, yaw} of the model's task (bounds as in the module doc)."""
+    """``LayoutParams`` for ``names`` ⊆ ``PARAMETER_NAMES`` of the model's task (bounds: module doc).
+
+    ``yaw`` is the older name of ``base_yaw`` (the same turn of the base about its own vertical); a set
+    naming both is refused.
+    """
     names = tuple(names)
-    if not names or len(set(names)) != len(names) or any(k not in PARAMETER_NAMES for k in names):
-        raise ValueError(f"layout parameters must be distinct names among {PARAMETER_NAMES}, got {names!r}")
+    if (
+        not names
+        or len(set(names)) != len(names)
+        or any(k not in PARAMETER_NAMES for k in names)
+        or {"yaw", "base_yaw"} <= set(names)
+    ):
+        raise ValueError(
+            f"layout parameters must be distinct names among {PARAMETER_NAMES} (yaw is base_yaw), got {names!r}"
+        )
     task = model.task
     center = np.asarray(task.table.center, dtype=np.float64)
     half = 0.5 * np.asarray(task.table.size, dtype=np.float64) - margin
     if np.any(half < 0):
         raise ValueError(f"table footprint {task.table.size} is smaller than twice the margin {margin} m")
+    T = np.asarray(task.T_world_root, dtype=np.float64)
     box = {
         "x": (center[0] - half[0], center[0] + half[0]),
         "y": (center[1] - half[1], center[1] + half[1]),
         "z": Z_BOUNDS,
         "yaw": YAW_BOUNDS,
+        "base_yaw": YAW_BOUNDS,
+        "table_yaw": YAW_BOUNDS,
+        "base_x": (T[0, 3] - BASE_RANGE, T[0, 3] + BASE_RANGE),
+        "base_y": (T[1, 3] - BASE_RANGE, T[1, 3] + BASE_RANGE),
     }
-    T = np.asarray(task.T_world_root, dtype=np.float64)
     robot = model.robot
     assert robot is not None
     p = robot.ik_params
@@ -295,20 +390,23 @@ class Objective:
         M_ab = smax_(j,φ) smin(smax_ϑ m(a, j, ϑ, φ), smax_ϑ m(b, j, ϑ, φ)), smooth max/min at
         temperature ``AGG_RATIO·tau``; rows failing hand-object or pad area count as ``DEAD_MARGIN``.
         """
-        mm = self.mm
-        n_grasp, n_place, n_theta, n_phi = mm.n_grasp, mm.n_place, self.n_theta, self.n_phi
-        dtype = vec.dtype
+        n_grasp, n_place, n_phi = self.mm.n_grasp, self.mm.n_place, self.n_phi
         t_agg = AGG_RATIO * tau
-        full = jnp.full((n_grasp, n_theta, n_place, n_phi), DEAD_MARGIN, dtype=dtype)
-        n_row = len(self.rows_i)
-        if n_row:
-            with jax.numpy_rank_promotion(
-                "allow"
-            ):  # the reference kernels broadcast by rank (a known defect)
-                full = self._cells(vec, t_agg, full)
+        full = self.cell_grid(vec, tau)
         holds = smooth_max(full, t_agg, axis=1).reshape(n_grasp, n_place * n_phi)  # ∃ϑ per (i, j, φ)
         both = smooth_min(holds[:, None, :], holds[None, :, :], t_agg)
         return smooth_max(both, t_agg, axis=2)
+
+    def cell_grid(
+        self, vec: Float[Array, " n"], tau: Float[Array, ""]
+    ) -> Float[Array, "n_grasp n_theta n_place n_phi"]:
+        """Every cell's smooth margin (rad-like) at ``vec``; ``DEAD_MARGIN`` where the row is dead."""
+        mm = self.mm
+        full = jnp.full((mm.n_grasp, self.n_theta, mm.n_place, self.n_phi), DEAD_MARGIN, dtype=vec.dtype)
+        if len(self.rows_i):
+            with jax.numpy_rank_promotion("allow"):  # the reference kernels broadcast by rank
+                full = self._cells(vec, AGG_RATIO * tau, full)
+        return full
 
     def _cells(self, vec: Array, t_agg: Array, full: Array) -> Array:
         """``full`` (n_grasp, n_theta, n_place, n_phi) with the alive rows' cell margins written in."""
@@ -433,9 +531,9 @@ def objective(
 
 
 def _halton(k: int, n: int) -> np.ndarray:
-    """The k-th point (k ≥ 1) of the Halton sequence in [0, 1]^n (bases 2, 3, 5, 7)."""
+    """The k-th point (k ≥ 1) of the Halton sequence in [0, 1]^n (bases 2, 3, 5, …, 19)."""
     out = []
-    for base in (2, 3, 5, 7)[:n]:
+    for base in (2, 3, 5, 7, 11, 13, 17, 19)[:n]:
         f, r, i = 1.0, 0.0, k
         while i > 0:
             f /= base
@@ -455,6 +553,23 @@ def starts(params: LayoutParams, n_starts: int = 3) -> list[np.ndarray]:
     return out
 
 
+class Evaluator(Protocol):
+    """What ``optimise`` and the baselines need: bounds, a smooth value with its gradient, an exact score.
+
+    ``Objective`` (one task's connectivity) and ``family.FamilyObjective`` (a family's regrasp score).
+    """
+
+    @property
+    def params(self) -> LayoutParams: ...
+
+    @property
+    def evaluations(self) -> int: ...
+
+    def value_and_grad(self, vec: Any, tau: float) -> tuple[float, np.ndarray]: ...
+
+    def exact(self, vec: Any) -> float: ...
+
+
 @dataclass
 class OptimiseResult:
     """What ``optimise`` found: best vector, its exact metric, the paths, and the evaluation count."""
@@ -466,10 +581,11 @@ class OptimiseResult:
     paths: list[list[np.ndarray]]
     soft: list[list[float]]
     end_metrics: list[float]
+    history: list[tuple[int, float]] = field(default_factory=list)  # (evaluations so far, best exact)
 
 
 def optimise(
-    obj: Objective,
+    obj: Evaluator,
     *,
     n_starts: int = 3,
     steps: int = 5,
@@ -487,6 +603,7 @@ def optimise(
     x0 = p.project(p.initial())
     m0 = obj.exact(x0) if initial_metric is None else initial_metric
     best_x, best_m = x0, m0
+    history = [(obj.evaluations - before + (initial_metric is not None), m0)]
     taus = np.geomspace(tau[0], tau[1], max(steps, 1))
     paths, softs, ends = [], [], []
     for x_start in starts(p, n_starts):
@@ -509,7 +626,8 @@ def optimise(
         ends.append(m_end)
         if m_end > best_m:
             best_x, best_m = x_end, m_end
-    return OptimiseResult(best_x, best_m, m0, obj.evaluations - before, paths, softs, ends)
+        history.append((obj.evaluations - before + (initial_metric is not None), best_m))
+    return OptimiseResult(best_x, best_m, m0, obj.evaluations - before, paths, softs, ends, history)
 
 
 @dataclass
@@ -521,9 +639,11 @@ class GridResult:
     values: np.ndarray
     best: float
     evaluations: int
+    history: list[tuple[int, float]] = field(default_factory=list)  # (evaluations so far, best exact)
+    points: list[np.ndarray] = field(default_factory=list)  # the design's points (Halton), in order
 
 
-def grid_search(obj: Objective, n: int | tuple[int, ...] = 15) -> GridResult:
+def grid_search(obj: Evaluator, n: int | tuple[int, ...] = 15) -> GridResult:
     """Exact metric on an n × n (× …) grid of the box bounds; points outside the reach are skipped."""
     p = obj.params
     counts = (n,) * p.n if isinstance(n, int) else tuple(n)
@@ -531,6 +651,7 @@ def grid_search(obj: Objective, n: int | tuple[int, ...] = 15) -> GridResult:
     metric = np.full(counts, np.nan)
     before = obj.evaluations
     best_v, best_m = None, -np.inf
+    history: list[tuple[int, float]] = []
     for idx in np.ndindex(*counts):
         v = np.array([xs[a][idx[a]] for a in range(p.n)])
         if not p.contains(v):
@@ -538,9 +659,38 @@ def grid_search(obj: Objective, n: int | tuple[int, ...] = 15) -> GridResult:
         metric[idx] = obj.exact(v)
         if metric[idx] > best_m:
             best_v, best_m = v, float(metric[idx])
+        history.append((obj.evaluations - before, best_m))
     if best_v is None:
         raise ValueError("no grid point lies inside the layout bounds")
-    return GridResult(xs, metric, best_v, best_m, obj.evaluations - before)
+    return GridResult(xs, metric, best_v, best_m, obj.evaluations - before, history)
+
+
+def halton_search(obj: Evaluator, n_evaluations: int) -> GridResult:
+    """Exact metric at the first ``n_evaluations`` points of a scrambled-free Halton design of the bounds.
+
+    The baseline for more than 3 parameters, where a grid of the same budget has 2 or 3 samples per
+    axis; points outside the reach are projected into it (so every evaluation counts). ``xs`` and
+    ``metric`` hold the design (one axis per parameter is meaningless here: ``metric`` is (n,)).
+    """
+    p = obj.params
+    before = obj.evaluations
+    pts = [p.project(p.denormalise(u)) for u in halton_points(n_evaluations, p.n)]
+    metric = np.full(len(pts), np.nan)
+    best_v, best_m = pts[0], -np.inf
+    history: list[tuple[int, float]] = []
+    for k, v in enumerate(pts):
+        metric[k] = obj.exact(v)
+        if metric[k] > best_m:
+            best_v, best_m = v, float(metric[k])
+        history.append((obj.evaluations - before, best_m))
+    return GridResult([], metric, best_v, best_m, obj.evaluations - before, history, pts)
+
+
+def halton_points(n_points: int, dim: int) -> np.ndarray:
+    """(n_points, dim) the Halton sequence from its first point (scipy.stats.qmc, unscrambled)."""
+    from scipy.stats import qmc
+
+    return qmc.Halton(d=dim, scramble=False).random(n_points + 1)[1:]  # point 0 is the corner 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -665,10 +815,14 @@ def layout_figures(report: dict[str, Any], *, title: str | None = None) -> dict[
 
 
 __all__ = [
+    "AGG_RATIO",
+    "BASE_RANGE",
+    "DEAD_MARGIN",
     "LENGTH_SCALE",
     "METRIC",
     "PARAMETER_NAMES",
     "SCHEMA",
+    "Evaluator",
     "GridResult",
     "LayoutParams",
     "Objective",
@@ -677,6 +831,8 @@ __all__ = [
     "cell_margin",
     "exact_metric_of_grid",
     "grid_search",
+    "halton_points",
+    "halton_search",
     "layout_figures",
     "layout_params",
     "layout_report",
@@ -686,4 +842,5 @@ __all__ = [
     "smooth_max",
     "smooth_min",
     "starts",
+    "turn_situation",
 ]
