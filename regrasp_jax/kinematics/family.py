@@ -198,7 +198,8 @@ def make_params(
 ) -> IKParams:
     """An ``IKParams`` from a dict of OPW-style constants (``a1 … c4``, ``offsets``, ``signs``,
     ``T_root_base``, ``T_tool_flange``); families without such constants pass placeholders."""
-    f = lambda x: jnp.asarray(x, dtype=jnp.result_type(float))  # noqa: E731
+    # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
+    f = lambda x: jax.device_put(np.asarray(x, dtype=jnp.result_type(float)))  # noqa: E731
     return IKParams(
         a1=f(p["a1"]),
         a2=f(p["a2"]),

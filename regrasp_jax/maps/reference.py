@@ -303,7 +303,8 @@ def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:
     """(n_obs, 4, 4) poses and (n_obs, 3) half extents of situation boxes."""
     T = np.array([b.T_world_box for b in obstacles], dtype=np.float64).reshape(-1, 4, 4)
     half = np.array([0.5 * np.asarray(b.size) for b in obstacles], dtype=np.float64).reshape(-1, 3)
-    return jnp.asarray(T, dtype=dtype), jnp.asarray(half, dtype=dtype)
+    # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
+    return jax.device_put(T.astype(jnp.dtype(dtype))), jax.device_put(half.astype(jnp.dtype(dtype)))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -55,11 +55,9 @@ jax.tree_util.register_dataclass(
 def layout_of(model: Model, dtype: Any = jnp.float32) -> Layout:
     """The task's own layout, as arrays of ``dtype``."""
     t = model.task
-    return Layout(
-        jnp.asarray(t.table.point, dtype=dtype),
-        jnp.asarray(t.table.center, dtype=dtype),
-        jnp.asarray(t.T_world_root, dtype=dtype),
-    )
+    # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
+    host = lambda x: jax.device_put(np.asarray(x, dtype=jnp.dtype(dtype)))  # noqa: E731
+    return Layout(host(t.table.point), host(t.table.center), host(t.T_world_root))
 
 
 @dataclass(frozen=True, eq=False)
