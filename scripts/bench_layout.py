@@ -29,7 +29,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from regrasp_jax.layout.family import family_report  # noqa: E402
+from regrasp_jax.layout.family import family_objective, family_report  # noqa: E402
 from regrasp_jax.layout.optimise import layout_report  # noqa: E402
 from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
@@ -59,12 +59,50 @@ def _cell_key(task) -> str:
     )
 
 
-def bench_family(folder: Path, names: tuple[str, ...], res: tuple[int, int], grid: int) -> dict:
-    """One family's report and the target ratios, printed."""
+def family_slice(fo, a, b, n: int, taus=(0.05, 0.005)) -> dict:
+    """Exact family metric and the surrogate (at each τ) on the segment from layout ``a`` to ``b``."""
+    ts = np.linspace(0.0, 1.0, n)
+    soft = jax.jit(fo.soft_metric)
+    rows = {"t": ts.tolist(), "exact": [], **{f"soft_tau_{tau}": [] for tau in taus}}
+    for t in ts:
+        v = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+        rows["exact"].append(fo.exact(v))
+        for tau in taus:
+            rows[f"soft_tau_{tau}"].append(float(soft(jax.numpy.asarray(v), jax.numpy.asarray(tau))))
+    return rows
+
+
+def slice_figure(rows: dict, title: str, out: Path) -> None:
+    """The slice as a PNG: exact metric (steps) and surrogate curves against t."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.step(rows["t"], rows["exact"], where="mid", color="k", label="exact: mean 1/(1 + regrasps)")
+    for key in rows:
+        if key.startswith("soft_tau_"):
+            ax.plot(rows["t"], rows[key], "-o", ms=3, label=f"surrogate, tau = {key[9:]}")
+    ax.set_xlabel("t: initial layout (0) to optimised layout (1)")
+    ax.set_ylabel("family metric")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def bench_family(
+    folder: Path, names: tuple[str, ...], res: tuple[int, int], grid: int, n_slice: int, out_dir: Path | None
+) -> dict:
+    """One family's report and the target ratios, printed; the initial → optimised slice."""
     paths = sorted(str(p) for p in folder.glob("*.yaml"))
     tasks = [load_task(p) for p in paths]
     t0 = time.perf_counter()
-    rep = family_report(tasks, names, res, files=[Path(p).name for p in paths], grid=grid)
+    fo = family_objective(tasks, names, res)
+    rep = family_report(tasks, names, res, objective=fo, files=[Path(p).name for p in paths], grid=grid)
     seconds = time.perf_counter() - t0
     ini, opt, grd = rep["initial"], rep["optimised"], rep["grid_search"]
     ratio = opt["metric"] / grd["metric"] if grd["metric"] > 0 else float("nan")
@@ -93,6 +131,8 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--family", type=Path, action="append", default=[], help="a folder of task files")
     ap.add_argument("--families", action="store_true", help="every folder of scripts/tasks/families/")
+    ap.add_argument("--slice", type=int, default=9, help="points of the initial → optimised slice (families)")
+    ap.add_argument("--figures", type=Path, default=None, help="folder for the slice PNGs (families)")
     args = ap.parse_args()
     res = tuple(int(v) for v in args.resolution.split(","))
     names = tuple(args.params.split(","))
@@ -101,7 +141,7 @@ def main() -> None:
         families += sorted(p for p in (HERE / "tasks" / "families").iterdir() if p.is_dir())
     if families:
         print(f"resolution {res[0]}x{res[1]}, grid {args.grid}^{len(names)}, parameters {names}")
-        out = [bench_family(f, names, res, args.grid) for f in families]
+        out = [bench_family(f, names, res, args.grid, args.slice, args.figures) for f in families]
         if args.json is not None:
             args.json.write_text(json.dumps(out, indent=1))
         return

@@ -55,6 +55,11 @@ def score_of(regrasps: Sequence[int | None]) -> float:
     return float(np.mean([0.0 if r is None else 1.0 / (1.0 + r) for r in regrasps]))
 
 
+def task_label(task: Task) -> str:
+    """The task's file as given, or ``<task>`` for one built in memory."""
+    return str(task.file) if task.file is not None else "<task>"
+
+
 def _cell_key(task: Task) -> dict[str, Any]:
     t = task.table
     return {
@@ -76,9 +81,9 @@ def check_family(tasks: Sequence[Task]) -> None:
         for name in first:
             if key[name] != first[name]:
                 raise RegraspInputError(
-                    f"{name} differs from the first task's ({tasks[0]._label}): a family shares robot, "
+                    f"{name} differs from the first task's ({task_label(tasks[0])}): a family shares robot, "
                     "gripper, robot base and table",
-                    file=task._label,
+                    file=task_label(task),
                     fix="give task files of one cell (only the part, start and goal may differ)",
                 )
 
@@ -381,21 +386,25 @@ def family_report(
     margin: float = lo.TABLE_MARGIN,
     with_grid: bool = True,
     refine_phi: bool = True,
+    objective: FamilyObjective | None = None,
 ) -> dict[str, Any]:
     """The ``regrasp-layout/1`` object of a family, with ``tasks`` and ``history`` (see docs/outputs.md).
 
     Baseline: the grid search (``grid`` samples per parameter) for up to 3 parameters, else a Halton
     design of the same budget (``grid``^n evaluations). ``history``: per method the best exact metric
-    against the evaluations spent.
+    against the evaluations spent. ``objective``: an evaluator of these tasks to reuse (its compiled
+    surrogate and its plans), else one is built.
     """
-    fo = family_objective(tasks, names, resolution, models=models, margin=margin, refine_phi=refine_phi)
+    fo = objective or family_objective(
+        tasks, names, resolution, models=models, margin=margin, refine_phi=refine_phi
+    )
     p = fo.params
     x0 = p.project(p.initial())
     m0 = fo.exact(x0)
     res = lo.optimise(
         fo, n_starts=n_starts, steps=steps, learning_rate=learning_rate, tau=tau, initial_metric=m0
     )
-    labels = list(files) if files is not None else [t._label for t in fo.tasks]
+    labels = list(files) if files is not None else [task_label(t) for t in fo.tasks]
     report: dict[str, Any] = {
         "schema": lo.SCHEMA,
         "metric": FAMILY_METRIC,
@@ -447,5 +456,6 @@ __all__ = [
     "family_report",
     "score_of",
     "situation_margin",
+    "task_label",
     "task_surrogate",
 ]
