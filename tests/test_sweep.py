@@ -112,6 +112,7 @@ def swept(catalogue, client, serial_rows, xla_dir, tmp_path_factory):
 
 def test_layout_names_are_the_layout_commands():
     assert LAYOUT_NAMES == PARAMETER_NAMES
+    assert LAYOUT_NAMES[:3] == ("x", "y", "z")  # the layout column's text of existing rows keeps its order
 
 
 def test_distributed_rows_equal_the_serial_ones(swept, serial_rows, catalogue):
@@ -141,6 +142,20 @@ def test_a_second_run_computes_nothing(swept, catalogue, client, xla_dir):
     assert again.present == again.rows == first.rows
     assert {p.name: p.stat().st_mtime_ns for p in (out / ROWS).iterdir()} == before
     assert _plain(read_rows(out / RESULTS)) == _plain(read_rows(Path(first.results)))
+
+
+def test_a_run_stopped_halfway_resumes(swept, catalogue, client, xla_dir, tmp_path):
+    """As a run killed after its first part: one part's row file, no results.parquet; the rest is computed."""
+    out, cache, first = swept
+    partial = tmp_path / "out"
+    (partial / ROWS).mkdir(parents=True)
+    kept = sorted((out / ROWS).glob("*.parquet"))[0]
+    shutil.copy(kept, partial / ROWS / kept.name)
+    summary = run_sweep(
+        catalogue, partial, client, cache_dir=cache, xla_dir=xla_dir, progress=False, pictures=False
+    )
+    assert (summary.tasks, summary.present, summary.computed) == (1, 2, 2)
+    assert _plain(read_rows(partial / RESULTS)) == _plain(read_rows(Path(first.results)))
 
 
 def test_a_killed_worker_loses_no_row(catalogue, client, serial_rows, xla_dir, tmp_path):
@@ -240,6 +255,7 @@ def test_catalogue_errors_name_the_file_and_the_field(tmp_path):
         ({"parts": ["parts/cube.stl"], "layouts": [{"x": "near"}]}, "layouts[0].x: expected a finite number"),
         ({"parts": ["parts/cube.stl"], "layouts": [{"x": 0.5}, {"x": 0.5}]}, "the same layout as layouts[0]"),
         ({"parts": ["parts/cube.stl"], "tabel": {}}, "tabel: unknown key"),
+        ({"parts": ["parts/cube.stl"], "layouts": [{"yaw": 0.1, "base_yaw": 0.1}]}, "the same parameter"),
     ]
     for extra, message in cases:
         path = _catalogue(tmp_path, **{"layouts": None, **extra})

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from regrasp_jax.catalogue.evaluate import COLUMNS, error_row, evaluate_part, one_line
-from regrasp_jax.catalogue.spec import Catalogue, CataloguePart, layout_key, load_catalogue
+from regrasp_jax.catalogue.spec import LAYOUT_NAMES, Catalogue, CataloguePart, layout_key, load_catalogue
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.files import atomic_write_bytes, content_hash
 
@@ -333,7 +333,7 @@ def _layout_label(values: dict[str, float]) -> str:
 
 def _layout_axes(layouts: Sequence[dict[str, float]]) -> list[str]:
     """The (at most two) layout parameters that vary most over the layouts (x, y first on ties)."""
-    names = [k for k in ("x", "y", "z", "yaw") if len({v.get(k) for v in layouts}) > 1]
+    names = [k for k in LAYOUT_NAMES if len({v.get(k) for v in layouts}) > 1]
     names.sort(key=lambda k: -len({v.get(k) for v in layouts}))
     return names[:2]
 
@@ -349,8 +349,8 @@ def feasible_figure(rows: Sequence[dict[str, Any]], catalogue: Catalogue) -> Any
     layouts = list(catalogue.layouts)
     axes_names = _layout_axes(layouts)
     H = [float(v) for v in catalogue.parts[0].task.table.point]
-    default = {"x": H[0], "y": H[1], "z": H[2], "yaw": 0.0}
-    coords = [tuple(v.get(k, default[k]) for k in axes_names) for v in layouts]
+    default = {"x": H[0], "y": H[1], "z": H[2]}  # the angles' default is no turn
+    coords = [tuple(v.get(k, default.get(k, 0.0)) for k in axes_names) for v in layouts]
     xs = sorted({c[0] for c in coords}) if axes_names else [0.0]
     ys = sorted({c[1] for c in coords}) if len(axes_names) > 1 else [0.0]
     by = {(r["part"], r["layout"]): r for r in rows}

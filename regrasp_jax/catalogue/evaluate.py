@@ -84,7 +84,7 @@ def error_row(part: str, layout: str, error: str, seconds: float, **known: Any) 
 
 
 def layout_task(model: Any, values: dict[str, float]) -> Any:
-    """The model's task at a layout {x, y, z, yaw: value} (as `regrasp layout` moves it)."""
+    """The model's task at a layout {name: value} (`layout.optimise.PARAMETER_NAMES`, as `regrasp layout` moves it)."""
     from regrasp_jax.layout.optimise import PARAMETER_NAMES, layout_params
 
     names = tuple(k for k in PARAMETER_NAMES if k in values)

@@ -18,11 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.layout.optimise import PARAMETER_NAMES
 from regrasp_jax.task import MAX_TASK_FILE_BYTES, Task, parse_document, task_from_dict
 
-#: Layout parameters, as `layout.optimise.PARAMETER_NAMES` (x, y, z: the table point H, m; yaw: rad,
-#: the robot base turned about the vertical); kept here so that reading a catalogue imports no JAX.
-LAYOUT_NAMES = ("x", "y", "z", "yaw")
+#: Layout parameters: those of `regrasp layout` (`layout.optimise.PARAMETER_NAMES`; x, y, z: the
+#: table point H, m; angles in rad), in the order the ``layout`` column writes them.
+LAYOUT_NAMES = PARAMETER_NAMES
 CELL_KEYS = ("robot", "gripper", "robot_base", "package_path", "arm_collision", "table", "resolution")
 TOP_KEYS = (*CELL_KEYS, "layouts", "parts")
 PART_KEYS = ("object", "object_scale", "object_units", "strict_mesh", "body")
@@ -188,6 +189,10 @@ def _layouts(value: Any, task: Task, label: str) -> tuple[dict[str, float], ...]
                 fix=f"give some of {', '.join(LAYOUT_NAMES)}, e.g. {{x: 0.55, y: 0.0}}",
             )
         _check_keys(entry, LAYOUT_NAMES, (), label, where)
+        if {"yaw", "base_yaw"} <= set(entry):
+            raise RegraspInputError(
+                f"{where}: yaw and base_yaw are the same parameter", file=label, fix="give one of them"
+            )
         values: dict[str, float] = {}
         for k in LAYOUT_NAMES:
             if k not in entry:
@@ -197,7 +202,7 @@ def _layouts(value: Any, task: Task, label: str) -> tuple[dict[str, float], ...]
                 raise RegraspInputError(
                     f"{where}.{k}: expected a finite number, got {_kind(v)}",
                     file=label,
-                    fix="write a plain number (metres; yaw in radians)",
+                    fix="write a plain number (metres; angles in radians)",
                 )
             values[k] = float(v)
         point = [values.get(k, H[a]) for a, k in enumerate("xyz")]
