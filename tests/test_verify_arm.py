@@ -189,6 +189,7 @@ PK_POSE_TOL = 1e-5  # m and rad; float32 round-off (1e-7 relative) times a few j
     [
         robots_dir() / "puma560.urdf",
         robots_dir() / "irb120.urdf",
+        robots_dir() / "ur5e.urdf",
         VENDOR_PUMA,
         DATA / "robot_ur5_like.urdf",
         DATA / "urdf_prismatic.urdf",
