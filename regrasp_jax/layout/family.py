@@ -314,15 +314,24 @@ class FamilyObjective:
         return self.surrogates[k].obj.params.task_at(vec).with_overrides(resolution=self.resolution)
 
     def regrasps(self, vec: Any) -> list[int | None]:
-        """Per task the planner's regrasps at ``vec`` (None: infeasible); one evaluation if not planned yet."""
+        """Per task the planner's regrasps at ``vec`` (None: infeasible); one evaluation if not planned yet.
+
+        A task whose search succeeds but whose plan the verifier refuses (a coarse map's cell that the
+        float64 check rejects) has no plan there, and scores as infeasible.
+        """
         from regrasp_jax.planning.pipeline import solve
+        from regrasp_jax.verify.checks import VerificationError
 
         key = tuple(np.round(np.asarray(vec, dtype=np.float64), 12).tolist())
         if key not in self.plans:  # a layout already planned costs nothing and is not counted
             self.counter["exact"] += 1
             out: list[int | None] = []
             for k, model in enumerate(self.models):
-                sol = solve(self.task_at(k, vec), model=model, progress=False, refine_phi=self.refine_phi)
+                try:
+                    sol = solve(self.task_at(k, vec), model=model, progress=False, refine_phi=self.refine_phi)
+                except VerificationError:  # the search found a path no candidate plan verifies: no plan
+                    out.append(None)
+                    continue
                 ok = sol.plan.status == "solved" and sol.search is not None
                 out.append(int(sol.search.regrasps) if ok else None)
             self.plans[key] = out
