@@ -19,16 +19,19 @@ whereas reverse mode would store every cell's intermediates (IK, capsules, box s
 backward pass — the whole map's worth of memory — to save a factor that is at most the parameter count.
 
 **Parameters** (a user-chosen subset, ``LayoutParams``): ``x``, ``y`` (H on the table's top face),
-``z`` (the table height, H.z) and ``yaw`` (the robot base turned about the vertical through its origin,
-composed onto the task's ``robot_base``). Bounds: x, y within the task's table footprint shrunk by a
-margin (the region searched; when the table is fixed H must stay on it, when the table follows H it is
-the designer's region of interest) and within the arm's reach annulus; z in [0.1, 1.0] m; yaw in ±π.
+``z`` (the table height, H.z), ``base_yaw`` (alias ``yaw``: the robot base turned about the vertical
+through its origin, composed onto the task's ``robot_base``), ``base_x``, ``base_y`` (the base's
+position) and ``table_yaw`` (the table turned about the vertical through H; exact via the table's frame,
+see ``LayoutParams``). Bounds: x, y within the task's table footprint shrunk by a margin (the region
+searched; when the table is fixed H must stay on it, when the table follows H it is the designer's
+region of interest) and within the arm's reach annulus; z in [0.1, 1.0] m; angles in ±π; the base
+within ±``BASE_RANGE`` of the task's. A product family (several tasks of one cell) is ``family``'s.
 
 **Optimiser** (``optimise``): Adam (optax) on the bound-normalised parameters, projected back into the
 bounds after each step, from a few starts (the task's layout and Halton points in the bounds), with τ
 annealed geometrically so the smooth optimum lands on a good exact one; every start's end point is scored
 exactly and the best exact layout (never worse than the initial one) is returned. ``grid_search`` is the
-baseline. One evaluation = one map computed (smooth with its derivatives, or exact).
+baseline (``halton_search``, the same budget, beyond 3 parameters). One evaluation = one map computed (smooth with its derivatives, or exact).
 """
 
 from __future__ import annotations
@@ -726,7 +729,8 @@ def layout_report(
 
     ``path``: one list of parameter dicts per start, the optimiser's iterates; ``grid``: the axes and
     exact metric of the grid search (NaN → null outside the bounds). ``with_grid=False`` skips the
-    baseline (``grid_search`` is then null).
+    baseline (``grid_search`` is then null); beyond 3 parameters the baseline is ``halton_search``
+    with the grid's budget (and there is no ``grid``).
     """
     from regrasp_jax.model import load_model
 
@@ -751,7 +755,10 @@ def layout_report(
         "resolution": [obj.n_theta, obj.n_phi],
         "path": [[lp.values(v) for v in path] for path in res.paths],
     }
-    if with_grid:
+    if with_grid and lp.n > 3:  # a grid of the same budget would have 2 or 3 samples per axis
+        h = halton_search(obj, int(np.prod((grid,) * lp.n if isinstance(grid, int) else grid)))
+        report["grid_search"] = _entry(lp, h.values, h.best, h.evaluations)
+    elif with_grid:
         g = grid_search(obj, grid)
         report["grid_search"] = _entry(lp, g.values, g.best, g.evaluations)
         report["grid"] = {
