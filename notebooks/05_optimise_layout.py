@@ -113,3 +113,60 @@ with jax.numpy_rank_promotion("allow"):
     fresh = rj.compute_map(rj.map_model(m), rj.layout_of(m, jnp.float64), *RES, progress=False)
 assert rj.exact_metric_of_grid(fresh.grid) == opt["metric"]
 print("reproduced:", rj.exact_metric_of_grid(fresh.grid))
+
+# %% [markdown]
+# ## A product family: several tasks of one cell, scored by the real planner
+#
+# Three parts of one product go through the same PUMA 560 cell (`scripts/tasks/families/puma_far_corner/`:
+# the table stands fixed and H starts near its far corner). The family's exact metric is the mean over
+# its tasks of 1/(1 + regrasps) of the plan `solve` finds at the layout (0 for an infeasible task); the
+# surrogate follows the plan's structure softly (a start and a goal grasp joined through 0, 1 or 2
+# put-downs, `regrasp_jax/layout/family.py`). Here two of the parts, 8 × 8 maps, so it runs quickly.
+
+# %%
+from regrasp_jax.layout import family as fam
+
+family_dir = rj.example_task("l_bracket_grasp").parent / "families" / "puma_far_corner"
+family = [rj.load_task(family_dir / f"{name}.yaml") for name in ("l_bracket", "t_part")]
+fo = fam.family_objective(family, ("x", "y"), (8, 8))
+fp = fo.params
+f0 = fp.project(fp.initial())
+print("regrasps per task at the starting H:", fo.regrasps(f0), "-> metric", fo.exact(f0))
+
+# %% [markdown]
+# ### Exact metric and surrogate on a 1-D slice
+#
+# From the starting H (t = 0) towards the table's centre (t = 1): the exact metric steps through
+# 0, 1/3, 1/2 … as tasks become feasible and need fewer put-downs; the surrogate rises with it.
+
+# %%
+f1 = fp.project(np.asarray(family[0].table.center, dtype=float))
+soft = jax.jit(fo.soft_metric)
+ts = np.linspace(0.0, 1.0, 5)
+exact_s, soft_s = [], []
+for t in ts:
+    v = fp.project(f0 + t * (f1 - f0))
+    exact_s.append(fo.exact(v))
+    soft_s.append(float(soft(jnp.asarray(v), jnp.asarray(0.02))))
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.step(ts, exact_s, where="mid", color="k", label="exact: mean 1/(1 + regrasps)")
+ax.plot(ts, soft_s, "-o", label="surrogate, tau = 0.02")
+ax.set_xlabel("t (starting H to the table centre)")
+ax.set_ylabel("family metric")
+ax.legend(fontsize=8)
+print(np.round(np.c_[ts, exact_s, soft_s], 3))
+
+# %% [markdown]
+# ### Optimiser vs grid search on the family (metric against evaluations)
+
+# %%
+frep = fam.family_report(family, ("x", "y"), (8, 8), objective=fo, grid=3, n_starts=1, steps=2)
+print(json.dumps(frep["tasks"], indent=1))
+assert frep["optimised"]["metric"] >= frep["initial"]["metric"]
+fig, ax = plt.subplots(figsize=(6, 3.5))
+for key, hist in frep["history"].items():
+    ev, best = zip(*hist, strict=True)
+    ax.step(ev, best, where="post", label=key)
+ax.set_xlabel("evaluations (layouts scored)")
+ax.set_ylabel("best exact family metric")
+ax.legend(fontsize=8)
