@@ -11,7 +11,8 @@ what a notebook or the explorer waits for when the table moves.
 With ``--baseline DIR`` the same runs are made for another checkout (its package on ``PYTHONPATH``),
 interleaved with this one's, and the table gives the ratio baseline / this. The map kernel's own time
 is in ``python scripts/bench.py``; the numbers here are end to end (imports, parsing, compiling,
-pictures, writing). Run: ``python scripts/bench_cli.py [--baseline DIR] [--resolution N]``.
+pictures, writing). Run: ``python scripts/bench_cli.py [--baseline DIR] [--resolution N]
+[--commands map,plan] [--no-api]``.
 """
 
 from __future__ import annotations
@@ -109,6 +110,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--baseline", type=Path, help="another checkout to compare with, in the same run")
     ap.add_argument("--resolution", type=int, default=360, help="map resolution of map and plan")
+    ap.add_argument(
+        "--commands", default="map,plan,layout", help="a comma-separated subset of map,plan,layout"
+    )
+    ap.add_argument("--no-api", action="store_true", help="leave out the api row")
     args = ap.parse_args()
     roots = [("this", REPO)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     load = os.getloadavg()[0]
@@ -118,13 +123,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         rows = []
-        for name in ("map", "plan", "layout"):
+        for name in args.commands.split(","):
             results = {}
             for label, root in roots:  # interleaved: both see the same machine state
                 argv = commands(root, tmp / label, args.resolution)[name]
                 results[label] = measure(root, name, argv, tmp)
             rows.append((name, results))
-        api = {label: api_second_solve(root, args.resolution) for label, root in roots}
+        api = {} if args.no_api else {label: api_second_solve(root, args.resolution) for label, root in roots}
     header = f"{'command':8} {'checkout':9} {'cold':>8} {'warm, new H':>12} {'warm, same H':>13}"
     print(header)
     for name, results in rows:
