@@ -163,6 +163,21 @@ def newton_polish(chain: Chain, q, R_t, p_t, steps: int):
     return jax.vmap(one)(q)
 
 
+def closed_form_result(P: IKParams, br: dict[str, Any], R_root_flange, p_root_flange):
+    """q (n_branch, 6) rad, valid and margin of a closed form's branches ``br`` for one pose.
+
+    ``br``: ``q``, ``joint_slack`` (n_branch, 6) and ``reach_slack`` (n_branch,); the branches are
+    polished on the URDF's chain when the closed form misses it by round-off (``P.polish``).
+    """
+    q, joint_slack = br["q"], br["joint_slack"]
+    R_t, p_t = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
+    if P.polish:
+        q = wrap_to_limits(newton_polish(P.chain, q, R_t, p_t, P.polish), P.lower, P.upper)
+        joint_slack = jnp.minimum(q - P.lower[None, :], P.upper[None, :] - q)
+    margin_raw = jnp.minimum(br["reach_slack"], jnp.min(joint_slack, axis=-1))
+    return finish(P, q, margin_raw, R_t, p_t)
+
+
 def finish(P: IKParams, q, margin_raw, R_t, p_t):
     """valid and margin (> 0 exactly where valid) from branch joints and their raw slack."""
     pos_tol, rot_tol, _ = ik_tolerances(q.dtype)

@@ -45,9 +45,8 @@ from regrasp_jax.kinematics.family import (
     TINY,
     IKFamily,
     IKParams,
-    finish,
+    closed_form_result,
     make_params,
-    newton_polish,
     safe_acos,
     safe_atan2,
     safe_sqrt,
@@ -300,14 +299,7 @@ def opw_branches(P: IKParams, R_root_flange, p_root_flange) -> dict[str, Array]:
 
 def opw_kernel(P: IKParams, R_root_flange, p_root_flange):
     """OPW IK for one pose: q (8, 6) rad, valid (8,), margin (8,) rad."""
-    br = opw_branches(P, R_root_flange, p_root_flange)
-    q, joint_slack = br["q"], br["joint_slack"]
-    R_t, p_t = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
-    if P.polish:
-        q = wrap_to_limits(newton_polish(P.chain, q, R_t, p_t, P.polish), P.lower, P.upper)
-        joint_slack = jnp.minimum(q - P.lower[None, :], P.upper[None, :] - q)
-    margin_raw = jnp.minimum(br["reach_slack"], jnp.min(joint_slack, axis=-1))
-    return finish(P, q, margin_raw, R_t, p_t)
+    return closed_form_result(P, opw_branches(P, R_root_flange, p_root_flange), R_root_flange, p_root_flange)
 
 
 FAMILY = IKFamily("opw", 8, build_opw, opw_kernel)

@@ -57,9 +57,8 @@ from regrasp_jax.kinematics.family import (
     TINY,
     IKFamily,
     IKParams,
-    finish,
+    closed_form_result,
     make_params,
-    newton_polish,
     safe_acos,
     safe_atan2,
     safe_sqrt,
@@ -322,14 +321,7 @@ def ur_kernel(
     P: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
 ) -> tuple[Float[Array, "8 6"], Bool[Array, " 8"], Float[Array, " 8"]]:
     """UR IK for one pose: q (8, 6) rad, valid (8,), margin (8,) rad (> 0 exactly where valid)."""
-    br = ur_branches(P, R_root_flange, p_root_flange)
-    q, joint_slack = br["q"], br["joint_slack"]
-    R_t, p_t = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
-    if P.polish:
-        q = wrap_to_limits(newton_polish(P.chain, q, R_t, p_t, P.polish), P.lower, P.upper)
-        joint_slack = jnp.minimum(q - P.lower[None, :], P.upper[None, :] - q)
-    margin_raw = jnp.minimum(br["reach_slack"], jnp.min(joint_slack, axis=-1))
-    return finish(P, q, margin_raw, R_t, p_t)
+    return closed_form_result(P, ur_branches(P, R_root_flange, p_root_flange), R_root_flange, p_root_flange)
 
 
 FAMILY = IKFamily("ur", 8, build_ur, ur_kernel)

@@ -293,16 +293,7 @@ class FamilyObjective:
     def value_and_grad(self, vec: Any, tau: float) -> tuple[float, np.ndarray]:
         """Smooth metric and its gradient (n,) by forward mode; counts one evaluation."""
         if self.compiled_value_and_grad is None:
-
-            def vg(v, t):
-                def f(v):
-                    val = self.soft_metric(v, t)
-                    return val, val
-
-                g, val = jax.jacfwd(f, has_aux=True)(v)
-                return val, g
-
-            self.compiled_value_and_grad = jax.jit(vg)
+            self.compiled_value_and_grad = lo.forward_value_and_grad(self.soft_metric)
         self.counter["smooth"] += 1
         val, g = self.compiled_value_and_grad(
             jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)

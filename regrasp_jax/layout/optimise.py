@@ -448,16 +448,7 @@ class Objective:
     def value_and_grad(self, vec: Any, tau: float) -> tuple[float, np.ndarray]:
         """Smooth metric and its gradient (n,) by forward mode; counts one evaluation."""
         if self.compiled_value_and_grad is None:
-
-            def vg(v, t):
-                def f(v):
-                    val = self.soft_metric(v, t)
-                    return val, val
-
-                g, val = jax.jacfwd(f, has_aux=True)(v)
-                return val, g
-
-            self.compiled_value_and_grad = jax.jit(vg)
+            self.compiled_value_and_grad = forward_value_and_grad(self.soft_metric)
         self.counter["smooth"] += 1
         val, g = self.compiled_value_and_grad(
             jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
@@ -476,6 +467,20 @@ class Objective:
     def exact(self, vec: Any) -> float:
         """The exact metric at ``vec``; counts one evaluation."""
         return exact_metric_of_grid(self.exact_map(vec).grid)
+
+
+def forward_value_and_grad(metric: Any) -> Any:
+    """jit of (vec (n,), τ) → (metric(vec, τ), its gradient (n,)): forward mode, one pass for both."""
+
+    def vg(v, t):
+        def f(v):
+            val = metric(v, t)
+            return val, val
+
+        g, val = jax.jacfwd(f, has_aux=True)(v)
+        return val, g
+
+    return jax.jit(vg)
 
 
 def smooth_max(x: Array, t: Any, axis: int) -> Array:
@@ -837,6 +842,7 @@ __all__ = [
     "alive_rows",
     "cell_margin",
     "exact_metric_of_grid",
+    "forward_value_and_grad",
     "grid_search",
     "halton_points",
     "halton_search",
