@@ -183,16 +183,35 @@ def derive_opw(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     return p, ""
 
 
-def verify_opw(chain: Chain, p: dict[str, Any], lower: np.ndarray, upper: np.ndarray, n: int = 200) -> float:
-    """Largest |URDF FK - OPW FK| entry over n random q inside the limits."""
+def fit_closed_form(
+    family: str, chain: Chain, lower: np.ndarray, upper: np.ndarray, p: dict[str, Any], model_fk, n: int = 200
+) -> tuple[IKParams | None, str]:
+    """The parameters ``p`` of a closed-form ``family``, measured by FK against the URDF's chain.
+
+    ``model_fk(q)``: the closed form's root-to-flange pose (4, 4) at URDF joints q (6,) rad. The largest
+    entry of |URDF FK − model FK| over ``n`` random q inside the limits decides: exact (the family as
+    it is), within what rounded URDF numbers explain (the closed form, polished on the chain), or the
+    arm is not of the family.
+    """
     rng = np.random.default_rng(0)
-    worst = 0.0
+    err = 0.0
     for _ in range(n):
         q = rng.uniform(lower, upper)
         _, T_urdf = chain_fk_numpy(chain, q)
-        T_opw = p["T_root_base"] @ opw_fk_numpy(p, p["signs"] * q + p["offsets"]) @ p["T_tool_flange"]
-        worst = max(worst, float(np.abs(T_urdf - T_opw).max()))
-    return worst
+        err = max(err, float(np.abs(T_urdf - model_fk(q)).max()))
+    if err <= FAMILY_VERIFY_TOL:
+        return make_params(p, chain, lower, upper, family, float(p["c2"])), ""
+    # six joint frames, each off by up to the detection tolerance, move the flange by up to this
+    near = 6.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
+    if err > near:
+        return None, (
+            f"the derived {family.upper()} model misses the URDF FK by {err:.3g} (m / rotation entries), more "
+            f"than the {near:.3g} that rounded numbers explain"
+        )
+    # rounded numbers: the ideal arm's closed form, polished on the URDF's own chain
+    return make_params(
+        p, chain, lower, upper, family, float(p["c2"]), model_error=err, polish=POLISH_STEPS
+    ), ""
 
 
 def build_opw(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKParams | None, str]:
@@ -200,20 +219,14 @@ def build_opw(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKPar
     p, reason = derive_opw(chain)
     if p is None:
         return None, reason
-    err = verify_opw(chain, p, lower, upper)
-    if err <= FAMILY_VERIFY_TOL:
-        return make_params(p, chain, lower, upper, "opw", float(p["c2"])), ""
-    # six joint frames, each off by up to the detection tolerance, move the flange by up to this
-    near = 6.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
-    if err > near:
-        return None, (
-            f"the derived OPW model misses the URDF FK by {err:.3g} (m / rotation entries), more than the "
-            f"{near:.3g} that rounded numbers explain"
-        )
-    # rounded numbers: the ideal arm's closed form, polished on the URDF's own chain
-    return make_params(
-        p, chain, lower, upper, "opw", float(p["c2"]), model_error=err, polish=POLISH_STEPS
-    ), ""
+    return fit_closed_form(
+        "opw",
+        chain,
+        lower,
+        upper,
+        p,
+        lambda q: p["T_root_base"] @ opw_fk_numpy(p, p["signs"] * q + p["offsets"]) @ p["T_tool_flange"],
+    )
 
 
 def opw_branches(P: IKParams, R_root_flange, p_root_flange) -> dict[str, Array]:

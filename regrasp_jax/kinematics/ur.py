@@ -58,14 +58,13 @@ from regrasp_jax.kinematics.family import (
     IKFamily,
     IKParams,
     closed_form_result,
-    make_params,
     safe_acos,
     safe_atan2,
     safe_sqrt,
     wrap_to_limits,
 )
-from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet, ry, rz
-from regrasp_jax.tolerances import FAMILY_DETECT_REL, FAMILY_VERIFY_TOL, ik_tolerances
+from regrasp_jax.kinematics.opw import chain_reach, fit_closed_form, line_meet, ry, rz
+from regrasp_jax.tolerances import FAMILY_DETECT_REL, ik_tolerances
 
 # branch k = 4 wrist + 2 shoulder + elbow: which choice each of the 8 branches takes
 _WRIST = np.array([(k >> 2) & 1 for k in range(8)])
@@ -167,34 +166,19 @@ def theta_of_q(p: dict[str, Any], q: np.ndarray) -> np.ndarray:
     return np.asarray(p["signs"]) * q
 
 
-def verify_ur(chain: Chain, p: dict[str, Any], lower: np.ndarray, upper: np.ndarray, n: int = 200) -> float:
-    """Largest |URDF FK - UR model FK| entry over n random q inside the limits."""
-    rng = np.random.default_rng(0)
-    worst = 0.0
-    for _ in range(n):
-        q = rng.uniform(lower, upper)
-        _, T_urdf = chain_fk_numpy(chain, q)
-        T_ur = p["T_root_base"] @ ur_fk_numpy(p, theta_of_q(p, q)) @ p["T_tool_flange"]
-        worst = max(worst, float(np.abs(T_urdf - T_ur).max()))
-    return worst
-
-
 def build_ur(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKParams | None, str]:
     """UR parameters of a chain, verified by FK on random q inside the limits; or (None, why not)."""
     p, reason = derive_ur(chain)
     if p is None:
         return None, f"not a UR-type arm: {reason}"
-    err = verify_ur(chain, p, lower, upper)
-    if err <= FAMILY_VERIFY_TOL:
-        return make_params(p, chain, lower, upper, "ur", float(p["c2"])), ""
-    near = 6.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
-    if err > near:
-        return None, (
-            f"the derived UR model misses the URDF FK by {err:.3g} (m / rotation entries), more than the "
-            f"{near:.3g} that rounded numbers explain"
-        )
-    # rounded numbers: the ideal arm's closed form, polished on the URDF's own chain (as `opw.build_opw`)
-    return make_params(p, chain, lower, upper, "ur", float(p["c2"]), model_error=err, polish=POLISH_STEPS), ""
+    return fit_closed_form(
+        "ur",
+        chain,
+        lower,
+        upper,
+        p,
+        lambda q: p["T_root_base"] @ ur_fk_numpy(p, theta_of_q(p, q)) @ p["T_tool_flange"],
+    )
 
 
 def _rot_entries(ux, uy, uz, c, s):
