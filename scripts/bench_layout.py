@@ -2,11 +2,15 @@
 
     python scripts/bench_layout.py [TASK ...] [--resolution 36,36] [--grid 15] [--json OUT]
     python scripts/bench_layout.py --family DIR [--family DIR ...] [--params x,y,z] [--grid 6]
+        [--slice 9] [--figures DIR]
 
 Families (``--family``; ``--families``: every folder of scripts/tasks/families/): the family metric
 (``regrasp_jax.layout.family.FAMILY_METRIC``, the mean over the tasks of 1/(1 + regrasps) from the
 planner) at the initial layout, the optimiser's, and the best of the grid search (≤ 3 parameters) or
-a Halton design of the same budget (more), with the evaluations each used and per-task regrasps.
+a Halton design of the same budget (more), with the evaluations each used and per-task regrasps;
+then the exact metric and the surrogate (``family_slice``) at ``--slice`` points from the initial to
+the optimised layout, printed and, with ``--figures DIR``, drawn with the best metric against
+evaluations (``DIR/<family>_slice.png``, ``DIR/<family>_history.png``).
 
 Per task, in one run: the exact one-regrasp connectivity (``regrasp_jax.layout.METRIC``) at the task's
 H, at the optimiser's H, and at the best H of a grid search over the table, with the number of map
@@ -29,8 +33,8 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from regrasp_jax.layout.family import family_objective, family_report  # noqa: E402
-from regrasp_jax.layout.optimise import layout_report  # noqa: E402
+from regrasp_jax.layout.family import family_objective, family_report, family_slice  # noqa: E402
+from regrasp_jax.layout.optimise import history_figure, layout_report, slice_figure  # noqa: E402
 from regrasp_jax.model import load_model  # noqa: E402
 from regrasp_jax.task import load_task  # noqa: E402
 
@@ -59,45 +63,12 @@ def _cell_key(task) -> str:
     )
 
 
-def family_slice(fo, a, b, n: int, taus=(0.05, 0.005)) -> dict:
-    """Exact family metric and the surrogate (at each τ) on the segment from layout ``a`` to ``b``."""
-    ts = np.linspace(0.0, 1.0, n)
-    soft = jax.jit(fo.soft_metric)
-    rows = {"t": ts.tolist(), "exact": [], **{f"soft_tau_{tau}": [] for tau in taus}}
-    for t in ts:
-        v = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
-        rows["exact"].append(fo.exact(v))
-        for tau in taus:
-            rows[f"soft_tau_{tau}"].append(float(soft(jax.numpy.asarray(v), jax.numpy.asarray(tau))))
-    return rows
-
-
-def slice_figure(rows: dict, title: str, out: Path) -> None:
-    """The slice as a PNG: exact metric (steps) and surrogate curves against t."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.step(rows["t"], rows["exact"], where="mid", color="k", label="exact: mean 1/(1 + regrasps)")
-    for key in rows:
-        if key.startswith("soft_tau_"):
-            ax.plot(rows["t"], rows[key], "-o", ms=3, label=f"surrogate, tau = {key[9:]}")
-    ax.set_xlabel("t: initial layout (0) to optimised layout (1)")
-    ax.set_ylabel("family metric")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=7)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-
-
 def bench_family(
     folder: Path, names: tuple[str, ...], res: tuple[int, int], grid: int, n_slice: int, out_dir: Path | None
 ) -> dict:
-    """One family's report and the target ratios, printed; the initial → optimised slice."""
+    """One family's report and the target ratios, printed; the initial → optimised slice (``n_slice``
+    points), printed and, with ``out_dir``, drawn with the history as ``<family>_slice.png`` and
+    ``<family>_history.png``."""
     paths = sorted(str(p) for p in folder.glob("*.yaml"))
     tasks = [load_task(p) for p in paths]
     t0 = time.perf_counter()
@@ -119,7 +90,38 @@ def bench_family(
         print(
             f"    {row['task']}: regrasps {row['initial']} -> {row['optimised']} (baseline {row['grid_search']})"
         )
-    return {"family": folder.name, "report": rep, "ratio": ratio, "evaluation_ratio": ev_ratio, "pass": ok}
+    # after the report: the slice leaves its evaluations alone and reuses its plans at both ends
+    p = fo.params
+    rows = family_slice(fo, p.vector(ini["values"]), p.vector(opt["values"]), n_slice)
+    taus = list(rows["surrogate"])
+    heads = [f"soft tau={tau}" for tau in taus]
+    print("    slice, initial (t = 0) -> optimised (t = 1):")
+    print("    " + "  ".join([f"{'t':>5s}", f"{'exact':>6s}", *heads]))
+    for k, t in enumerate(rows["t"]):
+        soft = [f"{rows['surrogate'][tau][k]:>{len(h)}.4f}" for tau, h in zip(taus, heads, strict=True)]
+        print("    " + "  ".join([f"{t:5.3f}", f"{rows['exact'][k]:6.3f}", *soft]))
+    if out_dir is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")  # files only, no display
+        import matplotlib.pyplot as plt
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        where = f"{len(tasks)} tasks, {res[0]}x{res[1]} maps"
+        fig = slice_figure(rows, f"{folder.name} ({where}): initial layout (t = 0) to optimised (t = 1)")
+        fig.savefig(out_dir / f"{folder.name}_slice.png", dpi=110)
+        plt.close(fig)
+        fig = history_figure(rep, title=f"{folder.name} ({where}): best metric against evaluations")
+        fig.savefig(out_dir / f"{folder.name}_history.png", dpi=110)
+        plt.close(fig)
+    return {
+        "family": folder.name,
+        "report": rep,
+        "slice": rows,
+        "ratio": ratio,
+        "evaluation_ratio": ev_ratio,
+        "pass": ok,
+    }
 
 
 def main() -> None:
@@ -132,9 +134,12 @@ def main() -> None:
     ap.add_argument("--family", type=Path, action="append", default=[], help="a folder of task files")
     ap.add_argument("--families", action="store_true", help="every folder of scripts/tasks/families/")
     ap.add_argument("--slice", type=int, default=9, help="points of the initial → optimised slice (families)")
-    ap.add_argument("--figures", type=Path, default=None, help="folder for the slice PNGs (families)")
+    ap.add_argument(
+        "--figures", type=Path, default=None, help="folder for the slice and history PNGs (families)"
+    )
     args = ap.parse_args()
-    res = tuple(int(v) for v in args.resolution.split(","))
+    n_theta, n_phi = (int(v) for v in args.resolution.split(","))
+    res = (n_theta, n_phi)
     names = tuple(args.params.split(","))
     families = list(args.family)
     if args.families:

@@ -447,13 +447,57 @@ def family_report(
     return report
 
 
+SLICE_TAUS = (lo.TAU_START, lo.TAU_END)  # rad-like: the optimiser's first and last temperatures
+
+
+def family_slice(
+    fo: FamilyObjective,
+    a: Float[Array, " n"] | np.ndarray,
+    b: Float[Array, " n"] | np.ndarray,
+    n: int = 5,
+    *,
+    taus: Sequence[float] = SLICE_TAUS,
+) -> dict[str, Any]:
+    """Exact family metric and the surrogate at each τ at ``n`` points of the segment from ``a`` to ``b``.
+
+    a, b: (n_params,) layout vectors; each point (1 − t)·a + t·b, t in [0, 1], is projected into the bounds
+    (``LayoutParams.project``). Returns ``{"t": [n], "values": [n × {name: value}], "exact": [n],
+    "surrogate": {str(τ): [n]}}`` (JSON as it stands). ``fo`` is left as it was: its counter and its
+    cache of plans (layouts already planned are reused, new ones forgotten), so a report computed
+    before or after is the same as without the slice.
+    """
+    p = fo.params
+    a_, b_ = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    counter, planned = dict(fo.counter), set(fo.plans)
+    ts = np.linspace(0.0, 1.0, int(n))
+    out: dict[str, Any] = {"t": ts.tolist(), "values": [], "exact": [], "surrogate": {}}
+    surrogate: dict[str, list[float]] = {str(tau): [] for tau in taus}
+    try:
+        for t in ts:
+            v = p.project((1.0 - t) * a_ + t * b_)  # exactly a at t = 0 and b at t = 1
+            out["values"].append(p.values(v))
+            out["exact"].append(fo.exact(v))
+            for tau in taus:
+                # the optimiser's compiled value-and-gradient: no second compile of the surrogate
+                surrogate[str(tau)].append(fo.value_and_grad(v, float(tau))[0])
+    finally:
+        fo.counter.clear()
+        fo.counter.update(counter)
+        for key in set(fo.plans) - planned:
+            del fo.plans[key]
+    out["surrogate"] = surrogate
+    return out
+
+
 __all__ = [
     "FAMILY_METRIC",
+    "SLICE_TAUS",
     "FamilyObjective",
     "TaskSurrogate",
     "check_family",
     "family_objective",
     "family_report",
+    "family_slice",
     "score_of",
     "situation_margin",
     "task_label",

@@ -775,13 +775,17 @@ def layout_report(
 
 
 def layout_figures(report: dict[str, Any], *, title: str | None = None) -> dict[str, Any]:
-    """Matplotlib figures of a report: ``heatmap`` (exact metric over the table's x, y, the paths on it).
+    """Matplotlib figures of a report: ``heatmap`` and ``history``, each where the report has its data.
 
-    Needs the report's ``grid`` with x and y among the parameters (other parameters are not drawn).
+    ``heatmap``: the exact metric over the table's x, y with the paths on it (needs the report's ``grid``
+    with x and y among the parameters; other parameters are not drawn). ``history``: the best exact
+    metric against evaluations, one step line per method of the report's ``history``.
     """
     import matplotlib.pyplot as plt
 
     figs: dict[str, Any] = {}
+    if report.get("history"):
+        figs["history"] = history_figure(report)
     grid = report.get("grid")
     if not grid or not {"x", "y"} <= set(grid["axes"]):
         return figs
@@ -809,7 +813,7 @@ def layout_figures(report: dict[str, Any], *, title: str | None = None) -> dict[
         vmax=1.0,
         aspect="equal",
     )
-    fig.colorbar(im, ax=ax, label="exact one-regrasp connectivity")
+    fig.colorbar(im, ax=ax, label=_metric_label(report))
     for k, path in enumerate(report.get("path", [])):
         px = [p["x"] for p in path]
         py = [p["y"] for p in path]
@@ -824,6 +828,50 @@ def layout_figures(report: dict[str, Any], *, title: str | None = None) -> dict[
     ax.set_title(title or "exact metric over the table, optimiser paths")
     figs["heatmap"] = fig
     return figs
+
+
+def _metric_label(report: dict[str, Any]) -> str:
+    """The report's metric in a few words (its name, before the colon of ``report["metric"]``)."""
+    return str(report.get("metric", METRIC)).split(":")[0]
+
+
+def history_figure(report: dict[str, Any], *, title: str | None = None) -> Any:
+    """The best exact metric against evaluations spent: one step line per method of ``report["history"]``."""
+    import matplotlib.pyplot as plt
+
+    names = {"optimised": "optimiser", "grid_search": f"baseline: {report.get('baseline') or 'grid'}"}
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for key, hist in report["history"].items():
+        ev, best = zip(*hist, strict=True)
+        ax.step(ev, best, where="post", marker="o", ms=3, label=names.get(key, key))
+    ax.set_xscale("log")  # the baseline spends 10 to 100 times the optimiser's evaluations
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel(f"best {_metric_label(report)}")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title or "best exact metric against evaluations", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def slice_figure(rows: dict[str, Any], title: str | None = None) -> Any:
+    """The exact metric (steps) and the surrogate at each τ along a slice (``layout.family.family_slice``).
+
+    rows: ``{"t": [n], "exact": [n], "surrogate": {τ: [n]}}``; t from 0 (the segment's start) to 1.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.step(rows["t"], rows["exact"], where="mid", color="k", label="exact: mean 1/(1 + regrasps)")
+    for tau, vals in rows["surrogate"].items():
+        ax.plot(rows["t"], vals, "-o", ms=3, label=f"surrogate, τ = {tau}")
+    ax.set_xlabel("t: initial layout (0) to the other end (1)")
+    ax.set_ylabel("family metric")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title(title or "exact metric and surrogate along a segment", fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 __all__ = [
@@ -846,12 +894,14 @@ __all__ = [
     "grid_search",
     "halton_points",
     "halton_search",
+    "history_figure",
     "layout_figures",
     "layout_params",
     "layout_report",
     "objective",
     "optimise",
     "pair_connectivity",
+    "slice_figure",
     "smooth_max",
     "smooth_min",
     "starts",
