@@ -11,6 +11,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import jsonschema
 import numpy as np
 import pytest
 
@@ -26,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FAMILY = ROOT / "scripts" / "tasks" / "families" / "puma_far_corner"
 PAIR = [FAMILY / "l_bracket.yaml", FAMILY / "t_part.yaml"]
 SITUATED = ROOT / "scripts" / "tasks" / "families" / "ur5e_conveyor" / "l_bracket.yaml"
+SCHEMAS = ROOT / "regrasp_jax" / "data" / "schemas"
 RES = (8, 8)
 NEW = ("x", "y", "table_yaw", "base_x", "base_y", "base_yaw")
 TAU = 0.05  # rad-like: the smooth objective's temperature for the derivative tests
@@ -129,11 +131,20 @@ def test_family_metric_is_the_mean_of_single_task_plans() -> None:
     assert F.score_of([0, 1, None]) == pytest.approx((1 + 0.5 + 0) / 3)
 
 
-def test_cli_family_run_reports_tasks_and_never_worsens(capsys) -> None:
+def test_cli_family_run_reports_tasks_and_never_worsens(tmp_path, capsys) -> None:
+    """The family's JSON (schema-valid), and the pictures it lists: heatmap, history, slice."""
     small = ["--resolution", "8,8", "--grid", "2", "--starts", "1", "--steps", "2", "--json"]
-    code = main(["layout", *map(str, PAIR), "--parameters", "x,y", *small])
+    code = main(["layout", *map(str, PAIR), "--parameters", "x,y", *small, "--pictures", str(tmp_path)])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
+    jsonschema.validate(report, json.loads((SCHEMAS / "layout.schema.json").read_text(encoding="utf-8")))
+    assert set(report["files"]) == {"heatmap", "history", "slice"}
+    for name, path in report["files"].items():
+        assert Path(path) == tmp_path.resolve() / f"layout_{name}.png" and Path(path).stat().st_size > 0
+    figs = L.layout_figures(report | {"grid": None})  # the JSON has no grid: the history alone
+    assert set(figs) == {"history"}
+    legend = figs["history"].axes[0].get_legend().get_texts()
+    assert [t.get_text() for t in legend] == ["optimiser", "baseline: grid"]
     assert report["schema"] == "regrasp-layout/1" and report["parameters"] == ["x", "y"]
     assert [row["task"] for row in report["tasks"]] == [str(p) for p in PAIR]
     for row in report["tasks"]:
@@ -171,3 +182,24 @@ def test_halton_baseline_spends_its_budget_inside_the_bounds(situated) -> None:
     assert u.shape == (16, p.n) and np.all((u > 0) & (u < 1)) and len(np.unique(u[:, 0])) == 16
     for v in (p.project(p.denormalise(w)) for w in u):
         assert p.contains(v, tol=1e-12)
+
+
+def test_family_slice_ends_are_the_exact_metric_and_leave_a_report_alone() -> None:
+    """family_slice at t = 0 and 1 is fo.exact at its ends; after family_report it leaves the report
+    and the objective's counter and plans as they were (so a report after it is the same as without)."""
+    tasks = [load_task(p) for p in PAIR]
+    fo = F.family_objective(tasks, ("x", "y"), RES)
+    report = F.family_report(tasks, ("x", "y"), RES, objective=fo, grid=2, n_starts=1, steps=1)
+    before = json.dumps(report)
+    counter, planned = dict(fo.counter), dict(fo.plans)
+    p = fo.params
+    a, b = p.vector(report["initial"]["values"]), p.vector(report["grid_search"]["values"])
+    assert not np.allclose(a, b)  # the midpoint is a layout not planned yet
+    rows = F.family_slice(fo, a, b, 3, taus=(0.05,))
+    assert fo.counter == counter and fo.plans == planned and json.dumps(report) == before
+    assert rows["t"] == [0.0, 0.5, 1.0] and set(rows["surrogate"]) == {"0.05"}
+    assert rows["exact"][0] == fo.exact(a) and rows["exact"][-1] == fo.exact(b)
+    assert rows["values"][0] == p.values(a) and rows["values"][-1] == p.values(b)
+    assert all(0.0 <= v <= 1.0 for v in rows["surrogate"]["0.05"])
+    json.dumps(rows)
+    assert len(L.slice_figure(rows, "slice").axes[0].lines) == 2  # exact and one τ

@@ -309,20 +309,35 @@ def _layout_family(
     resolution: tuple[int, int],
 ) -> int:
     """``regrasp layout A B ...``: the family's regrasp score (``layout.family``), per-task regrasps."""
-    from regrasp_jax.layout.family import check_family, family_report
-    from regrasp_jax.layout.optimise import layout_figures
+    from regrasp_jax.layout.family import check_family, family_objective, family_report, family_slice
+    from regrasp_jax.layout.optimise import layout_figures, slice_figure
 
     check_family(tasks)  # before any model is loaded: a wrong file fails in a second
+    fo = family_objective(tasks, params, resolution)
     report = family_report(
-        tasks, params, resolution, files=paths, grid=args.grid, n_starts=args.starts, steps=args.steps
+        tasks,
+        params,
+        resolution,
+        files=paths,
+        grid=args.grid,
+        n_starts=args.starts,
+        steps=args.steps,
+        objective=fo,
     )
     if args.pictures:
         viz = _viz()
         out = Path(args.pictures).resolve()
-        report["files"] = {
-            name: str(viz.save(fig, out / f"layout_{name}.png"))
-            for name, fig in layout_figures(report).items()
-        }
+        figs = layout_figures(report)
+        # after the report, so its evaluations are untouched; its two ends are plans already made
+        rows = family_slice(
+            fo, fo.params.vector(report["initial"]["values"]), fo.params.vector(report["optimised"]["values"])
+        )
+        figs["slice"] = slice_figure(
+            rows,
+            f"{len(tasks)} tasks: initial (t = 0) to optimised layout (t = 1), "
+            f"{resolution[0]}×{resolution[1]} maps",
+        )
+        report["files"] = {name: str(viz.save(fig, out / f"layout_{name}.png")) for name, fig in figs.items()}
     public = {k: v for k, v in report.items() if k not in ("grid", "path", "resolution")}
     if args.json:
         _print_json({**public, "resolution": report["resolution"]})
