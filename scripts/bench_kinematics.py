@@ -3,8 +3,9 @@
 Prints, per arm, FK poses/s at batches 1e3, 1e5, 1e6 (torch chunked by 1e5), and IK-feasibility decisions/s
 (ours: analytic, all 8 branches + FK check; pk: PseudoInverseIK on a small sample, extrapolated), with the
 agreement of the two feasibility verdicts; then the UR5e's IK solves/s, the UR closed form
-(`kinematics.ur`) against the numeric fallback (`kinematics.numeric`) on the same chain and targets.
-Run: ``python scripts/bench_kinematics.py [--quick]``.
+(`kinematics.ur`) against the numeric fallback (`kinematics.numeric`) on the same chain and targets;
+then whole-map cells/s of the demo scene on the PUMA 560 (OPW) and the UR5e (UR), against the UR
+arm's reference predicate. Run: ``python scripts/bench_kinematics.py [--quick] [--maps-only]``.
 """
 
 from __future__ import annotations
@@ -110,10 +111,68 @@ def bench_ur(n_ik: int, n_numeric: int) -> tuple[str, float, float]:
     return (f"ur5e ik n={n_ik:.0e} (numeric: {n_numeric:.0e})", rates[0], rates[1])
 
 
+MAP_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("ur5e (UR)", "ur5e_demo.yaml"))
+
+
+def bench_maps(res: int, n_reference: int) -> None:
+    """Whole-map cells/s of the demo scene (the same part, table and goal) on the PUMA 560 and the UR5e.
+
+    The map as ``regrasp map`` computes it (float64 verdicts; the OPW arm's fused tests run in float32
+    and re-decide their close calls in float64, the UR arm's run in float64), warm, best of 3; the
+    PUMA also in float64 throughout; and, as the baseline, the UR arm through the reference predicate
+    cell by cell (``maps.reference.reference_map``, what its maps used before the fused kernel by
+    branch) at ``n_reference``², warm.
+    """
+    import jax.numpy as jnp
+
+    from regrasp_jax.maps import grid
+    from regrasp_jax.maps import reference as ref
+    from regrasp_jax.maps import types as mtypes
+    from regrasp_jax.model import load_model
+    from regrasp_jax.task import load_task
+
+    tasks = Path(__file__).resolve().parent / "tasks"
+    rates: dict[str, float] = {}
+    print(f"\nwhole map, {res}x{res}, warm, best of 3 (cells/s over every (class, placement, theta, phi)):")
+    for label, file in MAP_TASKS:
+        model = load_model(load_task(tasks / file))
+        mm = mtypes.map_model(model)
+        layout = mtypes.layout_of(model, jnp.float64)
+        variants = [("", True), (" float64 throughout", False)] if model.robot.is_opw else [("", True)]
+        for suffix, recheck in variants:
+
+            def run(mm=mm, layout=layout, recheck=recheck):
+                return grid.compute_map(mm, layout, res, res, progress=False, recheck=recheck)
+
+            fmap = run()
+            t = _best_of(run)
+            rates[label + suffix] = fmap.rejected_by.size / t
+            print(f"  {label + suffix:<36}{t:>8.3f} s {rates[label + suffix]:>12.3g} cells/s")
+        if not model.robot.is_opw:
+            ref.reference_map(mm, layout, n_reference, n_reference)
+            t0 = time.perf_counter()
+            codes, _ = ref.reference_map(mm, layout, n_reference, n_reference)
+            r = codes.size / (time.perf_counter() - t0)
+            rates[label + " reference"] = r
+            print(
+                f"  {label + ' reference (baseline)':<36}{'':>10} {r:>12.3g} cells/s at {n_reference}x{n_reference}"
+            )
+    opw, ur_ = rates["puma560 (OPW)"], rates["ur5e (UR)"]
+    print(
+        f"  UR map / OPW map time per cell: {opw / ur_:.2f}x (goal <= 1.5x); against the OPW map in "
+        f"float64 throughout {rates['puma560 (OPW) float64 throughout'] / ur_:.2f}x; "
+        f"UR fused / UR reference: {ur_ / rates['ur5e (UR) reference']:.0f}x"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small batches (smoke test)")
+    ap.add_argument("--maps-only", action="store_true", help="only the whole-map comparison")
     args = ap.parse_args()
+    if args.maps_only:
+        bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
+        return
     batches = [1_000, 10_000] if args.quick else [1_000, 100_000, 1_000_000]
     n_ik, n_pk = (2_000, 50) if args.quick else (100_000, 100)
     print(f"device: {jax.devices()[0].platform}, torch threads {torch.get_num_threads()}, float64")
@@ -126,6 +185,7 @@ def main() -> None:
     case, analytic, fallback = bench_ur(n_ik, 2_000 if args.quick else 10_000)
     print(f"\n{'case':<34}{'UR analytic /s':>14}{'numeric /s':>14}{'ratio':>10}")
     print(f"{case:<34}{analytic:>14.3g}{fallback:>14.3g}{analytic / fallback:>9.0f}x")
+    bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
 
 
 if __name__ == "__main__":

@@ -156,6 +156,34 @@ def test_fused_equals_reference_cell_for_cell(precision, seed):
         )
 
 
+UR_TASKS = [("ur5e_demo.yaml", None), ("families/ur5e_conveyor/t_part.yaml", 31)]
+N_UR = 18  # the reference map of a UR arm runs ~1e3 cells/s on CI's CPU: 18² keeps each case under a minute
+
+
+@pytest.mark.parametrize(("task", "seed"), UR_TASKS, ids=["ur5e-demo", "ur5e-conveyor-random"])
+def test_fused_by_branch_equals_reference_on_a_ur_arm(task, seed):
+    """The UR map's fused kernel (`fused.cells_by_branch`) equals the reference cell for cell.
+
+    On the UR5e demo at its table point and a conveyor task at a random one (table low enough that the
+    arm's links meet it): code and branch in every cell, and the map did use the fused kernel.
+    """
+    model = load_model(load_task(TASKS / task))
+    assert model.robot is not None and model.robot.ik_params.family == "ur"
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, jnp.float64)
+    if seed is not None:
+        H = _random_table_point(model, seed)
+        H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
+        layout = mtypes.Layout(jnp.asarray(H), layout.table_center, layout.T_world_root)
+    fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False)
+    assert "cells_by_branch" in driver.kernels_for(mm).names()
+    codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
+    np.testing.assert_array_equal(fmap.rejected_by, codes)
+    np.testing.assert_array_equal(fmap.branch, branch)
+    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
+    assert len(np.unique(branch[codes == 0])) >= 2  # more than one branch serves: branch order checked
+
+
 @settings(max_examples=4, deadline=None, derandomize=True)
 @given(
     task=st.sampled_from(["l_bracket_fig1.yaml", "t_part.yaml", "wedge.yaml"]),

@@ -94,13 +94,17 @@ class IKFamily:
     """One family of arms: ``build(chain, lower, upper)`` → (params or None, why not); ``kernel``.
 
     ``kernel(params, R_root_flange (3, 3), p_root_flange (3,))`` → q (n_branch, 6) rad, valid
-    (n_branch,), margin (n_branch,) rad; written for one pose.
+    (n_branch,), margin (n_branch,) rad; written for one pose. ``branch_terms``: a closed form's
+    elementwise solver (``kinematics.ur.ur_branch_terms``), which lets the map's fused kernel
+    (``maps.fused.cells_by_branch``) solve one branch over a whole block of cells; None: the map uses
+    the kernel per cell.
     """
 
     name: str
     n_branch: int
     build: Callable[[Chain, np.ndarray, np.ndarray], tuple[IKParams | None, str]]
     kernel: Kernel
+    branch_terms: Callable[..., dict[str, Any]] | None = None
 
 
 def safe_sqrt(x):

@@ -34,6 +34,11 @@ def build_ik_params(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple
     raise AssertionError("the numeric family accepts every chain")
 
 
+def family_of(params: IKParams) -> IKFamily:
+    """The `IKFamily` whose builder produced ``params``."""
+    return _BY_NAME[params.family]
+
+
 def ik_kernel(
     params: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
 ) -> tuple[Float[Array, "n_branch 6"], Bool[Array, " n_branch"], Float[Array, " n_branch"]]:

@@ -66,12 +66,6 @@ from regrasp_jax.kinematics.family import (
 from regrasp_jax.kinematics.opw import chain_reach, fit_closed_form, line_meet, ry, rz
 from regrasp_jax.tolerances import FAMILY_DETECT_REL, ik_tolerances
 
-# branch k = 4 wrist + 2 shoulder + elbow: which choice each of the 8 branches takes
-_WRIST = np.array([(k >> 2) & 1 for k in range(8)])
-_SHOULDER = np.array([(k >> 1) & 1 for k in range(8)])
-_ELBOW_SIGN = np.array([1.0 if k & 1 == 0 else -1.0 for k in range(8)])
-_WRIST_SIGN = np.array([1.0 if w == 0 else -1.0 for w in _WRIST])
-
 
 def axis_rot_numpy(u: np.ndarray, t: float) -> np.ndarray:
     """Rotation by t (rad) about the unit axis u (Rodrigues)."""
@@ -191,31 +185,25 @@ def _rot_entries(ux, uy, uz, c, s):
     ]
 
 
-def ur_branches(
-    P: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
-) -> dict[str, Array]:
-    """All 8 UR branches for one pose: q (8, 6) rad, reach_slack (8,) rad, joint_slack (8, 6) rad,
-    sin_wrist (8,) = |sin(θ5 − γ)| (0 at the wrist singularity)."""
-    R_rf = jnp.asarray(R_root_flange)
-    p_rf = jnp.asarray(p_root_flange)
-    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
-    rr = range(3)
-    # T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange), as scalar sums (as OPW)
-    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
-    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
-    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
-    wx, wy, wz = (a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr)
+def ur_branch_terms(P: IKParams, R_base_tool: Any, p_base_tool: Any, b: Any, dtype: Any) -> dict[str, Any]:
+    """The UR closed form, elementwise: model angles θ (6 terms) rad, reach slack (m), |sin(θ5 − γ)|.
 
-    lo, hi = P.lower, P.upper
-    centre = 0.5 * (lo + hi)
-    sign = P.signs
+    ``R_base_tool`` (3 x 3 terms) and ``p_base_tool`` (3 terms): T_base_tool as scalars or arrays of one
+    shape; ``b``: the branch index 4 wrist + 2 shoulder + elbow (int32 terms that broadcast with them:
+    the 8 branches at once, or one branch of a traced index).
+    """
+    shoulder_back = ((b >> 1) & 1) == 1
+    wrist_sign = 1.0 - 2.0 * ((b >> 2) & 1).astype(dtype)
+    elbow_sign = 1.0 - 2.0 * (b & 1).astype(dtype)
+    Rbt = R_base_tool
+    wx, wy, wz = p_base_tool
+    rr = range(3)
+    centre = 0.5 * (P.lower + P.upper)
     beta, gamma = P.offsets[4], P.offsets[5]
     sb_, cb_ = jnp.sin(beta), jnp.cos(beta)
     # axis 5 = (sβ, 0, cβ); y × axis 5 = (cβ, 0, -sβ); axis 6 = cγ y + sγ (y × axis 5)
     u6 = (jnp.sin(gamma) * cb_, jnp.cos(gamma), -jnp.sin(gamma) * sb_)
-    _, _, sing_eps = ik_tolerances(p_rf.dtype)
-    wrist_sign = jnp.asarray(_WRIST_SIGN, dtype=p_rf.dtype)
-    elbow_sign = jnp.asarray(_ELBOW_SIGN, dtype=p_rf.dtype)
+    _, _, sing_eps = ik_tolerances(dtype)
 
     # θ1: W at height b along the (turned) axis of joints 2-4
     rho2 = wx * wx + wy * wy
@@ -223,9 +211,9 @@ def ur_branches(
     rho_slack = safe_sqrt(rho2) - jnp.abs(P.b)
     phi = safe_atan2(wy, wx, centre[0])
     th1_front, th1_back = phi - safe_atan2(P.b, r, 0.0), phi - safe_atan2(P.b, -r, jnp.pi)
-    t1 = jnp.where(jnp.asarray(_SHOULDER == 1), th1_back, th1_front)  # (8,)
+    t1 = jnp.where(shoulder_back, th1_back, th1_front)
     c1, s1 = jnp.cos(t1), jnp.sin(t1)
-    # Q = Rz(-θ1) R_base_tool = Ry(θ234) Rot5 Rot6, rows as (8,) arrays
+    # Q = Rz(-θ1) R_base_tool = Ry(θ234) Rot5 Rot6, rows of terms
     Q = [
         [c1 * Rbt[0][j] + s1 * Rbt[1][j] for j in rr],
         [c1 * Rbt[1][j] - s1 * Rbt[0][j] for j in rr],
@@ -289,15 +277,33 @@ def ur_branches(
     t2 = safe_atan2(dx, dz, 0.0) - safe_atan2(ux, uz, 0.0)
     t4 = t234 - t2 - t3
     reach = jnp.minimum(P.c2 + k - D, D - jnp.abs(P.c2 - k))  # m
+    return dict(theta=[t1, t2, t3, t4, t5, t6], reach=jnp.minimum(reach, rho_slack), sin_wrist=s_wrist)
 
-    theta = jnp.stack([t1, t2, t3, t4, t5, t6], axis=-1)  # (8, 6)
-    q = wrap_to_limits(sign[None, :] * theta, lo, hi)
+
+def ur_branches(
+    P: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
+) -> dict[str, Array]:
+    """All 8 UR branches for one pose: q (8, 6) rad, reach_slack (8,) rad, joint_slack (8, 6) rad,
+    sin_wrist (8,) = |sin(θ5 − γ)| (0 at the wrist singularity)."""
+    R_rf = jnp.asarray(R_root_flange)
+    p_rf = jnp.asarray(p_root_flange)
+    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
+    rr = range(3)
+    # T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange), as scalar sums (as OPW)
+    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
+    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
+    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
+    w = [a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr]
+    br = ur_branch_terms(P, Rbt, w, jnp.arange(8, dtype=jnp.int32), p_rf.dtype)
+    lo, hi = P.lower, P.upper
+    theta = jnp.stack(jnp.broadcast_arrays(*br["theta"]), axis=-1)  # (8, 6)
+    q = wrap_to_limits(P.signs[None, :] * theta, lo, hi)
     joint_slack = jnp.minimum(q - lo[None, :], hi[None, :] - q)
     return dict(
         q=q,
-        reach_slack=jnp.minimum(reach, rho_slack) / P.reach_scale,
+        reach_slack=br["reach"] / P.reach_scale,
         joint_slack=joint_slack,
-        sin_wrist=s_wrist,
+        sin_wrist=br["sin_wrist"],
     )
 
 
@@ -308,4 +314,4 @@ def ur_kernel(
     return closed_form_result(P, ur_branches(P, R_root_flange, p_root_flange), R_root_flange, p_root_flange)
 
 
-FAMILY = IKFamily("ur", 8, build_ur, ur_kernel)
+FAMILY = IKFamily("ur", 8, build_ur, ur_kernel, ur_branch_terms)

@@ -25,7 +25,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
 from regrasp_jax.files import load_npz, save_npz
-from regrasp_jax.kinematics.ik import ik_kernel
+from regrasp_jax.kinematics.ik import family_of, ik_kernel
 from regrasp_jax.maps import fused, persist
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED, FusedTables
@@ -547,8 +547,9 @@ def compute_rows(
 def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
-    The fused kernel for an OPW arm; for an arm of another IK family, the reference predicate per cell
-    (`maps.reference.cell_codes`, exact and slower), never a kernel that assumes a closed form it lacks.
+    The fused kernel for an OPW arm; for another closed form with an elementwise solver (UR), the fused
+    kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
+    exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
     layout's own).
     """
@@ -558,6 +559,12 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
         name = "cells" if decide is None else f"cells_for_{jnp.dtype(decide).name}"
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
+        )
+    robot = mm.model.robot
+    if robot is not None and family_of(robot.ik_params).branch_terms is not None:
+        return kc.jitted(
+            "cells_by_branch",
+            lambda m, a, b, t, lay, c, s: fused.cells_by_branch(m, tables, lay, a, b, t, c, s),
         )
 
     def reference_rows(m, a, b, t, lay, c, s):

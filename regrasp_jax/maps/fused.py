@@ -19,8 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from regrasp_jax.kinematics.family import TWO_PI
+from regrasp_jax.kinematics.ik import family_of
 from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, joint_trig, opw_trig_variant
-from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
+from regrasp_jax.kinematics.terms import IDENTITY, axis_rot, const_frame, rot_apply, rot_mul, vadd
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
@@ -93,7 +95,10 @@ def row_hand_table(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
     lowest = jnp.min(z)
     reach = jnp.sqrt(jnp.max(x * x + y * y))
     H = layout.table_point
-    half = 0.5 * jnp.asarray(mm.table_size, dtype=dtype) + mm.clearance
+    # blocked: the lowest corner over the table top itself (not its clearance margin), at most the
+    # clearance above it or below its bottom, so one axis alone puts it within the clearance (the
+    # reference's SAT gap never exceeds that corner's distance to the box)
+    half = 0.5 * jnp.asarray(mm.table_size, dtype=dtype)
     inside = jnp.min(
         jnp.concatenate([H[:2] - (layout.table_center - half), (layout.table_center + half) - H[:2]])
     )
@@ -290,6 +295,155 @@ def point_clear(a, center, half, t, close=None):
     return clear
 
 
+class RowScene:
+    """What the per-cell kernels share for a block of rows (i, j, ϑ) over all φ, on (R, Φ) arrays.
+
+    The flange in each placement's rest frame (``M``), the table box, the part's box frame, and the
+    clearance tests of capsule segments against both (no square roots, with close calls).
+    """
+
+    def __init__(self, mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin):
+        robot = mm.model.robot
+        assert robot is not None
+        dtype = layout.table_point.dtype
+        self.mm, self.robot, self.dtype = mm, robot, dtype
+        self.H = layout.table_point
+        self.center, self.half = ref.table_box(layout, mm)
+        self.R_wr, self.p_wr = layout.T_world_root[:3, :3], layout.T_world_root[:3, 3]
+        self.M = jax.vmap(lambda a, b, t: row_frames(mm, a, b, t, dtype))(i, j, theta)[:, :3, :]  # (R, 3, 4)
+        self.cphi, self.sphi = phi_cos[None, :], phi_sin[None, :]  # (1, Φ)
+        # the part's box frame from the rest frame (relative to H): local = Q_j u + k_j, per row
+        R_bo = jnp.asarray(mm.T_partbox_object[:3, :3], dtype=dtype)
+        t_bo = jnp.asarray(mm.T_partbox_object[:3, 3], dtype=dtype)
+        R_j = jnp.asarray(mm.R_rest, dtype=dtype)[j]  # (R, 3, 3)
+        self.Q = jnp.einsum("km,rnm->rkn", R_bo, R_j)  # R_bo R_jᵀ
+        self.kq = jnp.asarray(mm.H_object, dtype=dtype)[j] @ R_bo.T + t_bo[None, :]  # (R, 3)
+        self.part_half = [float(x) for x in mm.partbox_half]
+        self.clr = mm.clearance
+        self.radii = [float(r) for r in robot.capsule_radii]
+        R_wr, p_wr = self.R_wr, self.p_wr
+        self.world: Any = (
+            tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3)),
+            tuple(p_wr[a] for a in range(3)),
+        )
+
+    def rest_to_box(self, u):
+        Q, kq = self.Q, self.kq
+        return [sum(Q[:, k, m, None] * u[m] for m in range(3)) + kq[:, k, None] for k in range(3)]
+
+    def world_to_box(self, w):
+        H, cphi, sphi = self.H, self.cphi, self.sphi
+        d0, d1, d2 = w[0] - H[0], w[1] - H[1], w[2] - H[2]
+        return self.rest_to_box([cphi * d0 + sphi * d1, cphi * d1 - sphi * d0, d2])
+
+    def part_clear(self, a, b, t, point: bool, close, frame: str):
+        """Segment ab (world or rest frame terms) clear of the part's box by t = (radius, clearance)."""
+        to_box = self.world_to_box if frame == "world" else self.rest_to_box
+        la, lb = to_box(a), to_box(b)
+        if point:
+            return point_clear(la, (0.0, 0.0, 0.0), self.part_half, t, close)
+        return segment_clear(la, lb, (0.0, 0.0, 0.0), self.part_half, t, close)
+
+    def table_clear(self, a, b, t, point: bool, close):
+        """Segment ab (world terms) clear of the table box by t = (radius, clearance)."""
+        if point:
+            return point_clear(a, self.center, self.half, t, close)
+        return segment_clear(a, b, self.center, self.half, t, close)
+
+    def base_tool(self, R_root_base, p_root_base, R_tool_flange, p_tool_flange):
+        """The IK base-frame tool pose per cell, (R, p) terms of (R, Φ) arrays: cos φ·P_c + sin φ·P_s + P_0.
+
+        A' Rz(φ) N with A' = inv(T_world_root T_root_base) Trans(H) and N = M inv(T_tool_flange).
+        """
+        dtype, M, H = self.dtype, self.M, self.H
+        Rb, pb = jnp.asarray(R_root_base, dtype=dtype), jnp.asarray(p_root_base, dtype=dtype)
+        R_wb, p_wb = self.R_wr @ Rb, self.R_wr @ pb + self.p_wr
+        R_A, p_A = ref.rigid_inv(R_wb, p_wb)
+        p_A = p_A + R_A @ H
+        R_tf_inv, p_tf_inv = ref.rigid_inv(
+            jnp.asarray(R_tool_flange, dtype=dtype), jnp.asarray(p_tool_flange, dtype=dtype)
+        )
+        N_R = M[:, :, :3] @ R_tf_inv  # (R, 3, 3)
+        N_p = M[:, :, :3] @ p_tf_inv + M[:, :, 3]
+        N = jnp.concatenate([N_R, N_p[:, :, None]], axis=2)  # (R, 3, 4)
+        Pc = R_A[None, :, 0:1] * N[:, None, 0, :] + R_A[None, :, 1:2] * N[:, None, 1, :]
+        Ps = R_A[None, :, 1:2] * N[:, None, 0, :] - R_A[None, :, 0:1] * N[:, None, 1, :]
+        P0 = (R_A[None, :, 2:3] * N[:, None, 2, :]).at[:, :, 3].add(p_A[None, :])
+        T_bt = [
+            [
+                Pc[:, r, c, None] * self.cphi + Ps[:, r, c, None] * self.sphi + P0[:, r, c, None]
+                for c in range(4)
+            ]
+            for r in range(3)
+        ]
+        return [row[:3] for row in T_bt], [row[3] for row in T_bt]
+
+    def fixed_capsules(self, plan, band: float):
+        """Capsules no branch moves (root-fixed, or on the wrist axes): clear of the table, of the part, close."""
+        dtype, M, H, cphi, sphi = self.dtype, self.M, self.H, self.cphi, self.sphi
+        R_wr, p_wr = self.R_wr, self.p_wr
+        close = CloseCalls(band)
+        fixed: Any = True
+        fixed_part: Any = True
+        for c, entry in enumerate(plan):
+            t = (self.radii[c], self.clr)
+            kind = entry[0]
+            if kind == "root":
+                a_l, b_l = entry[1], entry[2]
+                point = bool(np.allclose(a_l, b_l))
+                a = [R_wr[r] @ jnp.asarray(a_l, dtype=dtype) + p_wr[r] for r in range(3)]
+                b = [R_wr[r] @ jnp.asarray(b_l, dtype=dtype) + p_wr[r] for r in range(3)]
+                fixed = fixed & self.table_clear(a, b, t, point, close)
+                a_c = [jnp.broadcast_to(x, (1, 1)) for x in a]
+                b_c = [jnp.broadcast_to(x, (1, 1)) for x in b]
+                fixed_part = fixed_part & self.part_clear(a_c, b_c, t, point, close, "world")
+            elif kind == "flange":
+                ends, rest = [], []
+                for v in (entry[1], entry[2]):
+                    vv = jnp.asarray(v, dtype=dtype)
+                    m = M[:, :, :3] @ vv + M[:, :, 3]  # (R, 3) in the rest frame
+                    x0, x1, x2 = m[:, 0, None], m[:, 1, None], m[:, 2, None]
+                    ends.append([cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]])
+                    rest.append([x0, x1, x2])
+                point = bool(np.allclose(entry[1], entry[2]))
+                fixed = fixed & self.table_clear(ends[0], ends[1], t, point, close)
+                fixed_part = fixed_part & self.part_clear(rest[0], rest[1], t, point, close, "rest")
+        return fixed, fixed_part, close.flag
+
+
+def place(frame, local):
+    """A point given in a frame (R, p) of terms, in that frame's parent."""
+    R, p = frame
+    v: Any = tuple(float(x) for x in local)
+    return vadd(rot_apply(R, v), p)
+
+
+def cell_codes_of(branch_bits, n_branch: int, table_mask: int, per_variant, fixed, fixed_part, close_flag):
+    """Codes (R, Φ) uint8, first feasible branch int8 and close calls from per-variant bit fields.
+
+    ``per_variant`` (V, R, Φ) uint8: bit 2 some IK branch, bit 3 a close call, ``table_mask`` the bits of
+    branches clear of the table; ``branch_bits(b)`` → (variant, bit) holding branch b's feasibility.
+    """
+    v = [per_variant[k] for k in range(per_variant.shape[0])]
+    any_ik = functools.reduce(jnp.logical_or, [(x & 4) > 0 for x in v])
+    any_table = functools.reduce(jnp.logical_or, [(x & table_mask) > 0 for x in v]) & fixed
+    flag = functools.reduce(jnp.logical_or, [(x & 8) > 0 for x in v])
+    if close_flag is not False:
+        flag = flag | close_flag
+    branch = jnp.full(any_ik.shape, -1, dtype=jnp.int8)
+    for b_idx in reversed(range(n_branch)):  # the first feasible branch in the IK kernel's order
+        var, bit = branch_bits(b_idx)
+        branch = jnp.where((v[var] & bit) > 0, jnp.int8(b_idx), branch)
+    any_arm = (branch >= 0) & fixed & fixed_part
+    code = jnp.where(
+        ~any_ik,
+        jnp.uint8(IK),
+        jnp.where(~any_table, jnp.uint8(ARM_TABLE), jnp.where(~any_arm, jnp.uint8(ARM_PART), jnp.uint8(0))),
+    )
+    flag = jnp.broadcast_to(flag, code.shape)
+    return code, jnp.where(code == 0, branch, jnp.int8(-1)), flag
+
+
 def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, decide=None):
     """Codes (n_row, n_phi) uint8, branches int8 and close calls (bool) of rows over all φ: IK, arm-table, arm-part.
 
@@ -304,76 +458,15 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
     decide = dtype if decide is None else decide
     # a wrist within the computing precision's resolution of its singularity cannot be told from one
     sing_eps, resolve = ik_tolerances(decide)[2], ik_tolerances(dtype)[2]
-    robot = mm.model.robot
-    assert robot is not None
+    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    robot = sc.robot
     K = tables.opw
     assert K is not None, "the fused kernel is for OPW arms; the driver sends others to the reference"
     plan = tables.capsules
-    H = layout.table_point
-    center, half = ref.table_box(layout, mm)
-    R_wr, p_wr = layout.T_world_root[:3, :3], layout.T_world_root[:3, 3]
-    M = jax.vmap(lambda a, b, t: row_frames(mm, a, b, t, dtype))(i, j, theta)[:, :3, :]  # (R, 3, 4)
-    cphi, sphi = phi_cos[None, :], phi_sin[None, :]  # (1, Φ)
-    # the part's box frame from the rest frame (relative to H): local = Q_j u + k_j, per row
-    R_bo = jnp.asarray(mm.T_partbox_object[:3, :3], dtype=dtype)
-    t_bo = jnp.asarray(mm.T_partbox_object[:3, 3], dtype=dtype)
-    R_j = jnp.asarray(mm.R_rest, dtype=dtype)[j]  # (R, 3, 3)
-    Q = jnp.einsum("km,rnm->rkn", R_bo, R_j)  # R_bo R_jᵀ
-    kq = jnp.asarray(mm.H_object, dtype=dtype)[j] @ R_bo.T + t_bo[None, :]  # (R, 3)
-    part_half = [float(x) for x in mm.partbox_half]
-    origin = (0.0, 0.0, 0.0)
-
-    def rest_to_box(u):
-        return [sum(Q[:, k, m, None] * u[m] for m in range(3)) + kq[:, k, None] for k in range(3)]
-
-    def world_to_box(w):
-        d0, d1, d2 = w[0] - H[0], w[1] - H[1], w[2] - H[2]
-        return rest_to_box([cphi * d0 + sphi * d1, cphi * d1 - sphi * d0, d2])
-
-    def part_clear(a, b, t, point: bool, close, frame: str):
-        to_box = world_to_box if frame == "world" else rest_to_box
-        la, lb = to_box(a), to_box(b)
-        if point:
-            return point_clear(la, origin, part_half, t, close)
-        return segment_clear(la, lb, origin, part_half, t, close)
-
-    # the OPW base-frame tool pose: A' Rz(φ) N with A' = inv(T_world_root T_root_base) Trans(H), N = M inv(T_tf)
-    Rb = jnp.asarray(K.R_root_base, dtype=dtype)
-    pb = jnp.asarray(K.p_root_base, dtype=dtype)
-    R_wb, p_wb = R_wr @ Rb, R_wr @ pb + p_wr
-    R_A, p_A = ref.rigid_inv(R_wb, p_wb)
-    p_A = p_A + R_A @ H
-    R_tf_inv, p_tf_inv = ref.rigid_inv(
-        jnp.asarray(K.R_tool_flange, dtype=dtype), jnp.asarray(K.p_tool_flange, dtype=dtype)
-    )
-    N_R = M[:, :, :3] @ R_tf_inv  # (R, 3, 3)
-    N_p = M[:, :, :3] @ p_tf_inv + M[:, :, 3]
-    N = jnp.concatenate([N_R, N_p[:, :, None]], axis=2)  # (R, 3, 4)
-    Pc = R_A[None, :, 0:1] * N[:, None, 0, :] + R_A[None, :, 1:2] * N[:, None, 1, :]
-    Ps = R_A[None, :, 1:2] * N[:, None, 0, :] - R_A[None, :, 0:1] * N[:, None, 1, :]
-    P0 = (R_A[None, :, 2:3] * N[:, None, 2, :]).at[:, :, 3].add(p_A[None, :])
-    T_bt = [
-        [Pc[:, r, c, None] * cphi + Ps[:, r, c, None] * sphi + P0[:, r, c, None] for c in range(4)]
-        for r in range(3)
-    ]
+    R_terms, p_terms = sc.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
     # An arm whose URDF misses its closed form by round-off: verdicts within that (×10, for the
     # angles it turns into) of a threshold go to the reference, which polishes on the URDF's chain.
     band = max(close_call_band(dtype), 10.0 * robot.ik_params.model_error)
-    R_terms, p_terms = [row[:3] for row in T_bt], [row[3] for row in T_bt]
-    clr = mm.clearance
-    radii = [float(r) for r in robot.capsule_radii]
-    world_R: Any = tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3))
-    world_p: Any = tuple(p_wr[a] for a in range(3))
-
-    def place(frame, local):
-        R, p = frame
-        v: Any = tuple(float(x) for x in local)
-        return vadd(rot_apply(R, v), p)
-
-    def clear_of(a, b, t, point: bool, close):
-        if point:
-            return point_clear(a, center, half, t, close)
-        return segment_clear(a, b, center, half, t, close)
 
     def variant(se):
         """IK and the arm's capsules for shoulder se >> 1, elbow se & 1: both wrist branches."""
@@ -396,9 +489,7 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
 
         def frame(wr: int, k: int):
             while len(arm_frames) <= min(k, 2):
-                arm_frames.append(
-                    step(arm_frames[-1] if arm_frames else (world_R, world_p), len(arm_frames), 0)
-                )
+                arm_frames.append(step(arm_frames[-1] if arm_frames else sc.world, len(arm_frames), 0))
             if k <= 2:
                 return arm_frames[k]
             out = wrist_frames[wr]
@@ -406,20 +497,20 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
                 out.append(step(out[-1] if out else arm_frames[2], 3 + len(out), wr))
             return out[k - 3]
 
-        ok_w = [jnp.broadcast_to(v, T_bt[0][0].shape) for v in valid]
+        ok_w = [jnp.broadcast_to(v, R_terms[0][0].shape) for v in valid]
         arm_w = list(ok_w)
         part_w: list[Any] = [True, True]
         for c, entry in enumerate(plan):
             if entry[0] not in ("arm", "wrist"):
                 continue
-            t = (radii[c], clr)
+            t = (sc.radii[c], sc.clr)
             k_frame, (a_l, b_l) = entry[1], entry[2]
             point = bool(np.allclose(a_l, b_l))
             for wr in range(2) if entry[0] == "wrist" else (0,):
                 fr = frame(wr, k_frame)
                 a_w, b_w = place(fr, a_l), place(fr, b_l)
-                ok = clear_of(a_w, b_w, t, point, close)
-                ok_part = part_clear(a_w, b_w, t, point, close, "world")
+                ok = sc.table_clear(a_w, b_w, t, point, close)
+                ok_part = sc.part_clear(a_w, b_w, t, point, close, "world")
                 targets = (wr,) if entry[0] == "wrist" else (0, 1)
                 for w in targets:
                     arm_w[w] = arm_w[w] & ok
@@ -442,51 +533,103 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
     # one traced copy of the IK and the moving capsules serves all four variants (a loop in the
     # program, not four unrolled copies: half the compile time at the same speed)
     per_variant = jax.lax.map(variant, jnp.arange(4, dtype=jnp.int32))  # (4, R, Φ), 2·shoulder + elbow
+    fixed, fixed_part, flag = sc.fixed_capsules(plan, band)
+    # branch 4·wrist + 2·shoulder + elbow: variant 2·shoulder + elbow, bit of its wrist flip
+    return cell_codes_of(lambda b: (b & 3, 1 << (b >> 2)), 8, 48, per_variant, fixed, fixed_part, flag)
 
-    # capsules that no branch moves: fixed in the root frame, or on the wrist axes (flange frame)
-    close = CloseCalls(band)
-    fixed: Any = True
-    fixed_part: Any = True
-    for c, entry in enumerate(plan):
-        t = (radii[c], clr)
-        kind = entry[0]
-        if kind == "root":
-            a_l, b_l = entry[1], entry[2]
-            point = bool(np.allclose(a_l, b_l))
-            a = [R_wr[r] @ jnp.asarray(a_l, dtype=dtype) + p_wr[r] for r in range(3)]
-            b = [R_wr[r] @ jnp.asarray(b_l, dtype=dtype) + p_wr[r] for r in range(3)]
-            fixed = fixed & clear_of(a, b, t, point, close)
-            a_c = [jnp.broadcast_to(x, (1, 1)) for x in a]
-            b_c = [jnp.broadcast_to(x, (1, 1)) for x in b]
-            fixed_part = fixed_part & part_clear(a_c, b_c, t, point, close, "world")
-        elif kind == "flange":
-            ends, rest = [], []
-            for v in (entry[1], entry[2]):
-                vv = jnp.asarray(v, dtype=dtype)
-                m = M[:, :, :3] @ vv + M[:, :, 3]  # (R, 3) in the rest frame
-                x0, x1, x2 = m[:, 0, None], m[:, 1, None], m[:, 2, None]
-                ends.append([cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]])
-                rest.append([x0, x1, x2])
-            point = bool(np.allclose(entry[1], entry[2]))
-            fixed = fixed & clear_of(ends[0], ends[1], t, point, close)
-            fixed_part = fixed_part & part_clear(rest[0], rest[1], t, point, close, "rest")
-    v = [per_variant[se] for se in range(4)]
-    any_ik = functools.reduce(jnp.logical_or, [(x & 4) > 0 for x in v])
-    any_table = functools.reduce(jnp.logical_or, [(x & 48) > 0 for x in v]) & fixed
-    flag = functools.reduce(jnp.logical_or, [(x & 8) > 0 for x in v])
-    if close.flag is not False:
-        flag = flag | close.flag
-    branch = jnp.full(any_ik.shape, -1, dtype=jnp.int8)
-    for b_idx in reversed(range(8)):  # the first feasible branch 4·wrist + 2·shoulder + elbow
-        branch = jnp.where((v[b_idx & 3] & (1 << (b_idx >> 2))) > 0, jnp.int8(b_idx), branch)
-    any_arm = (branch >= 0) & fixed & fixed_part
-    code = jnp.where(
-        ~any_ik,
-        jnp.uint8(IK),
-        jnp.where(~any_table, jnp.uint8(ARM_TABLE), jnp.where(~any_arm, jnp.uint8(ARM_PART), jnp.uint8(0))),
+
+# A wrist this near its singularity turns round-off into larger angle errors (the closed form's
+# angles about it divide by sin θ5): such a cell is a close call, left to the reference.
+WRIST_RESOLVE_F64 = 1e-6
+
+
+def cells_by_branch(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
+    """`cells` for a closed-form family with an elementwise solver (``IKFamily.branch_terms``, e.g. UR).
+
+    Per branch, over the whole block of cells: the closed form's angles, the URDF joints wrapped into
+    their limits, the validity rule of ``kinematics.family.finish`` (reach and joint slack > 0, FK(q) =
+    T within the IK tolerances, the FK on the chain's terms), and the moving capsules from the same
+    frames. Every slack within the close-call band of its threshold, and a wrist within
+    ``WRIST_RESOLVE_F64`` of its singularity, is a close call for the reference.
+    """
+    dtype = layout.table_point.dtype
+    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    robot = sc.robot
+    P = robot.ik_params
+    solve = family_of(P).branch_terms
+    assert solve is not None and tables.opw is None
+    chain, plan = robot.chain, tables.capsules
+    R_bt, p_bt = sc.base_tool(P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange)
+    pos_tol, rot_tol, _ = ik_tolerances(dtype)
+    band = max(close_call_band(dtype), 10.0 * P.model_error)
+    lo, hi = np.asarray(P.lower, dtype=np.float64), np.asarray(P.upper, dtype=np.float64)
+    signs = np.asarray(P.signs, dtype=np.float64)
+    # the target in the root frame: T_root_base T_base_tool T_tool_flange, as terms
+    Rb, pb = const_frame(np.concatenate([np.asarray(P.R_root_base), np.asarray(P.p_root_base)[:, None]], 1))
+    Rt, pt = const_frame(
+        np.concatenate([np.asarray(P.R_tool_flange), np.asarray(P.p_tool_flange)[:, None]], 1)
     )
-    flag = jnp.broadcast_to(flag, code.shape)
-    return code, jnp.where(code == 0, branch, jnp.int8(-1)), flag
+    R_bt_t: Any = tuple(tuple(x) for x in R_bt)
+    R_rf = rot_mul(rot_mul(Rb, R_bt_t), Rt)
+    p_rf = vadd(rot_apply(Rb, vadd(rot_apply(R_bt_t, pt), tuple(p_bt))), pb)
+
+    def variant(b):
+        """Branch b's IK verdict, its capsules' clearance of the table and the part, close calls."""
+        br = solve(P, R_bt, p_bt, b, dtype)
+        close = CloseCalls(band)
+        q, joint = [], []
+        for k in range(6):
+            c = 0.5 * (lo[k] + hi[k])
+            d = signs[k] * br["theta"][k] - c
+            qk = c + d - TWO_PI * jnp.round(d / TWO_PI)  # `family.wrap_to_limits`
+            q.append(qk)
+            joint.append(jnp.minimum(qk - lo[k], hi[k] - qk))
+        margin = functools.reduce(jnp.minimum, joint, br["reach"] / P.reach_scale)
+        finite = functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in q]) & jnp.isfinite(margin)
+        frames: list[Any] = []  # root frame after joints 0..5
+        R: Any = IDENTITY[0]
+        p: Any = IDENTITY[1]
+        for k in range(6):
+            Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
+            p = vadd(rot_apply(R, pc), p)
+            R = rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], jnp.cos(q[k]), jnp.sin(q[k])))
+            frames.append((R, p))
+        Rc, pc = const_frame(np.asarray(chain.T_last_flange))
+        R_f, p_f = rot_mul(R, Rc), vadd(rot_apply(R, pc), p)
+        ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_rf[a]) for a in range(3)])
+        er = functools.reduce(
+            jnp.maximum, [jnp.abs(R_f[a][c] - R_rf[a][c]) for a in range(3) for c in range(3)]
+        )
+        ok = close.slack(margin) & finite
+        if not P.polish:  # a polished arm's FK(q) = T holds by the reference's polish, not here
+            ok = ok & close.slack(pos_tol - ep) & close.slack(rot_tol - er)
+        near_sing = br["sin_wrist"] < WRIST_RESOLVE_F64
+        close.flag = close.flag | near_sing
+        arm = ok
+        part: Any = True
+        to_world = lambda x: vadd(rot_apply(sc.world[0], x), sc.world[1])  # noqa: E731
+        for c, entry in enumerate(plan):
+            if entry[0] not in ("arm", "wrist"):
+                continue
+            t = (sc.radii[c], sc.clr)
+            k_frame, (a_l, b_l) = entry[1], entry[2]
+            point = bool(np.allclose(a_l, b_l))
+            a_w, b_w = to_world(place(frames[k_frame], a_l)), to_world(place(frames[k_frame], b_l))
+            arm = arm & sc.table_clear(a_w, b_w, t, point, close)
+            part = part & sc.part_clear(a_w, b_w, t, point, close, "world")
+        # bit 0: feasible; bit 2: IK; bit 3: a close call; bit 4: clear of the table (the part aside)
+        bits = (
+            (arm & part).astype(jnp.uint8)
+            | (ok.astype(jnp.uint8) << 2)
+            | (jnp.broadcast_to(close.flag, ok.shape).astype(jnp.uint8) << 3)
+            | (arm.astype(jnp.uint8) << 4)
+        )
+        return jnp.broadcast_to(bits, R_bt[0][0].shape)
+
+    n_branch = family_of(P).n_branch
+    per_variant = jax.lax.map(variant, jnp.arange(n_branch, dtype=jnp.int32))  # (n_branch, R, Φ)
+    fixed, fixed_part, flag = sc.fixed_capsules(plan, band)
+    return cell_codes_of(lambda b: (b, 1), n_branch, 16, per_variant, fixed, fixed_part, flag)
 
 
 def hand_table_verdicts(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin):
@@ -502,9 +645,11 @@ def hand_table_verdicts(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_
 def hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, half):
     """(R, Φ) hand-table SAT margin, m, > 0 iff clear (rows the row test left open).
 
-    ``sdf.box_box_separation`` of every hand box against the table inflated by the clearance, written
-    out per cell on (R, Φ) arrays: each box's pose in the rest frame once per row, turned by φ per cell;
-    the 15 SAT axes of a box and an axis-aligned box in closed form (no batched 4x4 products).
+    ``sdf.box_box_separation`` of every hand box against the table, minus the clearance (as
+    `maps.reference.cell_margins`; inflating the table instead would add the clearance times Σ|n_k| on
+    a tilted axis n), written out per cell on (R, Φ) arrays: each box's pose in the rest frame once per
+    row, turned by φ per cell; the 15 SAT axes of a box and an axis-aligned box in closed form (no
+    batched 4x4 products).
     """
     dtype = layout.table_point.dtype
     H = layout.table_point
@@ -512,7 +657,7 @@ def hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, hal
     R_fb, t_fb = T_boxes[:, :, :3, :3], T_boxes[:, :, :3, 3]  # (R, B, 3, 3), (R, B, 3)
     R_rest = jnp.einsum("rij,rbjk->rbik", M[:, :, :3], R_fb)  # box axes in the rest frame (columns)
     c_rest = jnp.einsum("rij,rbj->rbi", M[:, :, :3], t_fb) + M[:, None, :, 3]
-    ht = [half[k] + mm.clearance for k in range(3)]
+    ht = [half[k] for k in range(3)]
     worst: Any = None
     for bx in range(T_boxes.shape[1]):
         h = [halves[:, bx, k, None] for k in range(3)]  # (R, 1)
@@ -552,7 +697,7 @@ def hand_table_cells(mm: MapModel, layout: Layout, M, i, cphi, sphi, center, hal
                 gaps.append(jnp.where(ok, (jnp.abs(nd) - r_a - r_b) / norm, -jnp.inf))
         sep = functools.reduce(jnp.maximum, gaps)
         worst = sep if worst is None else jnp.minimum(worst, sep)
-    return worst
+    return worst - mm.clearance
 
 
 @dataclass(frozen=True, eq=False)

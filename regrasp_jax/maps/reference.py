@@ -151,7 +151,7 @@ def cell_margins(
     T_world_object = T_world_object_at(mm, j, phi, layout.table_point)
     T_world_flange = T_world_object @ T_object_flange_at(mm, i, theta, dtype)
     center, half = table_box(layout, mm)
-    # (3) hand vs table: the table box, inflated by the clearance, against every hand box and state
+    # (3) hand vs table: every hand box and state against the table box, SAT gap minus the clearance
     T_boxes, halves = hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
     T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
     sep = jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_table, half))(
