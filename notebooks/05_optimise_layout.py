@@ -134,39 +134,28 @@ f0 = fp.project(fp.initial())
 print("regrasps per task at the starting H:", fo.regrasps(f0), "-> metric", fo.exact(f0))
 
 # %% [markdown]
-# ### Exact metric and surrogate on a 1-D slice
-#
-# From the starting H (t = 0) towards the table's centre (t = 1): the exact metric steps through
-# 0, 1/3, 1/2 … as tasks become feasible and need fewer put-downs; the surrogate rises with it.
-
-# %%
-f1 = fp.project(np.asarray(family[0].table.center, dtype=float))
-soft = jax.jit(fo.soft_metric)
-ts = np.linspace(0.0, 1.0, 5)
-exact_s, soft_s = [], []
-for t in ts:
-    v = fp.project(f0 + t * (f1 - f0))
-    exact_s.append(fo.exact(v))
-    soft_s.append(float(soft(jnp.asarray(v), jnp.asarray(0.02))))
-fig, ax = plt.subplots(figsize=(6, 3.5))
-ax.step(ts, exact_s, where="mid", color="k", label="exact: mean 1/(1 + regrasps)")
-ax.plot(ts, soft_s, "-o", label="surrogate, tau = 0.02")
-ax.set_xlabel("t (starting H to the table centre)")
-ax.set_ylabel("family metric")
-ax.legend(fontsize=8)
-print(np.round(np.c_[ts, exact_s, soft_s], 3))
-
-# %% [markdown]
 # ### Optimiser vs grid search on the family (metric against evaluations)
 
 # %%
 frep = fam.family_report(family, ("x", "y"), (8, 8), objective=fo, grid=3, n_starts=1, steps=2)
 print(json.dumps(frep["tasks"], indent=1))
 assert frep["optimised"]["metric"] >= frep["initial"]["metric"]
-fig, ax = plt.subplots(figsize=(6, 3.5))
-for key, hist in frep["history"].items():
-    ev, best = zip(*hist, strict=True)
-    ax.step(ev, best, where="post", label=key)
-ax.set_xlabel("evaluations (layouts scored)")
-ax.set_ylabel("best exact family metric")
-ax.legend(fontsize=8)
+ffigs = rj.layout_figures(frep)
+ffigs["history"]
+
+# %% [markdown]
+# ### Exact metric and surrogate on a 1-D slice
+#
+# From the starting H (t = 0) towards the table's centre (t = 1): the exact metric steps through
+# 0, 1/3, 1/2 … as tasks become feasible and need fewer put-downs; the surrogate, at the optimiser's
+# first and last temperatures, rises with it. `family_slice` runs after the report and leaves the
+# objective as it was, so the report's evaluation counts are the optimiser's and the grid's alone.
+
+# %%
+from regrasp_jax.layout.optimise import slice_figure
+
+f1 = fp.project(np.asarray(family[0].table.center, dtype=float))
+rows = fam.family_slice(fo, f0, f1, 5)
+fig = slice_figure(rows, "two tasks, 8×8 maps: starting H (t = 0) to the table centre (t = 1)")
+print("t, exact, surrogate at tau =", ", ".join(rows["surrogate"]))
+print(np.round(np.column_stack([rows["t"], rows["exact"], *rows["surrogate"].values()]), 3))
