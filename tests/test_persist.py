@@ -107,6 +107,7 @@ def test_a_new_model_of_the_same_task_loads_the_map_kernels_and_gets_the_same_ma
     first = grid.compute_map(mm1, layout1, 12, 24, progress=False)
     assert driver.kernels_for(mm1).kernel("cells").exported == 1
     del mm1
+    driver.forget_kernels()
     gc.collect()  # as in a new process: no live model shares its kernels
     mm2, layout2 = _fresh()
     second = grid.compute_map(mm2, layout2, 12, 24, progress=False)

@@ -8,6 +8,7 @@ Kernels live in `maps.fused` (fast) and `maps.reference` (one definition of each
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import functools
 import hashlib
@@ -72,7 +73,8 @@ class KernelCache:
 
     Kept apart from the frozen model (which holds no cache): `kernels_for` returns the one of a model
     for as long as the model lives, and models of equal content (`model_digest`: the same task at
-    another table point, loaded again) share one. Nothing in it holds a model (only weak references,
+    another table point, loaded again) share one; the last ``KERNELS_KEPT`` contents' caches outlive
+    their models. Nothing in it holds a model (only weak references,
     and kernels that take the model as their first argument when they are traced): a cache that held
     its key would keep every model of a process, and its compiled programs, alive for ever.
     """
@@ -85,6 +87,11 @@ class KernelCache:
         self._compiles: dict[str, concurrent.futures.Future] = {}
         self._digest = digest
         self._results: dict[str, dict[str, np.ndarray]] = {}
+
+    @property
+    def digest(self) -> str | None:
+        """The `model_digest` of the content it serves (None: not hashable, never shared)."""
+        return self._digest
 
     def share_with(self, mm: MapModel) -> None:
         """Serve ``mm`` too (a model of the same digest)."""
@@ -181,6 +188,11 @@ class KernelCache:
 
 _KERNELS: weakref.WeakKeyDictionary[MapModel, KernelCache] = weakref.WeakKeyDictionary()
 _BY_DIGEST: weakref.WeakValueDictionary[str, KernelCache] = weakref.WeakValueDictionary()
+# The caches of the last few model contents stay alive after their models: a caller that solves task
+# after task (a layout's family, a sweep, the API) builds a new map model each time, and would
+# otherwise compile every kernel again. Bounded: each holds compiled programs (tens of MB).
+KERNELS_KEPT = 6
+_RECENT: collections.OrderedDict[str, KernelCache] = collections.OrderedDict()
 
 
 def model_digest(mm: MapModel) -> str | None:
@@ -218,7 +230,17 @@ def kernels_for(mm: MapModel) -> KernelCache:
         else:
             cache.share_with(mm)
         _KERNELS[mm] = cache
+    if cache.digest is not None:
+        _RECENT[cache.digest] = cache
+        _RECENT.move_to_end(cache.digest)
+        while len(_RECENT) > KERNELS_KEPT:
+            _RECENT.popitem(last=False)
     return cache
+
+
+def forget_kernels() -> None:
+    """Drop the kept caches of models no longer alive (as a new process starts: tests, memory)."""
+    _RECENT.clear()
 
 
 @functools.cache
