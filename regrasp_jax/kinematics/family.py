@@ -167,6 +167,17 @@ def newton_polish(chain: Chain, q, R_t, p_t, steps: int):
     return jax.vmap(one)(q)
 
 
+def base_tool_terms(P: IKParams, R_root_flange, p_root_flange) -> tuple[list[list[Any]], list[Any]]:
+    """T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange) of a closed form, as scalar sums."""
+    R_rf, p_rf = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
+    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
+    rr = range(3)
+    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
+    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
+    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
+    return Rbt, [a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr]
+
+
 def closed_form_result(P: IKParams, br: dict[str, Any], R_root_flange, p_root_flange):
     """q (n_branch, 6) rad, valid and margin of a closed form's branches ``br`` for one pose.
 

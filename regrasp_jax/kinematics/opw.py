@@ -45,6 +45,7 @@ from regrasp_jax.kinematics.family import (
     TINY,
     IKFamily,
     IKParams,
+    base_tool_terms,
     closed_form_result,
     make_params,
     safe_acos,
@@ -231,15 +232,8 @@ def build_opw(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKPar
 
 def opw_branches(P: IKParams, R_root_flange, p_root_flange) -> dict[str, Array]:
     """All 8 OPW branches for one pose with their slack terms (see the module docstring)."""
-    R_rf = jnp.asarray(R_root_flange)
-    p_rf = jnp.asarray(p_root_flange)
-    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
     rr = range(3)
-    # T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange), as scalar sums
-    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
-    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
-    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
-    pbt = [a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr]
+    Rbt, pbt = base_tool_terms(P, R_root_flange, p_root_flange)
     cx, cy, cz = (pbt[i] - P.c4 * Rbt[i][2] for i in rr)
 
     sign, off, lo, hi = P.signs, P.offsets, P.lower, P.upper

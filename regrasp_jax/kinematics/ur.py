@@ -57,6 +57,7 @@ from regrasp_jax.kinematics.family import (
     TINY,
     IKFamily,
     IKParams,
+    base_tool_terms,
     closed_form_result,
     safe_acos,
     safe_atan2,
@@ -285,16 +286,8 @@ def ur_branches(
 ) -> dict[str, Array]:
     """All 8 UR branches for one pose: q (8, 6) rad, reach_slack (8,) rad, joint_slack (8, 6) rad,
     sin_wrist (8,) = |sin(θ5 − γ)| (0 at the wrist singularity)."""
-    R_rf = jnp.asarray(R_root_flange)
-    p_rf = jnp.asarray(p_root_flange)
-    Rb, pb, Rt, pt = P.R_root_base, P.p_root_base, P.R_tool_flange, P.p_tool_flange
-    rr = range(3)
-    # T_base_tool = inv(T_root_base) T_root_flange inv(T_tool_flange), as scalar sums (as OPW)
-    A = [[sum(Rb[m, i] * R_rf[m, j] for m in rr) for j in rr] for i in rr]
-    a = [sum(Rb[m, i] * (p_rf[m] - pb[m]) for m in rr) for i in rr]
-    Rbt = [[sum(A[i][m] * Rt[j, m] for m in rr) for j in rr] for i in rr]
-    w = [a[i] - sum(Rbt[i][m] * pt[m] for m in rr) for i in rr]
-    br = ur_branch_terms(P, Rbt, w, jnp.arange(8, dtype=jnp.int32), p_rf.dtype)
+    Rbt, w = base_tool_terms(P, R_root_flange, p_root_flange)
+    br = ur_branch_terms(P, Rbt, w, jnp.arange(8, dtype=jnp.int32), jnp.asarray(p_root_flange).dtype)
     lo, hi = P.lower, P.upper
     theta = jnp.stack(jnp.broadcast_arrays(*br["theta"]), axis=-1)  # (8, 6)
     q = wrap_to_limits(P.signs[None, :] * theta, lo, hi)

@@ -327,6 +327,13 @@ class RowScene:
             tuple(p_wr[a] for a in range(3)),
         )
 
+    def moving_capsules(self, plan):
+        """(kind, frame k, end a, end b, (radius, clearance), is a point) of the capsules joints move."""
+        for c, entry in enumerate(plan):
+            if entry[0] in ("arm", "wrist"):
+                a_l, b_l = entry[2]
+                yield entry[0], entry[1], a_l, b_l, (self.radii[c], self.clr), bool(np.allclose(a_l, b_l))
+
     def rest_to_box(self, u):
         Q, kq = self.Q, self.kq
         return [sum(Q[:, k, m, None] * u[m] for m in range(3)) + kq[:, k, None] for k in range(3)]
@@ -500,18 +507,13 @@ def cells(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_co
         ok_w = [jnp.broadcast_to(v, R_terms[0][0].shape) for v in valid]
         arm_w = list(ok_w)
         part_w: list[Any] = [True, True]
-        for c, entry in enumerate(plan):
-            if entry[0] not in ("arm", "wrist"):
-                continue
-            t = (sc.radii[c], sc.clr)
-            k_frame, (a_l, b_l) = entry[1], entry[2]
-            point = bool(np.allclose(a_l, b_l))
-            for wr in range(2) if entry[0] == "wrist" else (0,):
+        for kind, k_frame, a_l, b_l, t, point in sc.moving_capsules(plan):
+            for wr in range(2) if kind == "wrist" else (0,):
                 fr = frame(wr, k_frame)
                 a_w, b_w = place(fr, a_l), place(fr, b_l)
                 ok = sc.table_clear(a_w, b_w, t, point, close)
                 ok_part = sc.part_clear(a_w, b_w, t, point, close, "world")
-                targets = (wr,) if entry[0] == "wrist" else (0, 1)
+                targets = (wr,) if kind == "wrist" else (0, 1)
                 for w in targets:
                     arm_w[w] = arm_w[w] & ok
                     part_w[w] = part_w[w] & ok_part
@@ -608,12 +610,7 @@ def cells_by_branch(mm: MapModel, tables: FusedTables, layout: Layout, i, j, the
         arm = ok
         part: Any = True
         to_world = lambda x: vadd(rot_apply(sc.world[0], x), sc.world[1])  # noqa: E731
-        for c, entry in enumerate(plan):
-            if entry[0] not in ("arm", "wrist"):
-                continue
-            t = (sc.radii[c], sc.clr)
-            k_frame, (a_l, b_l) = entry[1], entry[2]
-            point = bool(np.allclose(a_l, b_l))
+        for _, k_frame, a_l, b_l, t, point in sc.moving_capsules(plan):
             a_w, b_w = to_world(place(frames[k_frame], a_l)), to_world(place(frames[k_frame], b_l))
             arm = arm & sc.table_clear(a_w, b_w, t, point, close)
             part = part & sc.part_clear(a_w, b_w, t, point, close, "world")
