@@ -103,12 +103,22 @@ def _tmpfs(mountpoint: Path, options: str) -> Iterator[Path]:
 # ------------------------------------------------------------------------------ SIGINT and SIGTERM
 
 
+def _sigint_as_at_a_terminal() -> None:
+    """SIGINT to its default in the child: a suite started in the background (``cmd &`` in a script)
+    inherits SIGINT ignored, and Python then leaves it ignored, as a user's nohup'd run wants."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class _Watched:
     """A process whose stderr is read in a thread, so a test can wait for a marker in it."""
 
     def __init__(self, args: list[str], cache: Path, marker: str) -> None:
         self.proc = subprocess.Popen(
-            [str(REGRASP), *args], env=_env(cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+            [str(REGRASP), *args],
+            env=_env(cache),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            preexec_fn=_sigint_as_at_a_terminal,
         )
         self.marker = marker.encode()
         self.seen = threading.Event()
