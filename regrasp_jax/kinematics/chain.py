@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
@@ -49,6 +50,11 @@ class Chain:
 def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> list[tuple[Rot, Vec]]:
     """Root-frame poses as scalar terms: [frame after joint 0, ..., after joint 5, flange] (7 entries)."""
     q = jnp.asarray(q)
+    return chain_frames_of(chain, [(jnp.cos(q[..., k]), jnp.sin(q[..., k])) for k in range(6)])
+
+
+def chain_frames_of(chain: Chain, trig: Sequence[tuple[Any, Any]]) -> list[tuple[Rot, Vec]]:
+    """`chain_frames` from each joint's (cos q_k, sin q_k) terms (6 pairs, any one shape)."""
     frames: list[tuple[Rot, Vec]] = []
     R: Rot = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     p: Vec = (0.0, 0.0, 0.0)
@@ -56,7 +62,7 @@ def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> list[tuple[Ro
         Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
         p = vadd(rot_apply(R, pc), p)
         R = rot_mul(R, Rc)
-        R = rot_mul(R, axis_rot(chain.axes[k], jnp.cos(q[..., k]), jnp.sin(q[..., k])))
+        R = rot_mul(R, axis_rot(chain.axes[k], *trig[k]))
         frames.append((R, p))
     Rc, pc = const_frame(np.asarray(chain.T_last_flange))
     frames.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))

@@ -19,10 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.kinematics.family import TWO_PI
+from regrasp_jax.kinematics.chain import chain_frames_of
+from regrasp_jax.kinematics.family import wrap_to_limits
 from regrasp_jax.kinematics.ik import family_of
 from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, joint_trig, opw_trig_variant
-from regrasp_jax.kinematics.terms import IDENTITY, axis_rot, const_frame, rot_apply, rot_mul, vadd
+from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
@@ -579,31 +580,18 @@ def cells_by_branch(mm: MapModel, tables: FusedTables, layout: Layout, i, j, the
         """Branch b's IK verdict, its capsules' clearance of the table and the part, close calls."""
         br = solve(P, R_bt, p_bt, b, dtype)
         close = CloseCalls(band)
-        q, joint = [], []
-        for k in range(6):
-            c = 0.5 * (lo[k] + hi[k])
-            d = signs[k] * br["theta"][k] - c
-            qk = c + d - TWO_PI * jnp.round(d / TWO_PI)  # `family.wrap_to_limits`
-            q.append(qk)
-            joint.append(jnp.minimum(qk - lo[k], hi[k] - qk))
+        q = [wrap_to_limits(signs[k] * br["theta"][k], lo[k], hi[k]) for k in range(6)]
+        joint = [jnp.minimum(q[k] - lo[k], hi[k] - q[k]) for k in range(6)]
         margin = functools.reduce(jnp.minimum, joint, br["reach"] / P.reach_scale)
         finite = functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in q]) & jnp.isfinite(margin)
-        frames: list[Any] = []  # root frame after joints 0..5
-        R: Any = IDENTITY[0]
-        p: Any = IDENTITY[1]
-        for k in range(6):
-            Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
-            p = vadd(rot_apply(R, pc), p)
-            R = rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], jnp.cos(q[k]), jnp.sin(q[k])))
-            frames.append((R, p))
-        Rc, pc = const_frame(np.asarray(chain.T_last_flange))
-        R_f, p_f = rot_mul(R, Rc), vadd(rot_apply(R, pc), p)
-        ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_rf[a]) for a in range(3)])
-        er = functools.reduce(
-            jnp.maximum, [jnp.abs(R_f[a][c] - R_rf[a][c]) for a in range(3) for c in range(3)]
-        )
+        frames = chain_frames_of(chain, [(jnp.cos(x), jnp.sin(x)) for x in q])  # root frame, then flange
         ok = close.slack(margin) & finite
         if not P.polish:  # a polished arm's FK(q) = T holds by the reference's polish, not here
+            R_f, p_f = frames[6]
+            ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_rf[a]) for a in range(3)])
+            er = functools.reduce(
+                jnp.maximum, [jnp.abs(R_f[a][c] - R_rf[a][c]) for a in range(3) for c in range(3)]
+            )
             ok = ok & close.slack(pos_tol - ep) & close.slack(rot_tol - er)
         near_sing = br["sin_wrist"] < WRIST_RESOLVE_F64
         close.flag = close.flag | near_sing
