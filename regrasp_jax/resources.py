@@ -7,7 +7,9 @@ Layout of ``regrasp_jax/data/``: ``robots/*.urdf`` (with their ``README.md`` of 
 
 from __future__ import annotations
 
+import hashlib
 import importlib.resources
+from functools import cache
 from pathlib import Path
 
 
@@ -73,3 +75,14 @@ def example_task(name: str) -> Path:
 def demo_task() -> Path:
     """The task ``regrasp demo`` runs: the paper's Figure 1 scene."""
     return tasks_dir() / "l_bracket_fig1.yaml"
+
+
+@cache
+def package_source_hash() -> str:
+    """SHA-256 of every module of the package (an edited kernel never loads an old export)."""
+    package = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(package.rglob("*.py")):
+        h.update(f.relative_to(package).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()

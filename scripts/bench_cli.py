@@ -5,6 +5,10 @@ Each command runs in a fresh process, three times, with one new cache folder per
 - ``warm, new H``: the compilation cache and the parsed URDF from the cold run, another table point
   (so the map itself is computed again: what a user moving the table waits for);
 - ``warm, same H``: the same command again (the map comes from the cache).
+- ``served``: with ``regrasp serve`` running on that cache (a persistent process: the command line
+  is sent to it and it runs the command), a first command at a new table point (the server loads the
+  kernels), then one at another (the kernels are in memory): what a user with a running server waits
+  for, client start-up included. A checkout without ``regrasp serve`` shows "–".
 ``api`` is the Python API in one process: ``solve`` at one table point, then at two others (the
 seconds of the last; with the model of the first where the checkout's ``prepare`` takes one), i.e.
 what a notebook or the explorer waits for when the table moves.
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -36,6 +41,7 @@ except ImportError:  # a checkout from before the apps/ package
 sys.exit(main(sys.argv[1:]))
 """
 H1, H2 = "0.55,0.0,0.35", "0.58,0.04,0.35"
+H3, H4 = "0.57,0.02,0.35", "0.56,0.05,0.35"  # the served runs' table points
 API = """
 import inspect, sys, time
 from regrasp_jax.planning import pipeline
@@ -102,7 +108,39 @@ def measure(root: Path, name: str, argv: list[str], tmp: Path) -> dict[str, floa
         "cold": run(root, [*argv, "--table-point", H1], cache),
         "warm, new H": run(root, [*argv, "--table-point", H2], cache),
         "warm, same H": run(root, [*argv, "--table-point", H2], cache),
+        **measure_served(root, argv, cache),
     }
+
+
+def measure_served(root: Path, argv: list[str], cache: Path) -> dict[str, float]:
+    """A served command at a new table point, then at another, with ``regrasp serve`` on ``cache``."""
+    if not (root / "regrasp_jax" / "apps" / "serve.py").is_file():
+        return {}
+    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
+    for name in ("REGRASP_NO_CACHE", "REGRASP_NO_SERVER"):
+        env.pop(name, None)
+    server = subprocess.Popen(
+        [sys.executable, "-c", ENTRY, "serve", "--idle-timeout", "10"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=root,
+    )
+    try:
+        assert server.stdout is not None
+        for line in server.stdout:
+            if "serving" in line:
+                break
+        else:
+            raise SystemExit(f"regrasp serve did not start in {root}")
+        return {
+            "served, 1st": run(root, [*argv, "--table-point", H3], cache),
+            "served, new H": run(root, [*argv, "--table-point", H4], cache),
+        }
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=60)
 
 
 def main() -> None:
@@ -130,17 +168,16 @@ def main() -> None:
                 results[label] = measure(root, name, argv, tmp)
             rows.append((name, results))
         api = {} if args.no_api else {label: api_second_solve(root, args.resolution) for label, root in roots}
-    header = f"{'command':8} {'checkout':9} {'cold':>8} {'warm, new H':>12} {'warm, same H':>13}"
-    print(header)
+    columns = ("cold", "warm, new H", "warm, same H", "served, 1st", "served, new H")
+    print(f"{'command':8} {'checkout':9} " + " ".join(f"{c:>13}" for c in columns))
     for name, results in rows:
         for label, r in results.items():
-            print(f"{name:8} {label:9} {r['cold']:8.1f} {r['warm, new H']:12.1f} {r['warm, same H']:13.1f}")
+            cells = " ".join(f"{r[c]:13.2f}" if c in r else f"{'–':>13}" for c in columns)
+            print(f"{name:8} {label:9} {cells}")
         if "baseline" in results:
             b, t = results["baseline"], results["this"]
-            ratios = [b[k] / t[k] for k in ("cold", "warm, new H", "warm, same H")]
-            print(
-                f"{name:8} {'ratio':9} {ratios[0]:7.2f}× {ratios[1]:11.2f}× {ratios[2]:12.2f}×  (baseline / this)"
-            )
+            cells = " ".join(f"{b[c] / t[c]:12.2f}×" if c in b else f"{'–':>13}" for c in columns)
+            print(f"{name:8} {'ratio':9} {cells}  (baseline / this)")
     for label, seconds in api.items():
         print(f"{'api':8} {label:9} {'':>8} {seconds:12.2f}   (solve at a new table point, in one process)")
     if "baseline" in api:

@@ -6,6 +6,9 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# a `regrasp serve` the developer left running must not answer the suite's commands
+# (tests/test_serve.py starts its own, for a cache folder of its own)
+os.environ["REGRASP_NO_SERVER"] = "1"
 
 import jax
 

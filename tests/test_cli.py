@@ -173,3 +173,24 @@ def test_map_writes_the_part_stl_with_its_outputs_and_nothing_on_a_bad_pair(
     assert _files(bare) == ["l_bracket.stl", "map.npz"]
     assert main([*_argv_into("map", tmp_path / "both"), "--no-pictures", "--pair", "0,0"]) == 2
     assert "--no-pictures draws nothing" in capsys.readouterr().err
+
+
+def test_a_reader_that_stops_reading_ends_the_command_quietly() -> None:
+    # `regrasp inspect TASK | head -2`: as a Unix tool, exit 128 + SIGPIPE and nothing on stderr. The
+    # reading end is closed before the command writes anything (it is still importing), so every write
+    # meets a closed pipe
+    import subprocess
+    import sys
+
+    from regrasp_jax.apps.cli import EXIT_BROKEN_PIPE
+
+    task = Path(__file__).resolve().parent.parent / "regrasp_jax" / "data" / "tasks" / "l_bracket_grasp.yaml"
+    regrasp = Path(sys.executable).with_name("regrasp")
+    proc = subprocess.Popen(
+        [str(regrasp), "inspect", str(task)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == EXIT_BROKEN_PIPE, err
+    assert err == ""

@@ -358,3 +358,55 @@ def test_staged_writes_appear_together_or_not_at_all_with_ordinary_permissions(t
     os.umask(umask)
     for name in ("a.txt", "b.npz"):  # as a file written in place would be (mkstemp's are 0600)
         assert (out / name).stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_an_interrupt_lost_in_a_garbage_collector_callback_is_raised_again() -> None:
+    # what XLA's gc callback met: Python reports an exception raised there as "Exception ignored" and
+    # goes on; the command line raises it again, the same exception, where the program runs on
+    import gc
+    import time
+
+    from regrasp_jax.apps.cli import REINTERRUPT_S, Terminated, interrupts_never_swallowed
+
+    raised: list[BaseException] = []
+
+    def callback(phase: str, info: dict) -> None:
+        if phase == "start" and not raised:
+            raised.append(Terminated())
+            raise raised[0]
+
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a run started in the background
+    caught: BaseException | None = None
+    try:
+        with interrupts_never_swallowed():
+            gc.callbacks.append(callback)
+            try:
+                gc.collect()
+                deadline = time.monotonic() + 200 * REINTERRUPT_S  # for safety only: it comes at once
+                while time.monotonic() < deadline:
+                    pass
+            finally:
+                gc.callbacks.remove(callback)
+    except KeyboardInterrupt as e:
+        caught = e
+    finally:
+        after = signal.signal(signal.SIGINT, before)
+    assert raised and caught is raised[0]  # the very exception: SIGTERM's stays SIGTERM's
+    assert after == signal.SIG_IGN  # the one-shot handler put the old one back
+
+
+def test_a_bar_interrupted_in_its_constructor_gets_its_line_ended(capsys) -> None:
+    # tqdm's close() leaves such a bar (it drew itself, then the signal came before it was whole)
+    # as it is, so the message after it would share its line
+    import io
+
+    from tqdm import tqdm
+
+    from regrasp_jax.apps.cli import close_progress_bars
+
+    stream = io.StringIO()
+    bar = tqdm(total=10, desc="map", file=stream, leave=False)
+    del bar.last_print_t  # as if interrupted before __init__ set it
+    close_progress_bars()
+    assert stream.getvalue().startswith("\rmap:") and stream.getvalue().endswith("\n")
+    assert bar not in getattr(tqdm, "_instances", ())

@@ -1,39 +1,49 @@
 """The animation of a ``regrasp-plan/2``: the arm, hand and part moving along the motions, step names on the frames.
 
-Drawn with matplotlib (3D, off-screen) and written as a GIF by matplotlib's Pillow writer: the arm as
-its link capsules' axes (thick lines), the hand boxes and the table and obstacle boxes as wire frames,
-the part as its triangles, rigidly with the flange while held (``T_world_object = FK(q) ·
-inv(T_object_flange)``) and where it was released otherwise. Frames are taken every ``FRAME_DT``
-seconds of the trajectory, so the animation plays at the robot's own speed times ``SPEEDUP``.
+Drawn with matplotlib (3D, off-screen) and written as a GIF by Pillow: the arm as its link capsules'
+axes (thick lines), the hand boxes and the table and obstacle boxes as wire frames, the part as its
+triangles, rigidly with the flange while held (``T_world_object = FK(q) · inv(T_object_flange)``) and
+where it was released otherwise. Frames are taken every ``FRAME_DT`` seconds of the trajectory, so the
+animation plays at the robot's own speed times ``SPEEDUP``.
+
+The view never moves, so the axes, the table and the obstacles are drawn once; each frame restores
+that background and draws only what moves over it (``blit``), in the order a full draw uses
+(``computed_zorder`` off, the moving artists above), so a frame equals the figure drawn whole
+(`tests/test_animate.py`). That makes a frame about ten times cheaper to draw.
 """
 
 from __future__ import annotations
 
 import io
 import itertools
-import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+from PIL import Image
 
 from regrasp_jax.files import atomic_write_bytes
 from regrasp_jax.model import Model
 
 FRAME_DT = 0.5  # s of trajectory per frame (the demo writes its animation: few frames)
 SPEEDUP = 3.0  # the GIF plays this many times faster than the robot moves
+MOVING_ZORDER = 3  # above the static boxes' lines (2) in a full draw too
+FRAME_DPI = 72  # the GIF's resolution: 461 x 389 pixels
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
 _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 
 
-def _box_lines(ax: Any, T: np.ndarray, half: np.ndarray, colour: str, lw: float = 0.8) -> list:
+def _box_segments(T: np.ndarray, half: np.ndarray) -> list[np.ndarray]:
+    """The 12 edges (2, 3) of the box of half extents ``half`` at pose ``T`` (4, 4)."""
     corners = (_SIGNS * half) @ T[:3, :3].T + T[:3, 3]
-    return [ax.plot(*corners[[a, b]].T, color=colour, lw=lw)[0] for a, b in _EDGES]
+    return [corners[[a, b]] for a, b in _EDGES]
 
 
-def _frames(data: dict[str, Any]) -> list[tuple[int, np.ndarray]]:
+def frame_samples(data: dict[str, Any]) -> list[tuple[int, np.ndarray]]:
     """(motion index, q) of each frame: every FRAME_DT s, and each motion's last sample."""
     out = []
     for k, m in enumerate(data["motions"]):
@@ -58,8 +68,39 @@ def motion_labels(data: dict[str, Any]) -> list[str]:
 
 def write_animation(data: dict[str, Any], model: Model, path: Path) -> tuple[Path, Path]:
     """Write the GIF of a plan/2 (dict) at ``path`` and one frame beside it (PNG); the two paths."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    frames, fig, draw = animation_frames(data, model)
+    pictures = [Image.fromarray(frame).convert("RGB") for frame in frames]
+    buffer = io.BytesIO()
+    fps = max(1, round(SPEEDUP / FRAME_DT))
+    pictures[0].save(
+        buffer, format="GIF", save_all=True, append_images=pictures[1:], duration=int(1000 / fps), loop=0
+    )
+    path = Path(path)
+    atomic_write_bytes(path, buffer.getvalue())
+    # one frame with the part in the hand, for the README and a quick look
+    draw(_transfer_frame(data))
+    frame = path.with_name(path.stem + "_frame.png")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    atomic_write_bytes(frame, buffer.getvalue())
+    plt.close(fig)
+    return path, frame
 
+
+def _transfer_frame(data: dict[str, Any]) -> int:
+    """The frame in the middle of the first transfer motion (the part in the hand)."""
+    frames = frame_samples(data)
+    pick = next((i for i, (k, _) in enumerate(frames) if data["motions"][k]["kind"] == "transfer"), 0)
+    return pick + sum(1 for k, _ in frames if k == frames[pick][0]) // 2
+
+
+def animation_frames(
+    data: dict[str, Any], model: Model, *, blit: bool = True
+) -> tuple[list[np.ndarray], Any, Callable[[int], list]]:
+    """The RGBA frames (H, W, 4) of a plan/2's animation at ``FRAME_DPI``, the figure and its ``draw(i)``.
+
+    ``blit=False`` draws every frame whole (the reference the blitted frames are tested against).
+    """
     robot = model.robot
     assert robot is not None
     T_world_root = np.asarray(model.task.T_world_root, dtype=np.float64)
@@ -77,7 +118,7 @@ def write_animation(data: dict[str, Any], model: Model, path: Path) -> tuple[Pat
     verts, faces = np.asarray(model.geometry.mesh.vertices), np.asarray(model.geometry.mesh.faces)
     grasps = data["grasps"]
     labels = motion_labels(data)
-    frames = _frames(data)
+    frames = frame_samples(data)
     # the part's pose per motion: held (None) or resting (4, 4), followed from the events
     rest: list[np.ndarray | None] = []
     pose = np.asarray(task["start"]["pick"]["T_world_object"]) if "pick" in task["start"] else None
@@ -90,34 +131,36 @@ def write_animation(data: dict[str, Any], model: Model, path: Path) -> tuple[Pat
     g = data["gripper"]
     hand_k = np.asarray(g["hand_k"])
 
-    fig = plt.figure(figsize=(6.4, 5.4))
-    ax = fig.add_subplot(projection="3d")
+    fig = plt.figure(figsize=(6.4, 5.4), dpi=FRAME_DPI)
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
     ax.view_init(elev=24, azim=-58)
     lo = np.array([-0.1, -0.7, 0.0])
     hi = np.array([1.0, 0.7, 1.2])
     artists: list = []
 
+    # every frame's arm at once: one batched FK instead of one eager call per frame
+    Q = np.stack([q for _, q in frames])
+    a_root, b_root = (np.asarray(x) for x in robot.link_capsules(Q))
+    R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
+    capsules_world = np.stack([a_root @ R_wr.T + p_wr, b_root @ R_wr.T + p_wr], axis=-2)  # (frame, c, 2, 3)
+    T_world_flange = T_world_root @ np.asarray(robot.fk(Q))
+    widths = 2.0 + 60.0 * np.asarray(robot.capsule_radii, dtype=float)
+
     def draw(i: int) -> list:
         for a in artists:
             a.remove()
         artists.clear()
-        k, q = frames[i]
+        k, _ = frames[i]
         m = data["motions"][k]
-        a_root, b_root = (np.asarray(x) for x in robot.link_capsules(q))
-        a_w, b_w = (
-            a_root @ T_world_root[:3, :3].T + T_world_root[:3, 3],
-            b_root @ T_world_root[:3, :3].T + T_world_root[:3, 3],
-        )
-        for c in range(len(a_w)):
-            width = 2.0 + 60.0 * float(robot.capsule_radii[c])
-            artists.append(
-                ax.plot(*np.stack([a_w[c], b_w[c]]).T, color="#c77a2a", lw=width, solid_capstyle="round")[0]
-            )
-        T_wf = T_world_root @ np.asarray(robot.fk(q))
+        arm = Line3DCollection(capsules_world[i], colors="#c77a2a", linewidths=widths, capstyle="round")
+        artists.append(ax.add_collection3d(arm))
+        T_wf = T_world_flange[i]
+        hand = []
         for b in g["boxes"]:
             T = np.asarray(b["T_flange_box"], dtype=float).copy()
             T[:3, 3] += {"finger+": 0.5, "finger-": -0.5}.get(b["name"], 0.0) * float(m["opening"]) * hand_k
-            artists.extend(_box_lines(ax, T_wf @ T, np.asarray(b["half_extents"]), "#1c1c1c", 1.0))
+            hand.extend(_box_segments(T_wf @ T, np.asarray(b["half_extents"])))
+        artists.append(ax.add_collection3d(Line3DCollection(hand, colors="#1c1c1c", linewidths=1.0)))
         held = m.get("holding")
         T_wo = (
             T_wf @ np.linalg.inv(np.asarray(grasps[held]["T_object_flange"])) if held is not None else rest[k]
@@ -129,6 +172,8 @@ def write_animation(data: dict[str, Any], model: Model, path: Path) -> tuple[Pat
                     Poly3DCollection(pv[faces], facecolor="#9b4f96", edgecolor="#3d1a38", lw=0.2)
                 )
             )
+        for a in artists:  # over the boxes that never move, as the blitted frames draw them
+            a.set_zorder(MOVING_ZORDER)
         title = f"{k + 1}/{len(data['motions'])} {labels[k]}"
         artists.append(ax.text2D(0.02, 0.96, title, transform=ax.transAxes, fontsize=8))
         artists.append(
@@ -143,25 +188,26 @@ def write_animation(data: dict[str, Any], model: Model, path: Path) -> tuple[Pat
         return artists
 
     for T, h, colour in boxes:
-        _box_lines(ax, T, h, colour, 0.7)
+        ax.add_collection3d(Line3DCollection(_box_segments(T, h), colors=colour, linewidths=0.7))
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(hi - lo)
     ax.tick_params(labelsize=6)
-    path = Path(path)
-    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
-    fps = max(1, round(SPEEDUP / FRAME_DT))
-    with tempfile.TemporaryDirectory() as scratch:  # the writer wants a file name; ours are staged writes
-        tmp = Path(scratch) / "animation.gif"
-        anim.save(str(tmp), writer=PillowWriter(fps=fps), dpi=72)
-        atomic_write_bytes(path, tmp.read_bytes())
-    # one frame with the part in the hand, for the README and a quick look
-    pick = next((i for i, (k, _) in enumerate(frames) if data["motions"][k]["kind"] == "transfer"), 0)
-    draw(pick + (sum(1 for k, _ in frames if k == frames[pick][0]) // 2))
-    frame = path.with_name(path.stem + "_frame.png")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    atomic_write_bytes(frame, buffer.getvalue())
-    plt.close(fig)
-    return path, frame
+    canvas = FigureCanvasAgg(fig)  # draws off-screen whatever the backend
+    out = []
+    if blit:
+        canvas.draw()  # the axes and the boxes that never move, with the view's projection
+        background = canvas.copy_from_bbox(fig.bbox)
+    for i in range(len(frames)):
+        moving = draw(i)
+        if blit:
+            canvas.restore_region(background)
+            for artist in moving:
+                if hasattr(artist, "do_3d_projection"):
+                    artist.do_3d_projection()  # what a full draw does for a 3D collection
+                ax.draw_artist(artist)
+        else:
+            canvas.draw()
+        out.append(np.asarray(canvas.buffer_rgba()).copy())
+    return out, fig, draw

@@ -1,7 +1,7 @@
 """The ``regrasp`` command: demo, inspect, map, plan, show, layout, explore, sweep (docs/cli.md).
 
 Exit codes: 0 success (an infeasible plan is a success), 2 bad input (one line on stderr naming the
-file and the problem), 1 internal error, 130 interrupted. The command line owns what a library must
+file and the problem), 1 internal error, 130 interrupted, 141 stdout closed by its reader. The command line owns what a library must
 not touch: the environment (``REGRASP_CACHE_DIR``, ``REGRASP_NO_CACHE``, ``REGRASP_DEBUG``), JAX's
 persistent compilation cache, matplotlib's backend, and which files are written. ``--help`` and
 ``--version`` import no JAX.
@@ -9,9 +9,11 @@ persistent compilation cache, matplotlib's backend, and which files are written.
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import contextlib
 import errno
+import io
 import json
 import math
 import os
@@ -25,9 +27,13 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from regrasp_jax.apps.serve import SERVED
+from regrasp_jax.apps.serve import forward as forward_to_server
 from regrasp_jax.errors import RegraspInputError, require_file
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a Unix tool whose reader went away
+REINTERRUPT_S = 0.01  # an interrupt lost in a garbage-collector callback is raised again this much later
 
 
 def default_cache_dir() -> Path:
@@ -587,6 +593,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(args, **_cache_args(args))
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    from regrasp_jax.apps import serve
+
+    def run(argv: list[str]) -> int:
+        return main(argv, forward=False)
+
+    return serve.serve(default_cache_dir(), run, idle_timeout_min=args.idle_timeout)
+
+
 COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "demo": (cmd_demo, "run the paper's Figure 1 scene (L-bracket, PUMA 560, parallel jaw) end to end"),
     "inspect": (cmd_inspect, "list the part's grasp and placement classes"),
@@ -599,6 +614,10 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
     "map": (cmd_map, "compute the (theta, phi) feasibility maps of every grasp/placement pair"),
     "explore": (cmd_explore, "serve the cell, its maps and its plan live in the browser (viser)"),
     "sweep": (cmd_sweep, "every part of a catalogue at every layout, on dask.distributed (results.parquet)"),
+    "serve": (
+        cmd_serve,
+        "keep one process running: later commands (demo, inspect, map, plan, show, layout) run in it, warm",
+    ),
 }
 
 
@@ -711,6 +730,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-pictures", action="store_true", help="write results.parquet only (no sweep_*.png)")
     p.add_argument("--no-cache", action="store_true", help="recompute everything (cache: $REGRASP_CACHE_DIR)")
+    p = sub.add_parser("serve", help=COMMANDS["serve"][1])
+    p.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=60.0,
+        metavar="MIN",
+        help="stop after MIN minutes without a command (default 60; 0: never)",
+    )
     for sp in sub.choices.values():  # --debug anywhere on the line
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return parser
@@ -793,35 +820,104 @@ def _write_error_line(command: str, error: OSError, *, written: bool) -> str | N
     return f"{line} — fix: {fix}" if fix else line
 
 
-def _close_progress_bars() -> None:
+def close_progress_bars() -> None:
     """Close the progress bars a stopped computation left open (each clears its line).
 
     So that the warnings and the message that follow start lines of their own. (tqdm keeps its open
     bars in ``_instances``; an interrupted bar is otherwise closed only when the garbage collector
-    finds it, maybe after the message.)
+    finds it, maybe after the message.) A bar interrupted in its constructor, after it drew itself,
+    is one tqdm's ``close`` leaves as it is: its line is ended instead.
     """
     if "tqdm" not in sys.modules:
         return
     from tqdm import tqdm
 
     for bar in list(getattr(tqdm, "_instances", ())):
+        drawn_half_made = getattr(bar, "sp", None) is not None and not hasattr(bar, "last_print_t")
+        if drawn_half_made and not getattr(bar, "disable", True):
+            with contextlib.suppress(Exception):
+                bar.fp.write("\n")
         bar.close()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+@contextlib.contextmanager
+def interrupts_never_swallowed() -> Iterator[None]:
+    """Within the block, a Ctrl-C or SIGTERM that lands in a garbage-collector callback still stops the run.
+
+    Python reports an exception raised in such a callback (XLA registers one) as "Exception ignored"
+    with a traceback, and goes on as if there had been no signal. Here the interrupt is raised again,
+    the same exception, where the program runs on: by a one-shot SIGINT handler that the hook has a
+    thread trigger (Python runs signal handlers in the main thread, the only one a KeyboardInterrupt
+    lands in).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous_hook = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        error = unraisable.exc_value
+        if (
+            not isinstance(error, KeyboardInterrupt)
+            or threading.current_thread() is not threading.main_thread()
+        ):
+            previous_hook(unraisable)
+            return
+        before = signal.getsignal(signal.SIGINT)
+
+        def raise_again(signum: int, frame: Any) -> None:
+            signal.signal(signal.SIGINT, before if before is not None else signal.SIG_DFL)
+            raise error
+
+        signal.signal(signal.SIGINT, raise_again)
+        # from another thread, a moment later: a signal tripped here would be handled here, and lost again
+        # (one that lands in a callback again comes back to this hook)
+        threading.Timer(REINTERRUPT_S, _thread.interrupt_main, [signal.SIGINT]).start()
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous_hook
+
+
+def main(argv: Sequence[str] | None = None, *, forward: bool = True) -> int:
     """Entry point; returns the exit code.
+
+    While ``regrasp serve`` runs for this cache folder, the commands it serves run there instead
+    (`apps.serve.forward`; ``forward=False`` is how the serving process runs them itself).
 
     Ctrl-C and SIGTERM end a run with 130 and ``regrasp: interrupted``; every output a command writes
     is held back until the command has written them all (`files.staged_writes`), so an interrupted or
     failed run adds none of them, and a map is cached only once it is whole.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        if forward and args.command in SERVED:
+            code = forward_to_server(argv, default_cache_dir())
+            if code is not None:
+                return code
+        return _run_command(args)
+    except BrokenPipeError:  # whoever read stdout stopped (`regrasp inspect T | head`): end quietly
+        _stdout_to_devnull()
+        return EXIT_BROKEN_PIPE
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush at exit does not fail again."""
+    with contextlib.suppress(OSError, ValueError, io.UnsupportedOperation):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    """Run the parsed command in this process; its exit code (see `main`)."""
     debug = args.debug or os.environ.get("REGRASP_DEBUG") == "1"
     handler = COMMANDS[args.command][0]
     message: str | None = None
     code = EXIT_INTERNAL
-    with sigterm_as_interrupt():
+    with sigterm_as_interrupt(), interrupts_never_swallowed():
         try:
             from regrasp_jax.files import OutputWriteError, staged_writes
 
@@ -834,7 +930,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     with staged_writes():
                         return handler(args)
                 finally:
-                    _close_progress_bars()
+                    close_progress_bars()
                     _print_warnings(caught)
         except RegraspInputError as e:
             message, code = f"regrasp {args.command}: error: {e}", EXIT_INPUT
@@ -842,6 +938,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal_name = " (SIGTERM)" if isinstance(e, Terminated) else ""
             message, code = f"regrasp: interrupted{signal_name}", EXIT_INTERRUPTED
         except Exception as e:  # an internal error: say so plainly, traceback only on request
+            if isinstance(e, BrokenPipeError):
+                raise
             if isinstance(e, OSError):
                 line = _write_error_line(args.command, e, written=isinstance(e, OutputWriteError))
                 if line is not None:

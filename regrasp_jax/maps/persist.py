@@ -25,12 +25,13 @@ import hashlib
 import os
 import tempfile
 from collections.abc import Callable
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
+
+from regrasp_jax.resources import package_source_hash
 
 _folder: Path | None = None
 SUFFIX = ".jaxexport"
@@ -45,17 +46,6 @@ def set_folder(folder: Path | None) -> None:
 def folder() -> Path | None:
     """Where exported kernels are kept now (None: nowhere)."""
     return _folder
-
-
-@cache
-def package_source_hash() -> str:
-    """SHA-256 of every module of the package (an edited kernel never loads an old export)."""
-    package = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for f in sorted(package.rglob("*.py")):
-        h.update(f.relative_to(package).as_posix().encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
 
 
 def _feed(h: Any, obj: Any, skip: frozenset[str]) -> None:
