@@ -106,7 +106,7 @@ def bench_ur(n_ik: int, n_numeric: int) -> tuple[str, float, float]:
     print(
         f"  ur5e: analytic feasible on {va.any(-1).mean():.1%} of {n_numeric} reachable targets, "
         f"numeric on {vn.any(-1).mean():.1%}; valid branches per target {va.sum(-1).mean():.2f} vs "
-        f"{vn.sum(-1).mean():.2f} (numeric seeds may land on the same branch)"
+        f"{vn.sum(-1).mean():.2f} (the numeric slots hold distinct branches)"
     )
     return (f"ur5e ik n={n_ik:.0e} (numeric: {n_numeric:.0e})", rates[0], rates[1])
 

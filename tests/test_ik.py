@@ -231,6 +231,24 @@ def test_soft_max_margin_is_smooth_upper_bound():
     assert s.shape == (1,) and float(s[0]) >= 0.1
 
 
+def test_numeric_fallback_finds_the_closed_forms_branches(robot):
+    # the OPW arms' closed form is complete (test above): the fraction of its valid branches that the
+    # numeric fallback, run on the same chain, finds to 1e-4 rad (measured 0.994 on the PUMA 560 and 0.980 on the IRB 120: the misses are targets near a singularity or a joint limit)
+    params, _ = numeric.FAMILY.build(robot.chain, robot.lower, robot.upper)
+    num = dataclasses.replace(robot, ik_params=params, opw_reason="")
+    rng = np.random.default_rng(12)
+    q = rng.uniform(robot.lower, robot.upper, size=(100, 6))
+    T = np.asarray(robot.fk(q))
+    qa, va = (np.asarray(x) for x in robot.ik(T))
+    qn, vn = (np.asarray(x) for x in num.ik(T))
+    d = _angle_diff(qn[:, :, None, :], qa[:, None, :, :]).max(-1)  # (target, numeric slot, branch)
+    match = (d < 1e-4) & va[:, None, :] & vn[:, :, None]
+    assert match.any(-1)[vn].all(), "a numeric branch that the closed form does not have"
+    found = match.any(1)[va].mean()
+    print(f"{robot.name}: the numeric fallback finds {found:.3f} of the closed form's valid branches")
+    assert found >= 0.95
+
+
 def test_numeric_fallback_complete_on_99_percent():
     # the UR5-like arm has the UR closed form (kinematics.ur); the fallback is tested on it by hand
     ur_like = load_robot(DATA / "robot_ur5_like.urdf")
@@ -251,3 +269,17 @@ def test_numeric_fallback_complete_on_99_percent():
     far[:, :3, 3] *= 10.0
     _, v_far = robot.ik(far[:20])
     assert not np.asarray(v_far).any()
+
+
+def test_spd_solve_equals_numpy_on_damped_normal_equations():
+    # what the numeric fallback solves: H = JᵀJ + λI from random 12 x 6 Jacobians, λ as small as it gets
+    rng = np.random.default_rng(3)
+    for lam in (1e-12, 1e-4, 1.0):
+        J = rng.normal(size=(50, 12, 6))
+        H = np.einsum("nki,nkj->nij", J, J) + lam * np.eye(6)
+        b = rng.normal(size=(50, 6))
+        x = np.asarray(jax.vmap(numeric.spd_solve)(jnp.asarray(H), jnp.asarray(b)))
+        ref = np.linalg.solve(H, b[..., None])[..., 0]
+        # float64 Cholesky of a well-conditioned 6 x 6 system: agreement to round-off times its condition
+        cond = np.linalg.cond(H)
+        assert np.all(np.abs(x - ref).max(-1) <= 1e-12 * cond * np.abs(ref).max(-1) + 1e-14)

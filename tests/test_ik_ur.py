@@ -44,6 +44,8 @@ AWAY = 0.02
 # a numeric solution is "the same" as an analytic branch to this (rad): its FK matches to IK_POS_TOL, so
 # its joints are off by up to that over the smallest singular value of the Jacobian
 AGREE_TOL = 1e-4
+# the fraction of the closed form's valid branches the numeric fallback must find (README: "Robot families")
+NUMERIC_COMPLETENESS = 0.99
 
 
 def _dh_urdf(dh: dict[str, float], rpy_half_pi: str | None = None) -> str:
@@ -268,7 +270,7 @@ def _numeric(robot):
 
 @pytest.mark.parametrize("name", ARMS)
 def test_numeric_fallback_finds_only_analytic_branches(arms, name):
-    """Every valid numeric solution is one of the analytic branches; how many of those it finds is printed."""
+    """Every valid numeric solution is one of the analytic branches, and it finds nearly all of them."""
     robot = arms[name]
     num = _numeric(robot)
     rng = np.random.default_rng(10)
@@ -283,7 +285,10 @@ def test_numeric_fallback_finds_only_analytic_branches(arms, name):
     fraction = found[va].mean()
     print(f"{name}: numeric fallback finds {fraction:.3f} of the valid analytic branches "
           f"({vn.any(-1).mean():.3f} of the targets with at least one)")  # fmt: skip
-    assert fraction > 0.0
+    # measured 0.999 (UR5e) and 1.000 (UR10e-sized) on these 200 targets, 0.61 and 0.59 with the
+    # 8 seeds before clustering; the bound leaves room for a target or two near a singularity
+    assert fraction >= NUMERIC_COMPLETENESS
+    assert len({tuple(np.round(b, 6)) for b in qn[0][vn[0]]}) == vn[0].sum()  # slots hold distinct branches
 
 
 @pytest.mark.parametrize("name", ARMS)

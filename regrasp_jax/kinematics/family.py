@@ -33,7 +33,7 @@ class IKParams:
 
     OPW: ``a1 a2 b c1 c2 c3 c4`` m (0-d), ``offsets`` (6,) rad, ``signs`` (6,) ±1, ``R_root_base`` (3, 3),
     ``p_root_base`` (3,), ``R_tool_flange`` (3, 3), ``p_tool_flange`` (3,) m; ``lower``/``upper`` (6,)
-    rad; ``seeds`` (8, 6) rad for the numeric fallback; ``reach_scale`` m turns reach slack into rad.
+    rad; ``seeds`` (64, 6) rad for the numeric fallback; ``reach_scale`` m turns reach slack into rad.
     """
 
     a1: Array
@@ -206,14 +206,15 @@ def finish(P: IKParams, q, margin_raw, R_t, p_t):
 
 
 def numeric_seeds(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """8 fixed seeds: joints 1, 3, 5 at centre ± min(range/4, π/2), the others at their centre."""
+    """64 fixed seeds (64, 6) rad: every joint at its centre ± min(range/4, π/2), all 2^6 combinations.
+
+    Seed k has joint j on the + side where bit j of k is set; the first 8 seeds vary joints 1, 2, 3
+    (shoulder and elbow), the wrist's signs change slowest.
+    """
     c = 0.5 * (lower + upper)
     d = np.minimum(0.25 * (upper - lower), 0.5 * np.pi)
-    out = np.tile(c, (8, 1))
-    for i in range(8):
-        for bit, j in enumerate((0, 2, 4)):
-            out[i, j] += d[j] if (i >> bit) & 1 else -d[j]
-    return out
+    bits = (np.arange(64)[:, None] >> np.arange(6)[None, :]) & 1
+    return c[None, :] + np.where(bits == 1, d[None, :], -d[None, :])
 
 
 def make_params(

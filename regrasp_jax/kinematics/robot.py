@@ -146,7 +146,7 @@ def load_robot(
     if params.family == "numeric":
         warnings.warn(
             f"{path}: no closed-form IK family fits ({reason}); using the numeric IK "
-            "fallback (damped least squares from 8 seeds: slower, and may miss solutions)",
+            "fallback (damped least squares from 64 seeds, clustered into branches: slower than a closed form)",
             stacklevel=2,
         )
     fields = {f.name: getattr(arm, f.name) for f in dataclasses.fields(ArmDescription)}
