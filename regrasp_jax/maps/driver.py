@@ -494,13 +494,18 @@ def compute_rows(
     alive = row_codes == 0
     c_phi = host(np.cos(phi), dtype)
     s_phi = host(np.sin(phi), dtype)
-    chunk = rows_chunk(n_phi, n_dev, budget)
     # IK and arm for every open row; the hand against the table per cell on the rows the row test left
     # undecided, by a kernel of its own (compiled only for a map that has such rows)
     todo = [
         (np.flatnonzero(alive), False),
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
+    chunk = rows_chunk(n_phi, n_dev, budget)
+    if not has_fast_cells(mm):
+        # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
+        # two, not to the memory budget (a coarse map's budget chunk is thousands of rows)
+        need = max((len(idx) for idx, _ in todo), default=1)
+        chunk = min(chunk, -(-bucket(need) // n_dev) * n_dev)
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
     close_rows: list[np.ndarray] = []
@@ -564,6 +569,14 @@ def compute_rows(
             branch,
         )
     return Rows(i, j, theta, codes, branch)
+
+
+def has_fast_cells(mm: MapModel) -> bool:
+    """Whether `cells_kernel` gives a fused kernel (an OPW arm, or a closed form with an elementwise solver)."""
+    robot = mm.model.robot
+    return kernels_for(mm).tables.opw is not None or (
+        robot is not None and family_of(robot.ik_params).branch_terms is not None
+    )
 
 
 def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
