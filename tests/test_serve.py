@@ -40,9 +40,9 @@ def _env(cache: Path, **extra: str) -> dict[str, str]:
 class _Server:
     """A ``regrasp serve`` subprocess whose stdout (its log) is read in a thread."""
 
-    def __init__(self, cache: Path) -> None:
+    def __init__(self, cache: Path, idle_timeout_min: float = 30) -> None:
         self.proc = subprocess.Popen(
-            [str(REGRASP), "serve", "--idle-timeout", "30"],
+            [str(REGRASP), "serve", "--idle-timeout", str(idle_timeout_min)],
             env=_env(cache),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -187,3 +187,12 @@ def test_a_client_with_other_jax_settings_runs_alone_and_the_server_stops(server
     server.proc.wait(timeout=TIMEOUT_S)
     assert server.served() == served_before
     assert any("another package source or JAX settings: stopping" in line for line in server.lines)
+
+
+def test_an_idle_server_stops_and_takes_its_socket_away(tmp_path: Path) -> None:
+    cache = tmp_path / "cache"
+    srv = _Server(cache, idle_timeout_min=0.02)  # 1.2 s
+    assert srv.proc.wait(timeout=TIMEOUT_S) == 0
+    assert any("idle for 0.02 min: stopping" in line for line in srv.lines), srv.lines
+    assert not serve.socket_path(cache).exists()
+    assert serve.forward(["inspect", str(TASK)], cache) is None  # a client then runs the command itself

@@ -232,21 +232,26 @@ def _as_the_client(request: dict[str, Any], conn: socket.socket) -> Iterator[Non
         os.environ.update(saved_env)
 
 
-def _handle(conn: socket.socket, run: Callable[[list[str]], int], key: dict[str, str]) -> bool:
-    """Serve one connection; False when the server should stop (the client runs other code)."""
+def _handle(conn: socket.socket, run: Callable[[list[str]], int], key: dict[str, str]) -> bool | None:
+    """Serve one connection: True when a command ran, None when none did, False to stop serving.
+
+    False: the client runs another package source or JAX settings. None: a probe, or a client that
+    went away while it waited.
+    """
     frames = _frames(conn)
     try:
         request = next(frames)
     except (StopIteration, OSError, ValueError):
-        return True
+        return None
     if request.get("key") != key:
-        _send(conn, accepted=False)
+        with contextlib.suppress(OSError):
+            _send(conn, accepted=False)
         print("regrasp serve: a client runs another package source or JAX settings: stopping", flush=True)
         return False
     try:
         _send(conn, accepted=True)
     except OSError:  # the client stopped while it waited
-        return True
+        return None
     watcher = _Watcher(conn)
     code: int | None = None
     try:
@@ -318,8 +323,10 @@ def serve(
                 break
             with conn:
                 started = time.perf_counter()
-                if not _handle(conn, run, key):
-                    break
+                served = _handle(conn, run, key)
+            if served is False:
+                break
+            if served:
                 print(f"regrasp serve: served in {time.perf_counter() - started:.2f} s", flush=True)
     except KeyboardInterrupt:
         print("regrasp serve: stopped", flush=True)
