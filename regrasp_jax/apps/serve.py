@@ -180,8 +180,8 @@ class _Stream(io.TextIOBase):
 class _Watcher:
     """Reads the client's frames while a command runs, and interrupts the command on its signal or exit."""
 
-    def __init__(self, conn: socket.socket) -> None:
-        self._conn = conn
+    def __init__(self, frames: Iterator[dict[str, Any]]) -> None:
+        self._frames = frames  # the connection's reader, with whatever it has read past the request
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._watch, daemon=True)
@@ -196,7 +196,7 @@ class _Watcher:
 
     def _watch(self) -> None:
         try:
-            for frame in _frames(self._conn):
+            for frame in self._frames:
                 name = frame.get("signal")
                 if name in ("SIGINT", "SIGTERM"):
                     self._interrupt(int(getattr(signal, name)))
@@ -252,7 +252,7 @@ def _handle(conn: socket.socket, run: Callable[[list[str]], int], key: dict[str,
         _send(conn, accepted=True)
     except OSError:  # the client stopped while it waited
         return None
-    watcher = _Watcher(conn)
+    watcher = _Watcher(frames)
     code: int | None = None
     try:
         try:
