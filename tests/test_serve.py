@@ -160,6 +160,28 @@ def test_ctrl_c_at_the_client_interrupts_the_served_command(server, tmp_path: Pa
         if b"map:" in err:
             break
     assert proc.poll() is None, err.decode()
+    # a second client meanwhile waits for its turn, and says so
+    second = subprocess.Popen(
+        [str(REGRASP), "inspect", str(TASK)],
+        env=_env(server.cache),
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    busy = threading.Event()
+    second_err: list[str] = []
+
+    def read_second() -> None:
+        assert second.stderr is not None
+        for line in second.stderr:
+            second_err.append(line)
+            if "waiting for the serving process (busy)" in line:
+                busy.set()
+
+    reader = threading.Thread(target=read_second, daemon=True)
+    reader.start()
+    assert busy.wait(TIMEOUT_S) and proc.poll() is None, "".join(second_err)
     proc.send_signal(signal.SIGINT)
     out, rest = proc.communicate(timeout=TIMEOUT_S)
     err += rest
@@ -167,8 +189,12 @@ def test_ctrl_c_at_the_client_interrupts_the_served_command(server, tmp_path: Pa
     assert proc.returncode == 130, err.decode()[-2000:]
     assert lines[-1] == "regrasp: interrupted"
     assert b"feasible" not in out and not (tmp_path / "m").exists()
-    again = _run(["inspect", str(TASK)], server.cache, tmp_path)  # the server goes on serving
-    assert again.returncode == 0 and "grasp classes" in again.stdout.lower(), again.stderr
+    # the server goes on serving: the waiting client gets its turn
+    assert second.stdout is not None
+    second_out = second.stdout.read()
+    assert second.wait(timeout=TIMEOUT_S) == 0
+    reader.join(timeout=TIMEOUT_S)
+    assert "grasp classes" in second_out.lower(), "".join(second_err)
 
 
 def test_a_second_server_for_the_same_folder_is_refused(server) -> None:

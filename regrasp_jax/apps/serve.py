@@ -110,7 +110,7 @@ def forward(argv: Sequence[str], cache_dir: Path) -> int | None:
 def _follow(conn: socket.socket) -> int | None:
     """Copy the server's output frames to our stdout and stderr; relay our signals; the exit code."""
     waiting = threading.Timer(
-        BUSY_NOTICE_S, lambda: print("regrasp: waiting for `regrasp serve` (busy)", file=sys.stderr)
+        BUSY_NOTICE_S, lambda: print("regrasp: waiting for the serving process (busy)", file=sys.stderr)
     )
     waiting.daemon = True
     waiting.start()
