@@ -41,7 +41,9 @@ BUSY_NOTICE_S = 1.0  # a client waiting longer than this for a busy server says 
 def socket_path(cache_dir: Path) -> Path:
     """The socket of the process serving ``cache_dir`` (short: a Unix socket path has ~100 bytes)."""
     key = hashlib.sha256(str(Path(cache_dir).expanduser().resolve()).encode()).hexdigest()[:16]
-    base = os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()
+    base = os.environ.get("XDG_RUNTIME_DIR") or ""
+    if not (os.path.isdir(base) and os.access(base, os.W_OK)):  # unset, or left by another session
+        base = tempfile.gettempdir()
     return Path(base) / f"regrasp-{os.getuid()}-{key}.sock"
 
 
