@@ -79,7 +79,8 @@ def demo_task() -> Path:
 
 @cache
 def package_source_hash() -> str:
-    """SHA-256 of every module of the package (an edited kernel never loads an old export)."""
+    """SHA-256 of every module of the package: an edited kernel never loads an old export, and a client
+    never runs in a `regrasp serve` of other code."""
     package = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for f in sorted(package.rglob("*.py")):

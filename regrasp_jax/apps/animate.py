@@ -32,7 +32,7 @@ from regrasp_jax.model import Model
 FRAME_DT = 0.5  # s of trajectory per frame (the demo writes its animation: few frames)
 SPEEDUP = 3.0  # the GIF plays this many times faster than the robot moves
 MOVING_ZORDER = 3  # above the static boxes' lines (2) in a full draw too
-FRAME_DPI = 72  # the GIF's resolution: 461 x 389 pixels
+FRAME_DPI = 72  # the GIF's resolution: 460 x 388 pixels
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
 _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 

@@ -1,8 +1,8 @@
 """The ``regrasp`` command: demo, inspect, map, plan, show, layout, explore, sweep (docs/cli.md).
 
 Exit codes: 0 success (an infeasible plan is a success), 2 bad input (one line on stderr naming the
-file and the problem), 1 internal error, 130 interrupted, 141 stdout closed by its reader. The command line owns what a library must
-not touch: the environment (``REGRASP_CACHE_DIR``, ``REGRASP_NO_CACHE``, ``REGRASP_DEBUG``), JAX's
+file and the problem), 1 internal error, 130 interrupted, 141 stdout closed by its reader. The command
+line owns what a library must not touch: the environment (``REGRASP_CACHE_DIR``, ``REGRASP_NO_CACHE``, ``REGRASP_DEBUG``), JAX's
 persistent compilation cache, matplotlib's backend, and which files are written. ``--help`` and
 ``--version`` import no JAX.
 """
@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from regrasp_jax.apps.serve import SERVED
+from regrasp_jax.apps.serve import IDLE_TIMEOUT_MIN, SERVED
 from regrasp_jax.apps.serve import forward as forward_to_server
 from regrasp_jax.errors import RegraspInputError, require_file
 
@@ -734,9 +734,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--idle-timeout",
         type=float,
-        default=60.0,
+        default=IDLE_TIMEOUT_MIN,
         metavar="MIN",
-        help="stop after MIN minutes without a command (default 60; 0: never)",
+        help=f"stop after MIN minutes without a command (default {IDLE_TIMEOUT_MIN:g}; 0: never)",
     )
     for sp in sub.choices.values():  # --debug anywhere on the line
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
@@ -937,9 +937,9 @@ def _run_command(args: argparse.Namespace) -> int:
         except KeyboardInterrupt as e:
             signal_name = " (SIGTERM)" if isinstance(e, Terminated) else ""
             message, code = f"regrasp: interrupted{signal_name}", EXIT_INTERRUPTED
+        except BrokenPipeError:  # not an internal error: `main` ends the command quietly
+            raise
         except Exception as e:  # an internal error: say so plainly, traceback only on request
-            if isinstance(e, BrokenPipeError):
-                raise
             if isinstance(e, OSError):
                 line = _write_error_line(args.command, e, written=isinstance(e, OutputWriteError))
                 if line is not None:

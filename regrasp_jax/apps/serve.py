@@ -56,6 +56,20 @@ def environment_key() -> dict[str, str]:
     return key
 
 
+def _connect(path: Path) -> socket.socket | None:
+    """A connection to the process listening on ``path``; None when none does (no socket, or one left
+    by a process that died)."""
+    if not path.exists():
+        return None
+    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        conn.connect(str(path))
+    except OSError:
+        conn.close()
+        return None
+    return conn
+
+
 def _send(conn: socket.socket, **frame: Any) -> None:
     conn.sendall((json.dumps(frame) + "\n").encode())
 
@@ -81,14 +95,8 @@ def forward(argv: Sequence[str], cache_dir: Path) -> int | None:
     """
     if os.environ.get("REGRASP_NO_SERVER") == "1":
         return None
-    path = socket_path(cache_dir)
-    if not path.exists():
-        return None
-    conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    try:
-        conn.connect(str(path))
-    except OSError:  # a socket left by a process that died
-        conn.close()
+    conn = _connect(socket_path(cache_dir))
+    if conn is None:
         return None
     with conn:
         columns = os.get_terminal_size(sys.stderr.fileno()).columns if sys.stderr.isatty() else None
@@ -211,11 +219,16 @@ class _Watcher:
             self._running = False
 
 
+def _clients_variable(name: str) -> bool:
+    """Whether an environment variable is one a command takes from its client."""
+    return name.startswith("REGRASP_") or name == "COLUMNS"
+
+
 @contextlib.contextmanager
 def _as_the_client(request: dict[str, Any], conn: socket.socket) -> Iterator[None]:
     """The client's folder, ``REGRASP_*`` variables, terminal width and streams, for one command."""
     saved_cwd = os.getcwd()
-    saved_env = {k: v for k, v in os.environ.items() if k.startswith("REGRASP_") or k == "COLUMNS"}
+    saved_env = {k: v for k, v in os.environ.items() if _clients_variable(k)}
     out_tty, err_tty = request.get("tty", [False, False])
     try:
         os.chdir(request["cwd"])
@@ -229,7 +242,7 @@ def _as_the_client(request: dict[str, Any], conn: socket.socket) -> Iterator[Non
             yield
     finally:
         os.chdir(saved_cwd)
-        for k in [k for k in os.environ if k.startswith("REGRASP_") or k == "COLUMNS"]:
+        for k in [k for k in os.environ if _clients_variable(k)]:
             del os.environ[k]
         os.environ.update(saved_env)
 
@@ -288,7 +301,9 @@ def serve(
     process already serves the folder.
     """
     path = socket_path(cache_dir)
-    if forward_probe(path):
+    probe = _connect(path)
+    if probe is not None:
+        probe.close()
         print(
             f"regrasp serve: error: {path}: another `regrasp serve` already serves {cache_dir}",
             file=sys.stderr,
@@ -306,10 +321,8 @@ def serve(
         os.umask(old_umask)
     listener.listen(16)
     listener.settimeout(idle_timeout_min * 60 if idle_timeout_min > 0 else None)
-    stop = threading.Event()
 
     def on_sigterm(signum: int, frame: Any) -> None:
-        stop.set()
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
@@ -317,7 +330,7 @@ def serve(
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     print(f"regrasp serve: serving {cache_dir} on {path} (pid {os.getpid()}); Ctrl-C stops it", flush=True)
     try:
-        while not stop.is_set():
+        while True:
             try:
                 conn, _ = listener.accept()
             except TimeoutError:
@@ -339,17 +352,3 @@ def serve(
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
     return 0
-
-
-def forward_probe(path: Path) -> bool:
-    """Whether a process listens on ``path``."""
-    if not path.exists():
-        return False
-    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    try:
-        probe.connect(str(path))
-    except OSError:
-        return False
-    finally:
-        probe.close()
-    return True

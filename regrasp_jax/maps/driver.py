@@ -501,7 +501,7 @@ def compute_rows(
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
     chunk = rows_chunk(n_phi, n_dev, budget)
-    if not has_fast_cells(mm):
+    if cells_kind(mm) == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows)
         need = max((len(idx) for idx, _ in todo), default=1)
@@ -571,12 +571,15 @@ def compute_rows(
     return Rows(i, j, theta, codes, branch)
 
 
-def has_fast_cells(mm: MapModel) -> bool:
-    """Whether `cells_kernel` gives a fused kernel (an OPW arm, or a closed form with an elementwise solver)."""
+def cells_kind(mm: MapModel) -> str:
+    """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
+    solver) or "reference" (the reference predicate per cell)."""
+    if kernels_for(mm).tables.opw is not None:
+        return "opw"
     robot = mm.model.robot
-    return kernels_for(mm).tables.opw is not None or (
-        robot is not None and family_of(robot.ik_params).branch_terms is not None
-    )
+    if robot is not None and family_of(robot.ik_params).branch_terms is not None:
+        return "by_branch"
+    return "reference"
 
 
 def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
@@ -590,13 +593,13 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """
     kc = kernels_for(mm)
     tables = kc.tables
-    if tables.opw is not None:
+    kind = cells_kind(mm)
+    if kind == "opw":
         name = "cells" if decide is None else f"cells_for_{jnp.dtype(decide).name}"
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
         )
-    robot = mm.model.robot
-    if robot is not None and family_of(robot.ik_params).branch_terms is not None:
+    if kind == "by_branch":
         return kc.jitted(
             "cells_by_branch",
             lambda m, a, b, t, lay, c, s: fused.cells_by_branch(m, tables, lay, a, b, t, c, s),
