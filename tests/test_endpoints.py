@@ -40,7 +40,7 @@ SAMPLED = 24  # endpoints checked against the independent bisection
 def prep(tmp_path_factory):
     """The Figure 1 task prepared at 36 x 36 (float32 map, refined φ intervals), no map cache."""
     task = load_task(example_task("l_bracket_fig1")).with_overrides(resolution=(N, N))
-    prep = prepare(task, progress=False, object_dir=tmp_path_factory.mktemp("part"), refine_ahead=True)
+    prep = prepare(task, progress=False, object_dir=tmp_path_factory.mktemp("part"), plan_ahead=True)
     assert prep.phi_rows is None  # computed when the search first needs them
     refined_phi_rows(prep)
     return prep

@@ -39,7 +39,7 @@ MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (th
 BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` (float32, 8 branches)
 
 
-CLOSE_CALL_BATCH = 256  # cells per `cell_codes` call (fixed shape: one compile)
+CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
 
 
 IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
@@ -84,7 +84,7 @@ class KernelCache:
         self._tables: FusedTables | None = None
         self._jitted: dict[str, persist.StoredKernel] = {}
         self._device: dict[str, jax.Array] = {}
-        self._compiles: dict[str, concurrent.futures.Future] = {}
+        self._compiles: dict[str, Job] = {}
         self._digest = digest
         self._results: dict[str, dict[str, np.ndarray]] = {}
 
@@ -179,11 +179,15 @@ class KernelCache:
             self._device[name] = jax.device_put(make())
         return self._device[name]
 
-    def compile_in_background(self, name: str, compile_: Callable[[], Any]) -> concurrent.futures.Future:
-        """``compile_()`` in the driver's compile thread, once per name (a Future of its result)."""
+    def compile_in_background(self, name: str, compile_: Callable[[], Any]) -> Job:
+        """``compile_()`` in the driver's compile thread, once per name (a `Job`: its ``result()``)."""
         if name not in self._compiles:
-            self._compiles[name] = _compiler().submit(compile_)
+            self._compiles[name] = Job(compile_)
         return self._compiles[name]
+
+    def started(self, name: str) -> Job | None:
+        """The `Job` of ``compile_in_background(name, ...)`` (None: not started)."""
+        return self._compiles.get(name)
 
 
 _KERNELS: weakref.WeakKeyDictionary[MapModel, KernelCache] = weakref.WeakKeyDictionary()
@@ -243,10 +247,55 @@ def forget_kernels() -> None:
     _RECENT.clear()
 
 
+# The thread that compiles kernels while the map runs (XLA compiles without the GIL, so on the core the
+# map's own compile leaves). One: a second compile thread on the 2-core machine slowed the map's compile
+# more than it gained.
+_submitted: weakref.WeakSet[concurrent.futures.Future] = weakref.WeakSet()
+
+
 @functools.cache
 def _compiler() -> concurrent.futures.ThreadPoolExecutor:
-    """One thread that compiles kernels while the map runs (XLA compiles without the GIL)."""
     return concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="regrasp-compile")
+
+
+def _drain() -> None:
+    """Wait for everything submitted to the compile thread so far (errors are their callers')."""
+    concurrent.futures.wait(list(_submitted))
+
+
+class Job:
+    """A call queued in the compile thread; `result` runs it in the calling thread if it has not started.
+
+    A caller that needs a kernel still queued behind others compiles it itself rather than wait, so
+    the queue's order costs no waiting. An interrupt of such a call leaves the job to the next caller.
+    """
+
+    def __init__(self, fn: Callable[[], Any]):
+        self._fn = fn
+        self._future: concurrent.futures.Future = _compiler().submit(fn)
+        _submitted.add(self._future)
+
+    def result(self) -> Any:
+        """``fn()``'s value (its exception raised again)."""
+        if self._future.cancel():  # still queued (or interrupted before): run it here
+            value = self._fn()
+            self._future = concurrent.futures.Future()
+            self._future.set_result(value)
+        return self._future.result()
+
+    def done(self) -> bool:
+        """Whether it has run (in either thread)."""
+        return self._future.done() and not self._future.cancelled()
+
+
+def in_background(fn: Callable[[], Any]) -> Job:
+    """``fn()`` in the driver's compile thread, in the order submitted (a `Job`: its ``result()``).
+
+    For work that does not need the map and is mostly compiling (a situation's map, a kernel's first
+    call): on a first run it then overlaps the map's own compile. ``fn`` runs in JAX's global
+    configuration; it enters any context it needs (``jax.enable_x64``) itself.
+    """
+    return Job(fn)
 
 
 def enable_compilation_cache(folder: Path | None) -> Path | None:
@@ -267,9 +316,9 @@ def enable_compilation_cache(folder: Path | None) -> Path | None:
         return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
     want = None if folder is None else str(folder)
     if getattr(jax.config, "jax_compilation_cache_dir", None) != want:
-        # the compile thread may be writing a kernel into the old folder: let it finish first (one worker,
-        # first in first out), since switching the cache under a running write corrupts the entry
-        _compiler().submit(lambda: None).result()
+        # a compile thread may be writing a kernel into the old folder: let it finish first, since
+        # switching the cache under a running write corrupts the entry
+        _drain()
         jax.config.update("jax_compilation_cache_dir", want)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", XLA_CACHE_MIN_COMPILE_S)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
@@ -643,6 +692,11 @@ def flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.n
     The robot's `ik_kernel` as a kernel of the model (kept between processes like the map's), not an
     eager call traced anew by every process.
     """
+    _plan_kernels_ready(mm, dtype)
+    return _flange_ik(mm, T_root_flange, dtype)
+
+
+def _flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
     fn = kernels_for(mm).jitted(
         f"flange_ik_{jnp.dtype(dtype).name}",
         lambda m, T: ik_kernel(m.model.robot.ik_params, T[:3, :3], T[:3, 3])[:2],
@@ -656,8 +710,58 @@ def cell_margins_kernel(mm: MapModel) -> Callable[..., Any]:
     return kernels_for(mm).jitted("cell_margins", ref.cell_margins)
 
 
-def close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future:
-    """``cell_codes`` over ``CLOSE_CALL_BATCH`` cells, compiled in a background thread (a Future).
+def cell_margins(
+    mm: MapModel, layout: Layout, i: int, j: int, theta: float, phi: float
+) -> dict[str, np.ndarray]:
+    """``maps.reference.cell_margins`` of one cell (class i, placement j, ϑ, φ rad) in ``layout``'s dtype.
+
+    The arguments reach the kernel with fixed dtypes (int32, the layout's reals), so every call, and
+    the first call made ahead by `warm_plan_kernels`, is one compiled program.
+    """
+    _plan_kernels_ready(mm, layout.table_point.dtype)
+    return _cell_margins(mm, layout, i, j, theta, phi)
+
+
+def _cell_margins(
+    mm: MapModel, layout: Layout, i: int, j: int, theta: float, phi: float
+) -> dict[str, np.ndarray]:
+    real = jnp.dtype(layout.table_point.dtype).type
+    out = cell_margins_kernel(mm)(layout, np.int32(i), np.int32(j), real(theta), real(phi))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _plan_kernels_name(dtype: Any) -> str:
+    return f"plan_kernels_{jnp.dtype(dtype).name}"
+
+
+def _plan_kernels_ready(mm: MapModel, dtype: Any) -> None:
+    """Wait for `warm_plan_kernels`' first calls, if they were started (a kernel compiles once)."""
+    started = kernels_for(mm).started(_plan_kernels_name(dtype))
+    if started is not None:
+        started.result()
+
+
+def warm_plan_kernels(mm: MapModel, layout: Layout) -> Job:
+    """First calls of the kernels a concrete plan runs (`cell_margins`, `flange_ik`) in ``layout``'s dtype,
+    made in the compile thread (`in_background`), once per model and dtype; a `Job` of nothing.
+
+    A solve starts this before its map, so that the plan's first kernels are compiled while the map
+    is computed; their later calls find them compiled (JAX's jit cache is shared by threads).
+    """
+    dtype = layout.table_point.dtype
+    x64 = jnp.dtype(dtype).itemsize == 8
+
+    def first_calls() -> None:
+        with jax.enable_x64(x64):
+            _cell_margins(mm, layout, 0, 0, 0.0, 0.0)
+            _flange_ik(mm, np.eye(4), dtype)
+
+    return kernels_for(mm).compile_in_background(_plan_kernels_name(dtype), first_calls)
+
+
+def close_call_kernel(mm: MapModel, layout: Layout) -> Job:
+    """``maps.reference.cell_verdict`` over ``CLOSE_CALL_BATCH`` cells, compiled in a background thread
+    (a `Job` of the executable: ``(i, j, ϑ, φ, layout)`` → code, branch, deciding margin).
 
     Whether a map has close calls is known only once its cells are computed; compiling the margin
     path for them meanwhile (XLA compiles without the GIL, so on another core) takes it off the
@@ -666,9 +770,9 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future
     dtype = layout.table_point.dtype
     kc = kernels_for(mm)
     fn = kc.jitted(
-        "cell_codes",
+        "cell_verdicts",
         lambda m, *args: jax.vmap(
-            lambda a, b, t, p, lay: ref.cell_codes(m, lay, a, b, t, p), (0, 0, 0, 0, None)
+            lambda a, b, t, p, lay: ref.cell_verdict(m, lay, a, b, t, p), (0, 0, 0, 0, None)
         )(*args),
     )
     n = CLOSE_CALL_BATCH
@@ -681,7 +785,7 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> concurrent.futures.Future
 
 
 def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
-    """Codes of close-call cells through ``maps.reference.cell_codes`` (the margin path), in place."""
+    """Codes of close-call cells through ``maps.reference.cell_verdict`` (the margin path), in place."""
     if len(rows) == 0:
         return
     dtype = layout.table_point.dtype
@@ -700,7 +804,7 @@ def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes,
             layout,
         )
         pending.append((r, c, out))  # every batch dispatched before the first is read back
-    for r, c, (code, br) in pending:
+    for r, c, (code, br, _margin) in pending:
         code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
         codes[r, c] = code
         branch[r, c] = np.where(code == 0, br, -1)

@@ -223,7 +223,26 @@ def rigid_inv(R: Array, p: Array) -> tuple[Array, Array]:
 
 def cell_codes(mm: MapModel, layout: Layout, i, j, theta, phi) -> tuple[Array, Array]:
     """Verdict of ONE cell (hand-object and contact area excluded): code uint8 and the branch used (int8)."""
+    return codes_of_margins(cell_margins(mm, layout, i, j, theta, phi))
+
+
+def cell_verdict(mm: MapModel, layout: Layout, i, j, theta, phi) -> tuple[Array, Array, Array]:
+    """`cell_codes` of ONE cell and its deciding margin g (m or rad; `deciding_margin`), from one
+    evaluation of its margins."""
     m = cell_margins(mm, layout, i, j, theta, phi)
+    code, branch = codes_of_margins(m)
+    return code, branch, deciding_margin(m)
+
+
+def deciding_margin(m: dict[str, Array]) -> Array:
+    """g = min(hand-table, max over branches of min(IK, arm-table, arm-part)) of `cell_margins`' output:
+    > 0 exactly where `codes_of_margins` gives 0."""
+    per_branch = jnp.minimum(jnp.minimum(m["ik"], m["arm_table"]), m["arm_part"])
+    return jnp.minimum(m["hand_table"], jnp.max(per_branch))
+
+
+def codes_of_margins(m: dict[str, Array]) -> tuple[Array, Array]:
+    """The code (uint8) and the branch used (int8, −1: none) of `cell_margins`' output."""
     ik_ok = m["ik"] > 0
     arm_ok = ik_ok & (m["arm_table"] > 0)
     part_ok = arm_ok & (m["arm_part"] > 0)

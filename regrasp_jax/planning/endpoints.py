@@ -30,7 +30,6 @@ compares the three.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import time
 from typing import Any, Protocol
@@ -43,14 +42,22 @@ from jaxtyping import Bool, Float, Int
 from regrasp_jax.frames import TAU
 from regrasp_jax.maps import fused
 from regrasp_jax.maps import reference as ref
-from regrasp_jax.maps.driver import CLOSE_CALL_BATCH, close_call_kernel, grasp_verdicts, host, kernels_for
+from regrasp_jax.maps.driver import (
+    CLOSE_CALL_BATCH,
+    Job,
+    close_call_kernel,
+    grasp_verdicts,
+    host,
+    kernels_for,
+)
 from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.planning.intervals import RowIntervals, grid_to_intervals
 from regrasp_jax.tolerances import close_call_band
 
-#: Probes (row, φ) per call of the reference kernel (fixed shape: one compile serves every map and round).
-PROBE_CHUNK = 256
+#: Probes (row, φ) per call of the reference kernel: the driver's close-call batch (one compiled program
+#: serves every map, round and close call).
+PROBE_CHUNK = CLOSE_CALL_BATCH
 
 #: Queries per call of the fused verdict kernel (``MapRowPredicate(kernel="fused")``).
 FUSED_CHUNK = 1024
@@ -74,29 +81,6 @@ _BELOW_TAU = float(np.nextafter(TAU, 0.0))
 
 
 # ---------------------------------------------------------------------------------------------- kernels
-
-
-def _probe_cells(m: MapModel, layout: Layout, i, j, theta, phi):
-    """Per probe (PROBE_CHUNK,): reference verdict (code == 0, bool) and deciding margin g (dtype).
-
-    g = min(hand_table, max_b min(ik_b, arm_table_b, arm_part_b)) of `maps.reference.cell_margins`
-    (m or rad): > 0 exactly where `cell_codes` is 0.
-    """
-
-    def one(a, b, t, p):
-        code, _ = ref.cell_codes(m, layout, a, b, t, p)
-        mg = ref.cell_margins(m, layout, a, b, t, p)
-        per_branch = jnp.minimum(jnp.minimum(mg["ik"], mg["arm_table"]), mg["arm_part"])
-        return code == 0, jnp.minimum(mg["hand_table"], jnp.max(per_branch))
-
-    return jax.vmap(one)(i, j, theta, phi)
-
-
-def probe_kernel(mm: MapModel) -> Any:
-    """Jitted ``(i, j, ϑ, φ, layout)`` (each (PROBE_CHUNK,), rad) → verdict (bool), margin g (m or rad)."""
-    return kernels_for(mm).jitted(
-        "endpoint_probes", lambda m, a, b, t, p, lay: _probe_cells(m, lay, a, b, t, p)
-    )
 
 
 def _fused_cells(m: MapModel, layout: Layout, i, j, theta, cos_phi, sin_phi):
@@ -130,8 +114,8 @@ def fused_kernel(mm: MapModel) -> Any:
         return kc.jitted("endpoint_fused", lambda m, a, b, t, lay, c, s: _fused_cells(m, lay, a, b, t, c, s))
 
     def reference(m, a, b, t, lay, c, s):
-        ok, _ = _probe_cells(m, lay, a, b, t, jnp.arctan2(s, c))
-        return ok, jnp.zeros(ok.shape, dtype=bool)
+        code, _, _ = jax.vmap(ref.cell_verdict, (None, None, 0, 0, 0, 0))(m, lay, a, b, t, jnp.arctan2(s, c))
+        return code == 0, jnp.zeros(code.shape, dtype=bool)
 
     return kc.jitted("endpoint_fused_reference", reference)
 
@@ -147,23 +131,20 @@ def _shapes(layout: Layout, n: int, *kinds: str) -> list[Any]:
     return out
 
 
-def compiled(mm: MapModel, layout: Layout, kind: str = "probe") -> concurrent.futures.Future:
-    """The ``kind`` kernel ("probe": `probe_kernel`, "fused": `fused_kernel`) compiled for ``layout``'s
-    dtype and its chunk shape in the driver's compile thread (a Future of the executable; once per
-    model and dtype, as the driver's close-call kernel)."""
-    name = jnp.dtype(layout.table_point.dtype).name
+def compiled(mm: MapModel, layout: Layout, kind: str = "probe") -> Job:
+    """The ``kind`` kernel compiled for ``layout``'s dtype in the driver's compile thread (a `Job` of the
+    executable; once per model and dtype). "probe": the driver's close-call kernel
+    (``maps.driver.close_call_kernel``: verdict and deciding margin of ``PROBE_CHUNK`` cells; one
+    compiled program serves the map's close calls and the probes); "fused": `fused_kernel`."""
     if kind == "probe":
-        fn, args = probe_kernel(mm), _shapes(layout, PROBE_CHUNK, "int", "int", "real", "real", "layout")
-    else:
-        fn, args = (
-            fused_kernel(mm),
-            _shapes(layout, FUSED_CHUNK, "int", "int", "real", "layout", "real", "real"),
-        )
+        return close_call_kernel(mm, layout)
+    name = jnp.dtype(layout.table_point.dtype).name
+    fn, args = fused_kernel(mm), _shapes(layout, FUSED_CHUNK, "int", "int", "real", "layout", "real", "real")
     return kernels_for(mm).compile_in_background(f"endpoint_{kind}_{name}", lambda: fn.lower(*args).compile())
 
 
-def compile_in_background(mm: MapModel, layout: Layout) -> concurrent.futures.Future:
-    """Start compiling the probe kernel of ``layout``'s dtype (`compiled`); returns its Future.
+def compile_in_background(mm: MapModel, layout: Layout) -> Job:
+    """Start compiling the probe kernel of ``layout``'s dtype (`compiled`); returns its `Job`.
 
     Call it while something else runs (the exact rows and situation maps after the map) to take the
     compile off the critical path of the refinement.
@@ -180,7 +161,7 @@ class MapRowPredicate:
 
     ``pred(rows (m,) int, phi (m,) rad) → bool (m,)``: row ``rows[q]`` (an index into i, j, theta, each
     (n_row,); ϑ rad) at ``phi[q]``, as ``maps.driver.compute_rows`` decides that cell, in the layout's
-    dtype. kernel "reference": `maps.reference.cell_codes` (`probe_kernel`); "fused": the fused kernel,
+    dtype. kernel "reference": `maps.reference.cell_codes` (the driver's close-call kernel); "fused": the fused kernel,
     its close calls re-decided through the driver's own close-call kernel (`fused_kernel`). ``alive``
     (n_row,) bool: rows known to pass the tests that do not depend on φ (hand-object, contact area),
     e.g. rows with a feasible cell in the map; None: found by ``maps.driver.grasp_verdicts`` on first
@@ -273,8 +254,8 @@ class MapRowPredicate:
         self.calls += len(pending)
         self.queries += int(q.size)
         self.reference_cells += int(q.size)
-        ok[q] = np.concatenate([np.asarray(v) for v, _ in pending])[: q.size]
-        g[q] = np.concatenate([np.asarray(x, dtype=np.float64) for _, x in pending])[: q.size]
+        ok[q] = np.concatenate([np.asarray(code) == 0 for code, _, _ in pending])[: q.size]
+        g[q] = np.concatenate([np.asarray(x, dtype=np.float64) for _, _, x in pending])[: q.size]
         return ok, g
 
     def _close_calls(self, rows: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -594,7 +575,6 @@ __all__ = [
     "compiled",
     "fused_kernel",
     "guided_bisection",
-    "probe_kernel",
     "refine_map_intervals",
     "refine_rows",
 ]

@@ -7,11 +7,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from regrasp_jax.frames import grid_angles
 from regrasp_jax.maps import types as mtypes
-from regrasp_jax.maps.driver import Rows, cell_margins_kernel, compute_rows, flange_ik
+from regrasp_jax.maps.driver import (
+    Rows,
+    cell_margins,
+    close_call_kernel,
+    compute_rows,
+    flange_ik,
+    in_background,
+    warm_plan_kernels,
+)
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
 from regrasp_jax.maps.store import cached_map
 from regrasp_jax.maps.types import Layout, MapModel
@@ -73,7 +83,7 @@ def prepare(
     dtype: Any = jnp.float32,
     model: Model | None = None,
     refine_phi: bool = True,
-    refine_ahead: bool = False,
+    plan_ahead: bool = False,
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``.
 
@@ -83,8 +93,9 @@ def prepare(
     a new table point or base is then only the map, the situations and the search; the kernels of
     the model are reused. ``refine_phi``: the search locates the ends of the map's φ intervals to
     1e-6 rad (`refined_phi_rows`, when it first needs them); False: it runs on the grid's half-step
-    intervals. ``refine_ahead``: start compiling that refinement's kernel now, while the exact rows and
-    the situations are computed (`solve` does; a caller that only wants the map leaves it off).
+    intervals. ``plan_ahead``: start compiling the kernels of that refinement and of the plan now,
+    in the background while the map is computed (`solve` does; a caller that only wants the map leaves
+    it off).
     """
     t0 = time.perf_counter()
     if model is not None:
@@ -93,12 +104,20 @@ def prepare(
         model = load_model(task, object_dir=object_dir, cache_dir=cache_dir if use_cache else None)
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
+    classes = mm.n_grasp > 0 and mm.n_place > 0
+    if classes:
+        close_call_kernel(mm, layout)  # the map's and the exact rows' close calls: compiled first
+    # The situations do not need the map: on a first run their kernel compiles while the map's does.
+    situations = in_background(lambda: situation_maps(model, mm, task))
+    if plan_ahead and classes:
+        with jax.enable_x64(True):
+            warm_plan_kernels(mm, mtypes.layout_of(model, jnp.float64))
     t1 = time.perf_counter()
     fmap, from_cache = cached_map(
         mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
     )
     t2 = time.perf_counter()
-    if refine_phi and refine_ahead and mm.n_grasp > 0 and mm.n_place > 0:
+    if refine_phi and plan_ahead and classes:
         mendpoints.compile_in_background(mm, layout)
     wanted = exact_rows_wanted(task)
     n_place = mm.n_place
@@ -106,16 +125,27 @@ def prepare(
     jj = np.array([j for _ in wanted for j in range(n_place)], dtype=np.int32)
     tt = np.array([a for _, a in wanted for _ in range(n_place)], dtype=np.float64)
     extra = compute_rows(mm, layout, ii, jj, tt, fmap.phi, progress=False)
-    start_sit = goal_sit = None
-    if task.start.pick is not None:
-        start_sit = situation_map(mm, layout, task.start.pick, fmap.theta)
-    if task.goal.place is not None:
-        goal_sit = situation_map(mm, layout, task.goal.place, fmap.theta)
+    start_sit, goal_sit = situations.result()
     t3 = time.perf_counter()
     seconds = {"model": t1 - t0, "map": t2 - t1, "rows_and_situations": t3 - t2}
     return Prepared(
         model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds, refine_phi=refine_phi
     )
+
+
+def situation_maps(model: Model, mm: MapModel, task: Task) -> tuple[SituationMap | None, SituationMap | None]:
+    """The start's pick-up and the goal's destination situation maps at the task's ϑ grid, in float64.
+
+    A situation is a few thousand (class, ϑ) pairs, so it is decided in float64 whatever the map's
+    dtype: the plan's float64 joint vectors at the pick-up and the destination (`build_plan`) are
+    then read from the same verdicts the search used.
+    """
+    theta = grid_angles(task.n_theta)
+    with jax.enable_x64(True):
+        layout = mtypes.layout_of(model, jnp.float64)
+        start = None if task.start.pick is None else situation_map(mm, layout, task.start.pick, theta)
+        goal = None if task.goal.place is None else situation_map(mm, layout, task.goal.place, theta)
+    return start, goal
 
 
 def refined_phi_rows(prep: Prepared) -> RefinedRows:
@@ -263,8 +293,6 @@ def _pick_branches(ok_a: np.ndarray, ok_b: np.ndarray, q_a: np.ndarray, q_b: np.
 
 def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
     """A verified ``Plan`` for a search result (or the infeasible answer), and its checks."""
-    import jax
-
     from regrasp_jax.planning.plan import Plan, choose_angles, verify_plan
     from regrasp_jax.verify.checks import VerificationError
 
@@ -342,29 +370,26 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     for s, choice in enumerate(phis):
         j = int(path[2 * s + 1].cls)
         phi = float(choice.phi)
-        m_a = cell_margins_kernel(mm)(layout, cands[s].cls, j, cands[s].theta, phi)
-        m_b = cell_margins_kernel(mm)(layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
+        m_a = cell_margins(mm, layout, cands[s].cls, j, cands[s].theta, phi)
+        m_b = cell_margins(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
         ok_a = (
-            (np.asarray(m_a["ik"]) > 0)
-            & (np.asarray(m_a["arm_table"]) > 0)
-            & (np.asarray(m_a["arm_part"]) > 0)
-            & (float(m_a["hand_table"]) > 0)
+            (m_a["ik"] > 0) & (m_a["arm_table"] > 0) & (m_a["arm_part"] > 0) & (float(m_a["hand_table"]) > 0)
         )
         ok_b = (
-            (np.asarray(m_b["ik"]) > 0)
-            & (np.asarray(m_b["arm_table"]) > 0)
-            & (np.asarray(m_b["arm_part"]) > 0)
-            & (float(m_b["hand_table"]) > 0)
+            (m_b["ik"] > 0) & (m_b["arm_table"] > 0) & (m_b["arm_part"] > 0) & (float(m_b["hand_table"]) > 0)
         )
         if not ok_a.any() or not ok_b.any():
             raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
-        qa, qb = np.asarray(m_a["q"]), np.asarray(m_b["q"])
+        qa, qb = m_a["q"], m_b["q"]
         ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
         T_wo = object_poses(mm, np.asarray(layout.table_point), np.array([phi]))[j, 0]
         placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb], phi_range=choice.range))
     task = model.task
-    q_start = _situation_q(prep, layout, task.start.pick, cands[0]) if task.start.pick is not None else None
-    q_goal = _situation_q(prep, layout, task.goal.place, cands[-1]) if task.goal.place is not None else None
+    q_start = q_goal = None
+    if task.start.pick is not None:
+        q_start = _situation_q(prep, layout, task.start.pick, prep.start_situation, cands[0])
+    if task.goal.place is not None:
+        q_goal = _situation_q(prep, layout, task.goal.place, prep.goal_situation, cands[-1])
     return Plan(
         "solved",
         len(placements),
@@ -377,13 +402,22 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     )
 
 
-def _situation_q(prep: Prepared, layout: Layout, situation: Any, cand: Any) -> np.ndarray:
-    """The joint vector of the chosen grasp at a situation, through the situation map's jitted kernel."""
+def _situation_q(
+    prep: Prepared, layout: Layout, situation: Any, sit_map: SituationMap | None, cand: Any
+) -> np.ndarray:
+    """The joint vector of the chosen grasp at a situation: its branch from the situation's float64 map
+    (`situation_maps`), or, for an angle off the map's grid, from the same kernel at that angle."""
     mm = prep.mm
-    # the candidate's row passed the part-only tests (its grid row is feasible somewhere)
-    one = (np.array([cand.theta]), np.array([cand.cls]))
-    sit = situation_map(mm, layout, situation, *one, part_checks=False)
-    code, branch = int(sit.codes[0, 0]), int(sit.branch[0, 0])
+    if sit_map is not None and cand.grid_index is not None:
+        code, branch = (
+            int(sit_map.codes[cand.cls, cand.grid_index]),
+            int(sit_map.branch[cand.cls, cand.grid_index]),
+        )
+    else:
+        # the candidate's row passed the part-only tests (its grid row is feasible somewhere)
+        one = (np.array([cand.theta]), np.array([cand.cls]))
+        sit = situation_map(mm, layout, situation, *one, part_checks=False)
+        code, branch = int(sit.codes[0, 0]), int(sit.branch[0, 0])
     if code != 0:
         raise _NoBranch(
             f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({mtypes.REJECTED_BY_NAMES[code]})"
@@ -419,7 +453,7 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
     """
     from regrasp_jax.planning.search import search
 
-    prep = task if isinstance(task, Prepared) else prepare(task, **{"refine_ahead": True, **options})
+    prep = task if isinstance(task, Prepared) else prepare(task, **{"plan_ahead": True, **options})
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
