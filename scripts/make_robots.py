@@ -10,8 +10,12 @@ primitive by ``MARGIN``. To exercise the vendor cases one link per robot is writ
 (``scale="0.001 0.001 0.001"``) and one link has two collision elements (its capsule cut in two, the
 second mesh in its own frame with an ``<origin>``).
 
-Run after changing a primitive URDF: ``python scripts/make_robots.py`` (``--out DIR`` writes elsewhere);
-tests/test_robot_files.py checks that the shipped files equal what this writes, byte for byte.
+Into the package data it also writes ``parsed/*.npz``: every built-in URDF as `kinematics.urdf.read_arm`
+parses it (cross-checked by pytorch-kinematics), which ``read_arm`` then reads instead of importing torch.
+
+Run after changing a primitive URDF or the URDF reader: ``python scripts/make_robots.py`` (``--out DIR``
+writes the description packages elsewhere); tests/test_robot_files.py checks that the shipped files equal
+what this writes, byte for byte, and that the shipped parses are current and equal a fresh parse.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ import trimesh
 from defusedxml import ElementTree
 
 from regrasp_jax.geometry.mesh import mesh_stl_bytes
-from regrasp_jax.resources import robots_dir
+from regrasp_jax.kinematics.urdf import write_shipped_parse
+from regrasp_jax.resources import BUILTIN_ROBOTS, robots_dir
 
 MARGIN = 1e-5  # m: each mesh encloses its primitive by this much, far above float32 STL round-off (~1e-8 m)
 DECIMALS = 5  # digits after the point in the vendor files, as ROS-Industrial descriptions write them
@@ -328,13 +333,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--out", type=Path, default=None, help="folder to write into (default: the package's robots/)"
     )
-    out = parser.parse_args(argv).out or robots_dir()
+    given = parser.parse_args(argv).out
+    out = given or robots_dir()
     for name in VENDORS:
         for rel, data in files(name).items():
             path = out / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
             print(path)
+    if given is None:
+        # the parses `read_arm` ships, so that a built-in robot loads without importing torch
+        for name in BUILTIN_ROBOTS:
+            print(write_shipped_parse(robots_dir() / BUILTIN_ROBOTS[name]))
 
 
 if __name__ == "__main__":

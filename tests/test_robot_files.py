@@ -5,11 +5,16 @@
   ``scale``, a link with two collision elements, velocity and effort on every joint) and the kinematics
   of the primitive URDF it comes from, to the 5 decimals it is rounded to;
 * every mesh is a closed solid, and the meshes of each link contain the link's primitives (sample
-  points on their surfaces, cylinders read as capsules as robots/README.md says).
+  points on their surfaces, cylinders read as capsules as robots/README.md says);
+* the parses shipped with every built-in URDF (``parsed/``) are current and equal a fresh parse, and a
+  built-in robot then loads without importing torch.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +25,9 @@ import torch
 import trimesh
 from defusedxml import ElementTree
 
-from regrasp_jax.resources import robots_dir
+from regrasp_jax.kinematics.chain import Chain
+from regrasp_jax.kinematics.urdf import read_arm
+from regrasp_jax.resources import BUILTIN_ROBOTS, builtin_robot, robots_dir
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOTS = ("puma560", "irb120")
@@ -162,3 +169,45 @@ def test_the_vendor_urdf_has_the_vendor_form_and_the_same_kinematics(name) -> No
     q = torch.tensor(np.random.default_rng(1).uniform(-np.pi, np.pi, (64, len(lows[0]))))
     T_vendor, T_primitive = (c.forward_kinematics(q).get_matrix().numpy() for c in chains)
     np.testing.assert_allclose(T_vendor, T_primitive, atol=10 * ROUNDED)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_ROBOTS))
+def test_the_shipped_parse_equals_a_fresh_parse(name) -> None:
+    """`read_arm` of a built-in URDF (its shipped parse) equals parsing it now, pytorch-kinematics
+    cross-checking, field by field and exactly: the shipped entry is the same float64 parse."""
+    path = builtin_robot(name)
+    assert path is not None
+    fresh = read_arm(path, use_shipped=False)
+    shipped = read_arm(path)
+    for f in dataclasses.fields(fresh):
+        a, b = getattr(fresh, f.name), getattr(shipped, f.name)
+        if isinstance(a, Chain):
+            for g in ("T_prev_joint", "axes", "T_last_flange"):
+                np.testing.assert_array_equal(
+                    np.asarray(getattr(a, g)),
+                    np.asarray(getattr(b, g)),
+                    err_msg=f"{name}: chain.{g}: run scripts/make_robots.py",
+                )
+        elif isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=f"{name}: {f.name}: run scripts/make_robots.py")
+        else:
+            assert a == b, f"{name}: {f.name} differs ({a!r} against {b!r}): run scripts/make_robots.py"
+
+
+def test_the_shipped_parses_are_current_so_built_in_robots_load_without_torch(tmp_path) -> None:
+    """Every built-in URDF, and the demo task's model with an empty cache folder, read in a process of
+    its own: torch is never imported (a stale shipped parse would be parsed again, importing it)."""
+    code = (
+        "import sys, json; import regrasp_jax as rj; from regrasp_jax.model import load_model; "
+        "from regrasp_jax.kinematics.urdf import read_arm; from regrasp_jax.resources import BUILTIN_ROBOTS, "
+        "builtin_robot; arms = [read_arm(builtin_robot(n)) for n in sorted(BUILTIN_ROBOTS)]; "
+        "m = load_model(rj.load_task(rj.example_task('l_bracket_fig1')), cache_dir=sys.argv[1]); "
+        "print(json.dumps({'torch': 'torch' in sys.modules, 'capsules': len(m.robot.capsule_radii)}))"
+    )
+    env = {**os.environ, "REGRASP_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, env=env, check=True
+    )
+    found = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not found["torch"], "a shipped parse is stale: run scripts/make_robots.py"
+    assert found["capsules"] > 0, out.stdout + out.stderr

@@ -425,14 +425,23 @@ def _plan_and_write(
     from regrasp_jax.model import write_part_file
     from regrasp_jax.planning.pipeline import solve
 
-    solution = solve(task, progress=progress, object_dir=object_dir, **cache)
+    checker: list[Any] = []
+    if motions:
+        from regrasp_jax.motion.build import compile_checker_ahead, solve_motions
+
+        def ahead(model: Any) -> None:
+            checker.append(compile_checker_ahead(model))  # compiled while the map is computed
+
+    solution = solve(
+        task, progress=progress, object_dir=object_dir, ahead=ahead if motions else None, **cache
+    )
     prep, plan, checks = solution.prepared, solution.plan, solution.checks
     motion_note = ""
     if motions and plan.status == "solved":
-        from regrasp_jax.motion.build import solve_motions
-
         # a plan/2 comes back only verified; otherwise the plan/1 with the blocked segment in its diagnosis
-        plan, checks, motion_note = solve_motions(solution, alternatives=alternatives, progress=progress)
+        plan, checks, motion_note = solve_motions(
+            solution, alternatives=alternatives, progress=progress, checker=checker[0].result()
+        )
     write_part_file(prep.model)  # the plan is verified: its part's STL, then the outputs
     files: dict[str, str] = {}
     if out_json is not None:

@@ -9,6 +9,7 @@ the URDF as they are. A link whose collision geometry cannot be found or read is
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
@@ -25,6 +26,7 @@ from regrasp_jax.files import content_hash, load_npz, save_npz
 from regrasp_jax.frames import pose_matrix
 from regrasp_jax.kinematics.chain import Chain
 from regrasp_jax.kinematics.collision import fit_capsules, primitive_capsule, snap_to_axes
+from regrasp_jax.resources import robots_dir
 
 # Limits given to a `continuous` joint: one turn either way, as UR-style arms state theirs.
 CONTINUOUS_LIMIT = 2.0 * math.pi
@@ -302,22 +304,34 @@ class ArmDescription:
     velocity: np.ndarray  # (6,) rad/s from <limit velocity>; nan where the URDF gives none
 
 
-def read_arm(path: Path, cache_dir: Path | None = None, package_paths: Sequence[Path] = ()) -> ArmDescription:
+def read_arm(
+    path: Path, cache_dir: Path | None = None, package_paths: Sequence[Path] = (), *, use_shipped: bool = True
+) -> ArmDescription:
     """Read and validate a URDF's root-to-flange chain (pytorch-kinematics checks the joints it reads).
 
     ``cache_dir``: a folder where the parsed chain and the capsules fitted to its meshes are kept, keyed by
     the bytes of the URDF and of its meshes and by this reader's code, so that a later call reads it back
-    without importing torch or refitting (its warnings are kept and given again). ``package_paths``:
+    without importing torch or refitting (its warnings are kept and given again). A built-in URDF reads
+    its parse from the package (``use_shipped``; ``scripts/make_robots.py`` writes it, keyed like a cache
+    entry, so a stale one is parsed again). ``package_paths``:
     folders searched for ``package://`` meshes after those above the URDF. Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity
     declarations, a non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain,
     missing limits.
     """
-    if cache_dir is None or not path.is_file():
+    if not path.is_file():
         return _parse_arm(path, package_paths)
     data = path.read_bytes()
     try:
         meshes = mesh_files(DET.fromstring(data), path, package_paths)
     except Exception:  # a malformed file: the parse below says what is wrong
+        return _parse_arm(path, package_paths)
+    shipped = _shipped_key(path, data, meshes) if use_shipped else None
+    if shipped is not None:
+        arrays = load_npz(shipped[0], key=shipped[1])
+        if arrays is not None:
+            arm = _arm_from_arrays(_rebased(arrays, "$ROBOTS", str(robots_dir().resolve())))
+            return dataclasses.replace(arm, source=str(path))
+    if cache_dir is None:
         return _parse_arm(path, package_paths)
     key = content_hash(
         "arm",
@@ -344,6 +358,51 @@ def read_arm(path: Path, cache_dir: Path | None = None, package_paths: Sequence[
     except OSError:  # a cache that cannot be written costs time, nothing else
         pass
     return arm
+
+
+#: Where the parses of the built-in URDFs ship (``scripts/make_robots.py`` writes them).
+SHIPPED_FOLDER = "parsed"
+
+
+def _shipped_key(path: Path, data: bytes, meshes: list[Path]) -> tuple[Path, str] | None:
+    """(entry, key) of a built-in URDF's shipped parse, keyed like a cache entry but by paths relative to
+    the robots folder (None: not a file of that folder)."""
+    root = robots_dir().resolve()
+    try:
+        rel = path.resolve().relative_to(root)
+        rel_meshes = [m.resolve().relative_to(root).as_posix() for m in meshes]
+    except ValueError:
+        return None
+    key = content_hash(
+        "arm-shipped", _reader_version(), rel.as_posix(), data, *rel_meshes, *[m.read_bytes() for m in meshes]
+    )
+    return root / SHIPPED_FOLDER / (rel.as_posix().replace("/", "__") + ".npz"), key
+
+
+def write_shipped_parse(path: Path) -> Path:
+    """Parse a built-in URDF (`read_arm` without any cache) and write the entry `read_arm` then reads
+    instead of importing torch; returns the entry. For ``scripts/make_robots.py``."""
+    path = Path(path)
+    data = path.read_bytes()
+    found = _shipped_key(path, data, mesh_files(DET.fromstring(data), path))
+    if found is None:
+        raise ValueError(f"{path} is not a file of {robots_dir()}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        arm = _parse_arm(path)
+    if caught:
+        raise ValueError(f"{path}: a built-in URDF must read without warnings ({caught[0].message})")
+    arrays = _rebased(_arm_arrays(arm, []), str(robots_dir().resolve()), "$ROBOTS")
+    return save_npz(found[0], arrays, key=found[1])
+
+
+def _rebased(arrays: dict[str, np.ndarray], old: str, new: str) -> dict[str, np.ndarray]:
+    """``arrays`` with ``old`` replaced by ``new`` in every string (the paths of a shipped parse)."""
+    out = dict(arrays)
+    for name, a in arrays.items():
+        if a.dtype.kind == "U" and a.size:
+            out[name] = np.array([x.replace(old, new) for x in a.ravel().tolist()]).reshape(a.shape)
+    return out
 
 
 def _reader_version() -> str:

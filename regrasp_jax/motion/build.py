@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.maps.driver import Job, in_background
 from regrasp_jax.model import Model
 from regrasp_jax.motion.checker import FREE, SegmentContext, StateChecker, cell_scene, context
 from regrasp_jax.motion.ompl_planner import SEED, plan_joint_path
@@ -124,9 +125,9 @@ def _deg(x: float) -> str:
 class MotionPlanner:
     """Plans the motions of plans of one task (one scene, one compiled checker)."""
 
-    def __init__(self, model: Model, *, seed: int | None = None):
+    def __init__(self, model: Model, *, seed: int | None = None, checker: StateChecker | None = None):
         self.model = model
-        self.checker = StateChecker(cell_scene(model))
+        self.checker = StateChecker(cell_scene(model)) if checker is None else checker
         self.q_home = home_configuration(model)
         self.limits = task_limits(model)
         self.seed = seed
@@ -434,14 +435,27 @@ def with_motions(plan: Plan, result: MotionResult) -> Plan:
     )
 
 
+def compile_checker_ahead(model: Model) -> Job:
+    """Build ``model``'s `StateChecker` and compile its kernels in the driver's compile thread (a `Job`
+    of the checker, for `solve_motions`): `pipeline.prepare`'s ``ahead`` hook, so that they compile
+    while the map is computed."""
+    return in_background(lambda: StateChecker(cell_scene(model)).compile())
+
+
 def solve_motions(
-    solution: Any, *, alternatives: int = 2, progress: bool = False, seed: int | None = None
+    solution: Any,
+    *,
+    alternatives: int = 2,
+    progress: bool = False,
+    seed: int | None = None,
+    checker: StateChecker | None = None,
 ) -> tuple[Plan, list, str]:
     """The verified plan/2 of a solved `Solution` (or its plan/1 with a diagnosis), its checks, a message.
 
     Among up to ``alternatives`` plans with the fewest regrasps (`pipeline.candidate_plans`), the one
     with the shortest cycle time is kept; ``info.cycle_times`` lists every candidate's (None: blocked).
-    Nothing unverified is returned as a plan/2.
+    Nothing unverified is returned as a plan/2. ``checker``: the model's `StateChecker`, when it was
+    built (and compiled) ahead, e.g. while the map was computed (`compile_checker_ahead`).
     """
     import dataclasses
 
@@ -457,7 +471,7 @@ def solve_motions(
             solution.prepared, grasp_rows(solution.prepared), solution.search, alternatives
         )
         candidates += more[1:]
-    planner = MotionPlanner(solution.model, seed=seed)
+    planner = MotionPlanner(solution.model, seed=seed, checker=checker)
     results = [planner.plan(p, progress=progress) for p, _ in candidates]
     times = [r.cycle_time for r in results]
     ok = [k for k, r in enumerate(results) if r.motions is not None]

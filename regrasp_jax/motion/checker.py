@@ -314,6 +314,13 @@ class StateChecker:
                 codes[s : s + m], boxes[s : s + m] = np.asarray(c)[:m], np.asarray(b)[:m]
         return codes, boxes
 
+    def compile(self) -> StateChecker:
+        """Compile both hold kinds' kernels now (one call each on a placeholder state); returns self."""
+        for holding in (False, True):
+            self.verdicts(np.zeros((1, 6)), context(0.0), holding)
+        self.calls = 0
+        return self
+
     def valid(
         self, q: np.ndarray, ctx: SegmentContext, holding: bool, near_rest: np.ndarray | None = None
     ) -> bool:

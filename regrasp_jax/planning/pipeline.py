@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,7 @@ def prepare(
     model: Model | None = None,
     refine_phi: bool = True,
     plan_ahead: bool = False,
+    ahead: Callable[[Model], Any] | None = None,
 ) -> Prepared:
     """Load the model and compute the map, the exact rows and the situation maps of ``task``.
 
@@ -95,7 +97,9 @@ def prepare(
     1e-6 rad (`refined_phi_rows`, when it first needs them); False: it runs on the grid's half-step
     intervals. ``plan_ahead``: start compiling the kernels of that refinement and of the plan now,
     in the background while the map is computed (`solve` does; a caller that only wants the map leaves
-    it off).
+    it off). ``ahead``: called with the model as soon as it is loaded, before the map, to start work
+    that follows the plan in the background (the command line compiles the motions' checker with it:
+    `motion.build.compile_checker_ahead`).
     """
     t0 = time.perf_counter()
     if model is not None:
@@ -112,6 +116,8 @@ def prepare(
     if plan_ahead and classes:
         with jax.enable_x64(True):
             warm_plan_kernels(mm, mtypes.layout_of(model, jnp.float64))
+    if ahead is not None:
+        ahead(model)
     t1 = time.perf_counter()
     fmap, from_cache = cached_map(
         mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress

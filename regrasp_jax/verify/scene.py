@@ -401,7 +401,8 @@ def _pose_of(obj: Any) -> np.ndarray:
     return pose(obj.getTranslation(), obj.getRotation())
 
 
-_solids: dict[tuple[str, str], tuple[Any, Any, Any]] = {}  # mesh digest -> fcl geometry, hull, trimesh
+# mesh digest -> fcl geometry, its hull, the trimesh (None when convex), a point inside
+_solids: dict[tuple[str, str], tuple[Any, Any, Any, np.ndarray]] = {}
 
 
 def mesh_solid(name: str, vertices: np.ndarray, faces: np.ndarray) -> Solid:
@@ -418,7 +419,7 @@ def mesh_solid(name: str, vertices: np.ndarray, faces: np.ndarray) -> Solid:
         if mesh.is_watertight and mesh.is_convex:
             flat = np.c_[np.full(len(mesh.faces), 3), mesh.faces].ravel().astype(np.int32)
             geometry = fcl.Convex(np.asarray(mesh.vertices, dtype=np.float64), len(mesh.faces), flat)
-            _solids[key] = (geometry, None, None)
+            _solids[key] = (geometry, None, None, vertices.mean(axis=0))
         else:
             bvh = fcl.BVHModel()
             bvh.beginModel(len(vertices), len(faces))
@@ -427,13 +428,12 @@ def mesh_solid(name: str, vertices: np.ndarray, faces: np.ndarray) -> Solid:
             hull = mesh.convex_hull
             flat = np.c_[np.full(len(hull.faces), 3), hull.faces].ravel().astype(np.int32)
             hull_geometry = fcl.Convex(np.asarray(hull.vertices, dtype=np.float64), len(hull.faces), flat)
-            _solids[key] = (bvh, hull_geometry, mesh)
+            _solids[key] = (bvh, hull_geometry, mesh, _a_point_inside(mesh))
         if len(_solids) > 64 * _CACHE_LIMIT:
             _solids.pop(next(iter(_solids)))
-    geometry, hull_geometry, mesh = _solids[key]
+    geometry, hull_geometry, mesh, inner = _solids[key]
     hull = None if hull_geometry is None else fcl.CollisionObject(hull_geometry, fcl.Transform())
-    inner = vertices.mean(axis=0) if mesh is None else _a_point_inside(mesh)
-    return Solid(name, fcl.CollisionObject(geometry, fcl.Transform()), hull, mesh, inner)
+    return Solid(name, fcl.CollisionObject(geometry, fcl.Transform()), hull, mesh, inner.copy())
 
 
 def _a_point_inside(mesh: Any) -> np.ndarray:
