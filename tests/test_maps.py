@@ -545,3 +545,33 @@ def test_unique_pairs_is_numpys_unique_of_the_rows(a, b):
     np.testing.assert_array_equal(pairs.reshape(-1, 2), want)
     np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
     np.testing.assert_array_equal(pairs[inverse].reshape(-1, 2), np.stack([a_, b_], axis=1).reshape(-1, 2))
+
+
+def test_a_background_job_still_queued_runs_in_the_thread_that_needs_it() -> None:
+    """`driver.Job`: queued behind a busy compile thread, ``result()`` runs it in the caller's thread at
+    once; run in the background, ``result()`` gives its value; an interrupted job is run again."""
+    import threading
+
+    release = threading.Event()
+    busy = driver.in_background(release.wait)  # holds the one compile thread
+    ran_in: list[str] = []
+    queued = driver.in_background(lambda: ran_in.append(threading.current_thread().name) or 7)
+    assert queued.result() == 7 and ran_in == [threading.current_thread().name]
+    calls = []
+
+    def interrupted_once():
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return "again"
+
+    job = driver.in_background(interrupted_once)
+    with pytest.raises(KeyboardInterrupt):
+        job.result()
+    assert job.result() == "again" and len(calls) == 2
+    release.set()
+    assert busy.result() is True
+    taken = threading.Event()
+    later = driver.in_background(lambda: (taken.set(), threading.current_thread().name)[1])
+    assert taken.wait(60)  # the compile thread has it: result() waits for its value
+    assert later.result().startswith("regrasp-compile")

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import trimesh
 import yaml
 
+from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.grid import situation_map
 from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.task import load_task
 
@@ -30,6 +34,19 @@ def test_figure_1_scene_needs_exactly_one_regrasp(tmp_path) -> None:
     start_classes = set(np.flatnonzero(prep.start_situation.ok.any(axis=1)))
     goal_classes = set(np.flatnonzero(prep.goal_situation.ok.any(axis=1)))
     assert start_classes and goal_classes and not (start_classes & goal_classes)
+    # the situations are the float64 verdicts of a float32 solve, computed in the compile thread
+    assert prep.layout.table_point.dtype == np.float32
+    with jax.enable_x64(True):
+        layout64 = mtypes.layout_of(prep.model, jnp.float64)
+        for situation, found in (
+            (task.start.pick, prep.start_situation),
+            (task.goal.place, prep.goal_situation),
+        ):
+            direct = situation_map(prep.mm, layout64, situation, prep.fmap.theta)
+            np.testing.assert_array_equal(found.codes, direct.codes)
+            np.testing.assert_array_equal(found.branch, direct.branch)
+    # the plan's joint vectors at the pick-up and the destination are read from those verdicts
+    assert plan.q_start is not None and plan.q_goal is not None
 
 
 def test_a_new_table_point_on_the_same_model_answers_as_a_model_loaded_anew(tmp_path) -> None:

@@ -283,10 +283,6 @@ class Job:
             self._future.set_result(value)
         return self._future.result()
 
-    def done(self) -> bool:
-        """Whether it has run (in either thread)."""
-        return self._future.done() and not self._future.cancelled()
-
 
 def in_background(fn: Callable[[], Any]) -> Job:
     """``fn()`` in the driver's compile thread, in the order submitted (a `Job`: its ``result()``).
