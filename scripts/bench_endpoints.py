@@ -22,9 +22,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from regrasp_jax.maps import grid
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
-from regrasp_jax.planning import endpoints, grid
+from regrasp_jax.planning import endpoints
 from regrasp_jax.planning.intervals import grid_to_intervals
 from regrasp_jax.task import load_task
 
