@@ -49,6 +49,7 @@ from jaxtyping import Array, Bool, Float
 from regrasp_jax.frames import grid_angles
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.driver import compiler_options
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model
@@ -480,7 +481,7 @@ def forward_value_and_grad(metric: Any) -> Any:
         g, val = jax.jacfwd(f, has_aux=True)(v)
         return val, g
 
-    return jax.jit(vg)
+    return jax.jit(vg, compiler_options=compiler_options())
 
 
 def smooth_max(x: Array, t: Any, axis: int) -> Array:

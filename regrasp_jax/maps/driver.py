@@ -61,11 +61,31 @@ XLA_CACHE_MIN_COMPILE_S = 0.1
 
 # XLA:CPU's YNNPACK library fusions (on by default in jaxlib 0.10) turn these kernels' broadcasts of
 # per-row scalars into materialised (rows, samples) arrays: up to 5x slower and slower to compile here.
-_CPU_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
+# Its MLIR fusion emitters (also the default) take about 1.5x as long as its loop emitters to compile
+# these kernels' many small fusions, and run them no faster: on the demo map (360², one process per
+# variant) the first map took 9.2-9.7 s against 5.9-6.3 s, the warm map 0.35 s against 0.31-0.33 s.
+_CPU_COMPILER_OPTIONS: dict[str, Any] = {
+    "xla_cpu_experimental_ynn_fusion_type": "",
+    "xla_cpu_use_fusion_emitters": False,
+}
+
+
+@functools.cache
+def _known_cpu_options() -> tuple[tuple[str, Any], ...]:
+    """The options of `_CPU_COMPILER_OPTIONS` this jaxlib has (it refuses a compile with any other)."""
+    known = []
+    for name, value in _CPU_COMPILER_OPTIONS.items():
+        try:
+            jax.jit(lambda x: x + 1, compiler_options={name: value}).lower(np.float32(1)).compile()
+        except Exception:  # "No such compile option": an older or newer jaxlib
+            continue
+        known.append((name, value))
+    return tuple(known)
 
 
 def compiler_options() -> dict[str, Any] | None:
-    return dict(_CPU_COMPILER_OPTIONS) if jax.default_backend() == "cpu" else None
+    """XLA options of every kernel of the package (the map's, the motions', the layout's); None off CPU."""
+    return dict(_known_cpu_options()) if jax.default_backend() == "cpu" else None
 
 
 class KernelCache:

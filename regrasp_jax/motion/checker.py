@@ -29,6 +29,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from regrasp_jax.geometry.sdf import box_box_separation
 from regrasp_jax.kinematics.chain import chain_fk
+from regrasp_jax.maps.driver import compiler_options
 from regrasp_jax.maps.reference import segment_aabb_separation
 from regrasp_jax.model import Model
 from regrasp_jax.tolerances import CLEARANCE, PARALLEL_EDGE_EPS, POSE_TOL, ROUNDOFF
@@ -284,7 +285,8 @@ class StateChecker:
                 jax.vmap(
                     lambda ctx, q, near, holding=holding: state_verdict(scene, holding, ctx, q, near),
                     in_axes=(None, 0, 0),
-                )
+                ),
+                compiler_options=compiler_options(),
             )
             for holding in (False, True)
         }
