@@ -246,14 +246,20 @@ def codes_of_margins(m: dict[str, Array]) -> tuple[Array, Array]:
     ik_ok = m["ik"] > 0
     arm_ok = ik_ok & (m["arm_table"] > 0)
     part_ok = arm_ok & (m["arm_part"] > 0)
+    return first_failure(~(m["hand_table"] <= 0), ik_ok, arm_ok, part_ok, HAND_TABLE, ARM_TABLE)
+
+
+def first_failure(hand_ok, ik_ok, arm_ok, part_ok, hand_code: int, arm_code: int) -> tuple[Array, Array]:
+    """The code of the first test that fails, in the order hand, IK, arm (``arm_code``), arm-part (0: none),
+    and the first branch that passes them all (int8, −1: none). ``*_ok`` per branch (8,), ``hand_ok`` ()."""
     branch = jnp.where(jnp.any(part_ok), jnp.argmax(part_ok), -1).astype(jnp.int8)
     code = jnp.where(
-        m["hand_table"] <= 0,
-        HAND_TABLE,
+        ~hand_ok,
+        hand_code,
         jnp.where(
             ~jnp.any(ik_ok),
             IK,
-            jnp.where(~jnp.any(arm_ok), ARM_TABLE, jnp.where(~jnp.any(part_ok), ARM_PART, 0)),
+            jnp.where(~jnp.any(arm_ok), arm_code, jnp.where(~jnp.any(part_ok), ARM_PART, 0)),
         ),
     ).astype(jnp.uint8)
     return code, branch
@@ -305,17 +311,7 @@ def situation_codes(
     else:
         arm_ok = ik_ok
     part_ok = arm_ok & (arm_part_margin(mm, T_world_root, q, T_world_object) > 0)
-    branch = jnp.where(jnp.any(part_ok), jnp.argmax(part_ok), -1).astype(jnp.int8)
-    code = jnp.where(
-        ~hand_ok,
-        HAND_OBSTACLE,
-        jnp.where(
-            ~jnp.any(ik_ok),
-            IK,
-            jnp.where(~jnp.any(arm_ok), ARM_OBSTACLE, jnp.where(~jnp.any(part_ok), ARM_PART, 0)),
-        ),
-    ).astype(jnp.uint8)
-    return code, branch
+    return first_failure(hand_ok, ik_ok, arm_ok, part_ok, HAND_OBSTACLE, ARM_OBSTACLE)
 
 
 def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:
