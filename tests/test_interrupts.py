@@ -31,7 +31,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -39,19 +38,15 @@ from typing import Any
 
 import numpy as np
 import pytest
+from commands import REGRASP, TIMEOUT_S, command_env, sigint_as_at_a_terminal
 
 from regrasp_jax.files import load_npz
 
 TASK = Path(__file__).resolve().parent.parent / "regrasp_jax" / "data" / "tasks" / "l_bracket_grasp.yaml"
-REGRASP = Path(sys.executable).with_name("regrasp")
-TIMEOUT_S = 600  # for safety only: no assertion is about time
 
 
 def _env(cache: Path) -> dict[str, str]:
-    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache)}
-    for name in ("REGRASP_NO_CACHE", "REGRASP_DEBUG", "JAX_COMPILATION_CACHE_DIR"):
-        env.pop(name, None)
-    return env
+    return command_env(cache)
 
 
 def _run(args: list[str], cache: Path) -> subprocess.CompletedProcess[str]:
@@ -103,12 +98,6 @@ def _tmpfs(mountpoint: Path, options: str) -> Iterator[Path]:
 # ------------------------------------------------------------------------------ SIGINT and SIGTERM
 
 
-def _sigint_as_at_a_terminal() -> None:
-    """SIGINT to its default in the child: a suite started in the background (``cmd &`` in a script)
-    inherits SIGINT ignored, and Python then leaves it ignored, as a user's nohup'd run wants."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 class _Watched:
     """A process whose stderr is read in a thread, so a test can wait for a marker in it."""
 
@@ -118,7 +107,7 @@ class _Watched:
             env=_env(cache),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
-            preexec_fn=_sigint_as_at_a_terminal,
+            preexec_fn=sigint_as_at_a_terminal,
         )
         self.marker = marker.encode()
         self.seen = threading.Event()

@@ -11,30 +11,23 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
+from commands import REGRASP, TIMEOUT_S, command_env, sigint_as_at_a_terminal
 
 from regrasp_jax.apps import serve
 
 TASK = Path(__file__).resolve().parent.parent / "regrasp_jax" / "data" / "tasks" / "l_bracket_grasp.yaml"
-REGRASP = Path(sys.executable).with_name("regrasp")
-TIMEOUT_S = 600  # for safety only: no assertion is about time
 
 
 def _env(cache: Path, **extra: str) -> dict[str, str]:
-    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache), **extra}
-    for name in ("REGRASP_NO_SERVER", "REGRASP_NO_CACHE", "REGRASP_DEBUG", "JAX_COMPILATION_CACHE_DIR"):
-        if name not in extra:
-            env.pop(name, None)
-    return env
+    return command_env(cache, server=True, **extra)
 
 
 class _Server:
@@ -151,7 +144,7 @@ def test_ctrl_c_at_the_client_interrupts_the_served_command(server, tmp_path: Pa
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=sigint_as_at_a_terminal,
     )
     err = bytearray()
     assert proc.stderr is not None
