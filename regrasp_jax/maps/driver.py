@@ -13,6 +13,7 @@ import concurrent.futures
 import functools
 import hashlib
 import math
+import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -243,6 +244,14 @@ def model_digest(mm: MapModel) -> str | None:
 
 def kernels_for(mm: MapModel) -> KernelCache:
     """The `KernelCache` of ``mm``: one per model content, so equal models compile their kernels once."""
+    with _KERNELS_LOCK:  # the compile thread asks for it too: both must get the same one
+        return _kernels_for(mm)
+
+
+_KERNELS_LOCK = threading.Lock()
+
+
+def _kernels_for(mm: MapModel) -> KernelCache:
     cache = _KERNELS.get(mm)
     if cache is None:
         digest = model_digest(mm)
