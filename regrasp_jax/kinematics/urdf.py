@@ -360,7 +360,9 @@ def read_arm(
     return arm
 
 
-#: Where the parses of the built-in URDFs ship (``scripts/make_robots.py`` writes them).
+#: Where the parses of the built-in URDFs ship (``scripts/make_robots.py`` writes them). Keyed by this
+#: reader's code (`_reader_version`): after a change to it, run the script again (tests/test_robot_files.py
+#: fails until then; a stale entry only costs a parse).
 SHIPPED_FOLDER = "parsed"
 
 
