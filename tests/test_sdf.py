@@ -15,6 +15,7 @@ from shapely.geometry import Polygon
 
 from regrasp_jax.geometry.sdf import (
     GOLDEN,
+    box_aabb_separation,
     box_box_separation,
     points_in_boxes_min_sdf,
     sdf_box,
@@ -315,3 +316,36 @@ def l_prism() -> trimesh.Trimesh:
     """A non-convex L-shaped prism, 80 x 60 x 30 mm, 20 mm thick arms."""
     poly = Polygon([(0, 0), (0.08, 0), (0.08, 0.02), (0.02, 0.02), (0.02, 0.06), (0, 0.06)])
     return trimesh.creation.extrude_polygon(poly, 0.03)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.sampled_from([np.float32, np.float64]),
+    st.booleans(),
+)
+def test_box_against_an_axis_aligned_box_equals_the_general_test_bit_for_bit(seed, dtype, aligned) -> None:
+    """`box_aabb_separation` is `box_box_separation` with the identity rotation, exactly (the map's
+    hand-table test uses it), for random and for axis-parallel first boxes (masked cross axes)."""
+    rng = np.random.default_rng(seed)
+    n = 64
+    T_a = np.tile(np.eye(4), (n, 1, 1))
+    T_a[:, :3, :3] = np.eye(3) if aligned else Rotation.random(n, random_state=seed).as_matrix()
+    T_a[:, :3, 3] = rng.normal(scale=0.3, size=(n, 3))
+    half_a = rng.uniform(0.005, 0.2, (n, 3))
+    center, half_b = rng.normal(scale=0.2, size=3), rng.uniform(0.05, 0.5, 3)
+    T_b = np.eye(4)
+    T_b[:3, 3] = center
+    general = jax.vmap(box_box_separation, in_axes=(0, 0, None, None))(
+        jnp.asarray(T_a, dtype),
+        jnp.asarray(half_a, dtype),
+        jnp.asarray(T_b, dtype),
+        jnp.asarray(half_b, dtype),
+    )
+    special = jax.vmap(box_aabb_separation, in_axes=(0, 0, None, None))(
+        jnp.asarray(T_a, dtype),
+        jnp.asarray(half_a, dtype),
+        jnp.asarray(center, dtype),
+        jnp.asarray(half_b, dtype),
+    )
+    np.testing.assert_array_equal(np.asarray(special), np.asarray(general))

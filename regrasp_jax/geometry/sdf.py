@@ -99,19 +99,42 @@ def box_box_separation(
     T_b = jnp.asarray(T_b, dtype=T_a.dtype)
     half_a = jnp.asarray(half_a, dtype=T_a.dtype)
     half_b = jnp.asarray(half_b, dtype=T_a.dtype)
-    R_a, R_b = T_a[:3, :3], T_b[:3, :3]
-    d = T_b[:3, 3] - T_a[:3, 3]
+    return _sat_gap(T_a[:3, :3], half_a, T_b[:3, :3], half_b, T_b[:3, 3] - T_a[:3, 3])
+
+
+def _sat_gap(R_a: Array, half_a: Array, R_b: Array | None, half_b: Array, d: Array) -> Array:
+    """max over the 15 SAT axes n of |d·n| − r_a(n) − r_b(n); ``R_b`` None: the identity."""
     # Rows are the box axes in the world frame.
-    A, B = R_a.T, R_b.T
+    A = R_a.T
+    B = jnp.eye(3, dtype=R_a.dtype) if R_b is None else R_b.T
     cross = jnp.cross(A[:, None, :], B[None, :, :]).reshape(9, 3)
     axes = jnp.concatenate([A, B, cross], axis=0)
     sq = jnp.sum(axes * axes, axis=1)
     valid = sq > PARALLEL_EDGE_EPS**2
     n = axes / jnp.sqrt(jnp.where(valid, sq, 1.0))[:, None]
     r_a = jnp.abs(n @ R_a) @ half_a
-    r_b = jnp.abs(n @ R_b) @ half_b
+    r_b = jnp.abs(n if R_b is None else n @ R_b) @ half_b
     gap = jnp.abs(n @ d) - r_a - r_b
     return jnp.max(jnp.where(valid, gap, -jnp.inf))
+
+
+def box_aabb_separation(
+    T_a: Float[ArrayLike, "4 4"],
+    half_a: Float[ArrayLike, "3"],
+    center_b: Float[ArrayLike, "3"],
+    half_b: Float[ArrayLike, "3"],
+) -> Float[Array, ""]:
+    """`box_box_separation` of a box and an axis-aligned one (centre (3,), half extents (3,)), in m.
+
+    The same 15 axes and the same arithmetic with the second box's rotation the identity, whose
+    products by 1 and sums with 0 are exact: the value equals `box_box_separation`'s bit for bit, at
+    about half its cost (the table of a map is such a box).
+    """
+    T_a = jnp.asarray(T_a)
+    half_a = jnp.asarray(half_a, dtype=T_a.dtype)
+    center_b = jnp.asarray(center_b, dtype=T_a.dtype)
+    half_b = jnp.asarray(half_b, dtype=T_a.dtype)
+    return _sat_gap(T_a[:3, :3], half_a, None, half_b, center_b - T_a[:3, 3])
 
 
 def segment_box_distance(

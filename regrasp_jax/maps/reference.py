@@ -27,7 +27,7 @@ from jaxtyping import Array, Float, Int
 from regrasp_jax._typing import Angle, ArrayLike, Index
 from regrasp_jax.frames import grid_angles
 from regrasp_jax.geometry.grasps import T_object_hand
-from regrasp_jax.geometry.sdf import box_box_separation, sdf_box
+from regrasp_jax.geometry.sdf import box_aabb_separation, box_box_separation, sdf_box
 from regrasp_jax.kinematics.ik import ik_kernel
 from regrasp_jax.maps.types import (
     ARM_OBSTACLE,
@@ -153,8 +153,7 @@ def cell_margins(
     center, half = table_box(layout, mm)
     # (3) hand vs table: every hand box and state against the table box, SAT gap minus the clearance
     T_boxes, halves = hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
-    T_table = jnp.eye(4, dtype=dtype).at[:3, 3].set(center)
-    sep = jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_table, half))(
+    sep = jax.vmap(lambda T_fb, h: box_aabb_separation(T_world_flange @ T_fb, h, center, half))(
         T_boxes, halves
     )
     hand_table = jnp.min(sep) - mm.clearance
