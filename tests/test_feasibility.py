@@ -19,13 +19,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
 from regrasp_jax.kinematics.chain import chain_fk_numpy
 from regrasp_jax.maps import grid
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
-from regrasp_jax.tolerances import ROUNDOFF
+from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, ROUNDOFF
 
 TASK = "scripts/tasks/l_bracket_grasp.yaml"
 N_THETA = N_PHI = 36
@@ -488,3 +490,35 @@ def test_rejected_by_names_contract():
 def test_map_model_rejects_a_model_without_robot(model):
     with pytest.raises(ValueError, match="robot"):
         mtypes.map_model(dataclasses.replace(model, robot=None))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([np.float32, np.float64]))
+def test_segment_against_an_axis_aligned_box_equals_its_cross_product_form_bit_for_bit(seed, dtype) -> None:
+    """`maps.reference.segment_aabb_separation` writes h × e_k out; the value equals the form with
+    ``jnp.cross(h, I)`` exactly, for random and for axis-parallel segments (masked cross axes)."""
+
+    def with_cross(a, b, center, half):
+        m, h = 0.5 * (a + b) - center, 0.5 * (b - a)
+        face_gap = jnp.abs(m) - jnp.abs(h) - half
+        cross = jnp.cross(h[None, :], jnp.eye(3, dtype=a.dtype))
+        sq = jnp.sum(cross * cross, axis=1)
+        ok = sq > PARALLEL_EDGE_EPS**2 * jnp.maximum(jnp.sum(h * h), 1e-30)
+        n = cross / jnp.sqrt(jnp.where(ok, sq, 1.0))[:, None]
+        cross_gap = jnp.abs(n @ m) - jnp.abs(n) @ half
+        return jnp.maximum(jnp.max(face_gap), jnp.max(jnp.where(ok, cross_gap, -jnp.inf)))
+
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(scale=0.5, size=(2, 128, 3))
+    b[::5, 1:] = a[::5, 1:]  # parallel to x
+    b[1::5, :2] = a[1::5, :2]  # parallel to z
+    center, half = rng.normal(scale=0.2, size=3), rng.uniform(0.05, 0.5, 3)
+    args = (
+        jnp.asarray(a, dtype),
+        jnp.asarray(b, dtype),
+        jnp.asarray(center, dtype),
+        jnp.asarray(half, dtype),
+    )
+    got = jax.vmap(ref.segment_aabb_separation, in_axes=(0, 0, None, None))(*args)
+    want = jax.vmap(with_cross, in_axes=(0, 0, None, None))(*args)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(want))

@@ -91,8 +91,11 @@ def segment_aabb_separation(a: Array, b: Array, center: Array, half: Array) -> A
     m = 0.5 * (a + b) - center
     h = 0.5 * (b - a)
     face_gap = jnp.abs(m) - jnp.abs(h) - half  # (3,)
-    e = jnp.eye(3, dtype=a.dtype)
-    cross = jnp.cross(h[None, :], e)  # (3, 3), rows h × e_k
+    zero = jnp.zeros_like(h[0])
+    # (3, 3), rows h × e_k written out: jnp.cross(h, I)'s values without its products by 0 and 1
+    cross = jnp.stack(
+        [jnp.stack([zero, h[2], -h[1]]), jnp.stack([-h[2], zero, h[0]]), jnp.stack([h[1], -h[0], zero])]
+    )
     sq = jnp.sum(cross * cross, axis=1)
     ok = sq > PARALLEL_EDGE_EPS**2 * jnp.maximum(jnp.sum(h * h), 1e-30)
     n = cross / jnp.sqrt(jnp.where(ok, sq, 1.0))[:, None]
