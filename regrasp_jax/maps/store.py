@@ -50,6 +50,12 @@ def code_version() -> str:
     return content_hash(*[f.relative_to(package).as_posix() for f in files], *[f.read_bytes() for f in files])
 
 
+def map_entry(mm: MapModel, layout: Layout, n_theta: int, n_phi: int, cache_dir: Path) -> tuple[Path, str]:
+    """The file in ``cache_dir`` where `cached_map` keeps this map, and its key."""
+    key = map_key(mm, layout, n_theta, n_phi, jnp.dtype(layout.table_point.dtype).name)
+    return Path(cache_dir) / "maps" / f"{key}.npz", key
+
+
 def cached_map(
     mm: MapModel,
     layout: Layout,
@@ -69,9 +75,7 @@ def cached_map(
     """
     if cache_dir is None:
         return compute_map(mm, layout, n_theta, n_phi, budget=budget, progress=progress), False
-    dtype_name = jnp.dtype(layout.table_point.dtype).name
-    key = map_key(mm, layout, n_theta, n_phi, dtype_name)
-    path = Path(cache_dir) / "maps" / f"{key}.npz"
+    path, key = map_entry(mm, layout, n_theta, n_phi, cache_dir)
     if use_cache:
         arrays = load_npz(path, key=key)
         if arrays is not None:

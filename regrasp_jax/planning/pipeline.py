@@ -24,7 +24,7 @@ from regrasp_jax.maps.driver import (
     warm_plan_kernels,
 )
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
-from regrasp_jax.maps.store import cached_map
+from regrasp_jax.maps.store import cached_map, map_entry
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model, load_model, model_for
 from regrasp_jax.planning import endpoints as mendpoints
@@ -109,7 +109,13 @@ def prepare(
     mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, dtype)
     classes = mm.n_grasp > 0 and mm.n_place > 0
-    if classes:
+    wanted = exact_rows_wanted(task)
+    cached = (
+        use_cache
+        and cache_dir is not None
+        and map_entry(mm, layout, task.n_theta, task.n_phi, Path(cache_dir))[0].is_file()
+    )
+    if classes and (wanted or not cached):
         close_call_kernel(mm, layout)  # the map's and the exact rows' close calls: compiled first
     # The situations do not need the map: on a first run their kernel compiles while the map's does.
     situations = in_background(lambda: situation_maps(model, mm, task))
@@ -125,7 +131,6 @@ def prepare(
     t2 = time.perf_counter()
     if refine_phi and plan_ahead and classes:
         mendpoints.compile_in_background(mm, layout)
-    wanted = exact_rows_wanted(task)
     n_place = mm.n_place
     ii = np.array([c for c, _ in wanted for _ in range(n_place)], dtype=np.int32)
     jj = np.array([j for _ in wanted for j in range(n_place)], dtype=np.int32)
