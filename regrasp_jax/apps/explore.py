@@ -34,7 +34,7 @@ from regrasp_jax.frames import pose_matrix
 from regrasp_jax.kinematics.robot import Robot
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
-from regrasp_jax.maps.driver import cell_margins_kernel, compute_rows
+from regrasp_jax.maps.driver import cell_margins, compute_rows
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.planning.pipeline import Prepared, Solution, exact_rows_wanted, prepare, solve
 from regrasp_jax.task import Task, load_task
@@ -934,8 +934,8 @@ class Explorer:
         fmap, mm = self.prep.fmap, self.prep.mm
         theta, phi = float(fmap.theta[a]), float(fmap.phi[b])
         code = int(fmap.rejected_by[i, j, a, b])
-        m = cell_margins_kernel(mm)(self.prep.layout, i, j, theta, phi)
-        ik, arm_table, arm_part = np.asarray(m["ik"]), np.asarray(m["arm_table"]), np.asarray(m["arm_part"])
+        m = cell_margins(mm, self.prep.layout, i, j, theta, phi)
+        ik, arm_table, arm_part = m["ik"], m["arm_table"], m["arm_part"]
         q_all = np.asarray(m["q"], dtype=np.float64)
         if self._branch_choice is not None:
             k = int(self._branch_choice)

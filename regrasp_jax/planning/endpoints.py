@@ -143,15 +143,6 @@ def compiled(mm: MapModel, layout: Layout, kind: str = "probe") -> Job:
     return kernels_for(mm).compile_in_background(f"endpoint_{kind}_{name}", lambda: fn.lower(*args).compile())
 
 
-def compile_in_background(mm: MapModel, layout: Layout) -> Job:
-    """Start compiling the probe kernel of ``layout``'s dtype (`compiled`); returns its `Job`.
-
-    Call it while something else runs (the exact rows and situation maps after the map) to take the
-    compile off the critical path of the refinement.
-    """
-    return compiled(mm, layout, "probe")
-
-
 # -------------------------------------------------------------------------------------------- predicate
 
 
@@ -571,7 +562,6 @@ __all__ = [
     "MapRowPredicate",
     "Prober",
     "RefinedRows",
-    "compile_in_background",
     "compiled",
     "fused_kernel",
     "guided_bisection",

@@ -115,8 +115,9 @@ def prepare(
         and cache_dir is not None
         and map_entry(mm, layout, task.n_theta, task.n_phi, Path(cache_dir))[0].is_file()
     )
-    if classes and (wanted or not cached):
-        close_call_kernel(mm, layout)  # the map's and the exact rows' close calls: compiled first
+    if classes and (wanted or not cached or (refine_phi and plan_ahead)):
+        # the map's and the exact rows' close calls, and the refinement's probes: compiled first
+        close_call_kernel(mm, layout)
     # The situations do not need the map: on a first run their kernel compiles while the map's does.
     situations = in_background(lambda: situation_maps(model, mm, task))
     if plan_ahead and classes:
@@ -129,8 +130,6 @@ def prepare(
         mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
     )
     t2 = time.perf_counter()
-    if refine_phi and plan_ahead and classes:
-        mendpoints.compile_in_background(mm, layout)
     n_place = mm.n_place
     ii = np.array([c for c, _ in wanted for _ in range(n_place)], dtype=np.int32)
     jj = np.array([j for _ in wanted for j in range(n_place)], dtype=np.int32)
@@ -383,12 +382,7 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
         phi = float(choice.phi)
         m_a = cell_margins(mm, layout, cands[s].cls, j, cands[s].theta, phi)
         m_b = cell_margins(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
-        ok_a = (
-            (m_a["ik"] > 0) & (m_a["arm_table"] > 0) & (m_a["arm_part"] > 0) & (float(m_a["hand_table"]) > 0)
-        )
-        ok_b = (
-            (m_b["ik"] > 0) & (m_b["arm_table"] > 0) & (m_b["arm_part"] > 0) & (float(m_b["hand_table"]) > 0)
-        )
+        ok_a, ok_b = _clear_branches(m_a), _clear_branches(m_b)
         if not ok_a.any() or not ok_b.any():
             raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
         qa, qb = m_a["q"], m_b["q"]
@@ -411,6 +405,11 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
         q_goal=q_goal,
         info=info,
     )
+
+
+def _clear_branches(m: dict[str, np.ndarray]) -> np.ndarray:
+    """(8,) bool: the branches of a cell's `cell_margins` that pass every test (the hand's included)."""
+    return (m["ik"] > 0) & (m["arm_table"] > 0) & (m["arm_part"] > 0) & (float(m["hand_table"]) > 0)
 
 
 def _situation_q(
