@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -174,13 +175,21 @@ def atomic_write_text(path: Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+NPZ_LEVEL = 1  # zlib level of the npz files written (np.load reads any)
+
+
 def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray], *, stage: bool = True) -> Path:
     """Write arrays as a compressed npz (no object arrays, so it loads with allow_pickle=False), atomically."""
     payload: dict[str, Any] = {name: np.asarray(a) for name, a in arrays.items()}
 
     def write(tmp: Path) -> None:
-        with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
-            np.savez_compressed(f, **payload)
+        with open(tmp, "wb") as f:
+            # np.savez_compressed's zlib level 6 took 0.13 s for a 360² demo map; level 1 takes 0.04 s
+            # for a file 1.5x as large (0.26 MB), and a map command writes two (its map and the cache's).
+            with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=NPZ_LEVEL) as zf:
+                for name, a in payload.items():
+                    with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                        np.lib.format.write_array(member, a, allow_pickle=False)
             f.flush()
             os.fsync(f.fileno())
 

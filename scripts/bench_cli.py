@@ -15,8 +15,9 @@ what a notebook or the explorer waits for when the table moves.
 With ``--baseline DIR`` the same runs are made for another checkout (its package on ``PYTHONPATH``),
 interleaved with this one's, and the table gives the ratio baseline / this. The map kernel's own time
 is in ``python scripts/bench.py``; the numbers here are end to end (imports, parsing, compiling,
-pictures, writing). Run: ``python scripts/bench_cli.py [--baseline DIR] [--resolution N]
-[--commands map,plan] [--no-api]``.
+pictures, writing). Commands run as the console script ``regrasp`` does (`apps.cli.run`), with Python's default bytecode
+caching (PYTHONDONTWRITEBYTECODE is dropped from their environment). Run: ``python scripts/bench_cli.py
+[--baseline DIR [--baseline-site DIR]] [--resolution N] [--commands map,plan] [--no-api] [--rounds N]``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,10 +37,14 @@ REPO = HERE.parent
 ENTRY = """
 import sys
 try:
-    from regrasp_jax.apps.cli import main
-except ImportError:  # a checkout from before the apps/ package
-    from regrasp_jax.cli import main
-sys.exit(main(sys.argv[1:]))
+    from regrasp_jax.apps.cli import run  # the console script `regrasp`
+except ImportError:  # a checkout from before it
+    try:
+        from regrasp_jax.apps.cli import main
+    except ImportError:  # a checkout from before the apps/ package
+        from regrasp_jax.cli import main
+    sys.exit(main(sys.argv[1:]))
+run()
 """
 H1, H2 = "0.55,0.0,0.35", "0.58,0.04,0.35"
 H3, H4 = "0.57,0.02,0.35", "0.56,0.05,0.35"  # the served runs' table points
@@ -57,9 +63,27 @@ print(seconds)
 """
 
 
+#: extra folders on a checkout's PYTHONPATH (``--baseline-site``: the baseline's own dependency pins)
+SITE: dict[Path, str] = {}
+
+
+def child_env(root: Path, cache: Path | None = None) -> dict[str, str]:
+    """The environment of a measured process: ``root``'s package, Python's default bytecode caching.
+
+    PYTHONDONTWRITEBYTECODE is dropped: with it every process compiles the source of every module
+    it imports again (3 s here), which a user's installed package does not.
+    """
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(root), SITE.get(root, "")) if p)}
+    for name in ("PYTHONDONTWRITEBYTECODE", "REGRASP_NO_CACHE", "REGRASP_NO_SERVER"):
+        env.pop(name, None)
+    if cache is not None:
+        env["REGRASP_CACHE_DIR"] = str(cache)
+    return env
+
+
 def api_second_solve(root: Path, resolution: int) -> float:
     """Seconds of the Python API's third `solve` in one process, at a new table point each time."""
-    env = {**os.environ, "PYTHONPATH": str(root)}
+    env = child_env(root)
     res = f"{resolution},{resolution}"
     argv = [sys.executable, "-c", API, str(demo_task(root)), res, H1, H2, "0.56,0.03,0.35"]
     proc = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=root)
@@ -89,8 +113,7 @@ def commands(root: Path, out: Path, resolution: int) -> dict[str, list[str]]:
 
 def run(root: Path, argv: list[str], cache: Path) -> float:
     """Wall seconds of one CLI run in a fresh process (its package from ``root``)."""
-    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
-    env.pop("REGRASP_NO_CACHE", None)
+    env = child_env(root, cache)
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-c", ENTRY, *argv], env=env, capture_output=True, text=True, cwd=root
@@ -103,7 +126,7 @@ def run(root: Path, argv: list[str], cache: Path) -> float:
 
 def measure(root: Path, name: str, argv: list[str], tmp: Path) -> dict[str, float]:
     """Cold, warm with a new table point, and warm with the same one."""
-    cache = tmp / f"cache-{name}-{abs(hash(str(root)))}"
+    cache = Path(tempfile.mkdtemp(prefix=f"cache-{name}-", dir=tmp))
     return {
         "cold": run(root, [*argv, "--table-point", H1], cache),
         "warm, new H": run(root, [*argv, "--table-point", H2], cache),
@@ -116,9 +139,7 @@ def measure_served(root: Path, argv: list[str], cache: Path) -> dict[str, float]
     """A served command at a new table point, then at another, with ``regrasp serve`` on ``cache``."""
     if not (root / "regrasp_jax" / "apps" / "serve.py").is_file():
         return {}
-    env = {**os.environ, "REGRASP_CACHE_DIR": str(cache), "PYTHONPATH": str(root)}
-    for name in ("REGRASP_NO_CACHE", "REGRASP_NO_SERVER"):
-        env.pop(name, None)
+    env = child_env(root, cache)
     server = subprocess.Popen(
         [sys.executable, "-c", ENTRY, "serve", "--idle-timeout", "10"],
         env=env,
@@ -152,22 +173,43 @@ def main() -> None:
         "--commands", default="map,plan,layout", help="a comma-separated subset of map,plan,layout"
     )
     ap.add_argument("--no-api", action="store_true", help="leave out the api row")
+    ap.add_argument(
+        "--baseline-site",
+        type=Path,
+        help="a folder put on the baseline's PYTHONPATH after it: the baseline's own dependency pins "
+        "(e.g. `pip install --target DIR ml_dtypes==0.7.0`)",
+    )
+    ap.add_argument("--rounds", type=int, default=1, help="interleaved rounds; the table gives medians")
     args = ap.parse_args()
     roots = [("this", REPO)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
+    if args.baseline and args.baseline_site:
+        SITE[args.baseline.resolve()] = str(args.baseline_site.resolve())
     load = os.getloadavg()[0]
     print(
         f"{os.cpu_count()} cores, load average {load:.1f}; demo task at {args.resolution}²; seconds of wall time"
     )
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        rows = []
-        for name in args.commands.split(","):
-            results = {}
-            for label, root in roots:  # interleaved: both see the same machine state
-                argv = commands(root, tmp / label, args.resolution)[name]
-                results[label] = measure(root, name, argv, tmp)
-            rows.append((name, results))
-        api = {} if args.no_api else {label: api_second_solve(root, args.resolution) for label, root in roots}
+        runs: dict[str, dict[str, list[dict[str, float]]]] = {}
+        apis: dict[str, list[float]] = {}
+        for _ in range(args.rounds):
+            for name in args.commands.split(","):
+                for label, root in roots:  # interleaved: both see the same machine state
+                    argv = commands(root, tmp / label, args.resolution)[name]
+                    runs.setdefault(name, {}).setdefault(label, []).append(measure(root, name, argv, tmp))
+            if not args.no_api:
+                for label, root in roots:
+                    apis.setdefault(label, []).append(api_second_solve(root, args.resolution))
+        rows = [
+            (
+                name,
+                {label: {c: statistics.median(r[c] for r in rs) for c in rs[0]} for label, rs in by.items()},
+            )
+            for name, by in runs.items()
+        ]
+        api = {label: statistics.median(v) for label, v in apis.items()}
+    if args.rounds > 1:
+        print(f"medians of {args.rounds} interleaved rounds")
     columns = ("cold", "warm, new H", "warm, same H", "served, 1st", "served, new H")
     print(f"{'command':8} {'checkout':9} " + " ".join(f"{c:>13}" for c in columns))
     for name, results in rows:

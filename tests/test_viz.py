@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 from pathlib import Path
 
 import jax
@@ -212,3 +213,42 @@ def test_object_figures_still_work(model, tmp_path):
     _saved(viz.grasp_classes_figure(model.geometry, model.grasps), tmp_path, "grasps.png")
     _saved(viz.placements_figure(model.geometry, model.placements), tmp_path, "placements.png")
     assert not plt.get_fignums()  # save closes what it writes
+
+
+def _png(data: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGBA")).astype(np.int16)
+
+
+def _savefig_tight(fig) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=viz.SAVE_DPI, bbox_inches="tight", format="png")
+    return buffer.getvalue()
+
+
+def test_png_bytes_is_savefigs_tight_crop(fmap):
+    """One render, cropped: the picture savefig(bbox_inches="tight") draws, to a pixel of the crop."""
+    fig = viz.map_table_figure(fmap)
+    ours, theirs = _png(viz.png_bytes(fig)), _png(_savefig_tight(fig))
+    plt.close(fig)
+    # the crop's edges are rounded to whole pixels on each side: at most one row or column apart
+    assert all(abs(a - b) <= 1 for a, b in zip(ours.shape[:2], theirs.shape[:2], strict=True))
+    # savefig's tight render shifts the figure by a fraction of a pixel, so images and hatching snap
+    # up to 2 px apart: compare 8-pixel block means (a crop 20 px off differs by 19 levels here)
+    h, w = (min(ours.shape[k], theirs.shape[k]) // 8 * 8 for k in (0, 1))
+
+    def blocks(x):
+        return x[:h, :w, :3].reshape(h // 8, 8, w // 8, 8, 3).mean(axis=(1, 3))
+
+    assert np.abs(blocks(ours) - blocks(theirs)).mean() < 6.0
+
+
+def test_png_bytes_keeps_content_beyond_the_figure():
+    """A label reaching past the figure's edge is kept (savefig's larger canvas), not cut off."""
+    fig = plt.figure(figsize=(2, 1))
+    fig.text(0.5, 0.5, "a label far wider than its two-inch figure", ha="left")
+    ours, theirs = _png(viz.png_bytes(fig)), _png(_savefig_tight(fig))
+    plt.close(fig)
+    assert ours.shape == theirs.shape and ours.shape[1] > 2 * viz.SAVE_DPI
+    assert np.array_equal(ours, theirs)

@@ -15,6 +15,7 @@ import contextlib
 import errno
 import io
 import json
+import logging
 import math
 import os
 import signal
@@ -911,6 +912,27 @@ def main(argv: Sequence[str] | None = None, *, forward: bool = True) -> int:
     except BrokenPipeError:  # whoever read stdout stopped (`regrasp inspect T | head`): end quietly
         _stdout_to_devnull()
         return EXIT_BROKEN_PIPE
+
+
+def run() -> None:
+    """The ``regrasp`` console script: `main`, then an exit without the interpreter's teardown.
+
+    Everything a command writes is on disk (and fsynced) when `main` returns. The interpreter's own
+    teardown (XLA's client, every module) took 0.3–0.4 s of each command on a 2-core machine. Jobs of
+    the compile thread still finish first, as the interpreter would wait for them, so that no kernel
+    is left half-written in the compilation cache.
+    """
+    code = main()
+    driver = sys.modules.get("regrasp_jax.maps.driver")
+    if driver is not None:
+        driver.wait_for_background()
+    logging.shutdown()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BrokenPipeError:
+        code = EXIT_BROKEN_PIPE
+    os._exit(code)
 
 
 def _stdout_to_devnull() -> None:

@@ -15,6 +15,9 @@ from typing import Any, cast
 import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
+import PIL.Image
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 from mpl_toolkits.mplot3d import Axes3D
@@ -273,36 +276,41 @@ def map_table_figure(
     # Axis units are inches, y downwards, so cell (i, j) sits at row i, column j like a printed table.
     ax.set_axis_off()
     fractions = fmap.grid.mean(axis=(2, 3)) if fmap.rejected_by.size else np.zeros((n_grasp, n_place))
+    # One image for the whole table (drawing 50 images took 0.2 s of a warm `regrasp map`), laid out in
+    # pixels of _CELL_PIXELS per cell side; the gaps stay transparent.
+    ppi = _CELL_PIXELS / cell
+    canvas = np.zeros((round(grid_h * ppi), round(grid_w * ppi), 4))
+    feasible_frames, hatched = [], []
     for i in range(rows):
         y0 = i * (cell + gap_y)
         ax.text(-0.1, y0 + 0.5 * cell, _grasp_label(fmap, grasps, i), ha="right", va="center", fontsize=8)
         for j in range(cols):
             x0 = j * (cell + gap_x)
-            img = _code_image(fmap.rejected_by[i, j], colours, _CELL_PIXELS)
-            ax.imshow(img, extent=(x0, x0 + cell, y0 + cell, y0), origin="lower", interpolation="nearest")
+            img = _code_image(fmap.rejected_by[i, j], colours, _CELL_PIXELS)[::-1]  # φ upwards
+            rows_px = (np.arange(_CELL_PIXELS) * img.shape[0]) // _CELL_PIXELS
+            cols_px = (np.arange(_CELL_PIXELS) * img.shape[1]) // _CELL_PIXELS
+            block = img[rows_px][:, cols_px]
             f = float(fractions[i, j])
             if f > 0:
-                ax.add_patch(
-                    Rectangle((x0, y0), cell, cell, fill=False, edgecolor=_FEASIBLE_EDGE, linewidth=1.2)
-                )
+                feasible_frames.append(Rectangle((x0, y0), cell, cell))
                 style: dict[str, Any] = {"color": _FEASIBLE_EDGE, "fontweight": "bold"}
             else:
-                ax.add_patch(Rectangle((x0, y0), cell, cell, facecolor="white", alpha=0.45, edgecolor="none"))
-                ax.add_patch(
-                    Rectangle(
-                        (x0, y0),
-                        cell,
-                        cell,
-                        fill=False,
-                        hatch="////",
-                        edgecolor=_NO_FEASIBLE_EDGE,
-                        linewidth=0.6,
-                    )
-                )
+                block = 0.55 * block + 0.45  # greyed: 45 % white over it
+                hatched.append(Rectangle((x0, y0), cell, cell))
                 style = {"color": "#777777"}
+            py, px = round(y0 * ppi), round(x0 * ppi)
+            canvas[py : py + _CELL_PIXELS, px : px + _CELL_PIXELS] = block
             ax.text(
                 x0 + 0.5 * cell, y0 + cell + 0.04, _percent(f), ha="center", va="top", fontsize=7, **style
             )
+    height, width = canvas.shape[0] / ppi, canvas.shape[1] / ppi
+    ax.imshow(canvas, extent=(0, width, height, 0), origin="upper", interpolation="nearest")
+    ax.add_collection(
+        PatchCollection(feasible_frames, facecolor="none", edgecolor=_FEASIBLE_EDGE, linewidth=1.2)
+    )
+    ax.add_collection(
+        PatchCollection(hatched, facecolor="none", hatch="////", edgecolor=_NO_FEASIBLE_EDGE, linewidth=0.6)
+    )
     # imshow rescales the view to each image; put the whole table back in view.
     ax.set_xlim(0, grid_w)
     ax.set_ylim(grid_h, 0)
@@ -799,12 +807,46 @@ def save(fig: Figure, path: Path) -> Path:
     Rendered in memory, then written by `files.atomic_write_bytes` (so a full disk leaves no partial
     file, and the write joins a `files.staged_writes` block).
     """
-    buffer = io.BytesIO()
     try:
-        fig.savefig(buffer, dpi=110, bbox_inches="tight", format="png")
+        png = png_bytes(fig)
     finally:
         plt.close(fig)
-    return atomic_write_bytes(Path(path), buffer.getvalue())
+    return atomic_write_bytes(Path(path), png)
+
+
+SAVE_DPI = 110
+PAD_INCHES = 0.1  # around the drawn content, as savefig(bbox_inches="tight")'s default
+
+
+def png_bytes(fig: Figure) -> bytes:
+    """PNG of a figure cropped to what it draws, as ``savefig(bbox_inches="tight")`` but rendered once.
+
+    savefig's tight crop draws the figure twice (once to measure it); here it is drawn once and the
+    pixels are cropped. That was 0.1 s of the 0.35 s a map table took to save, and zlib level 1 (PNG
+    is lossless at any level) another 0.05 s. Content reaching beyond the figure's edges, which only
+    a canvas larger than the figure could hold, goes through savefig as before.
+    """
+    canvas = fig.canvas
+    box = None
+    if isinstance(canvas, FigureCanvasAgg):  # another backend's figure (a notebook's) goes through savefig
+        fig.set_dpi(SAVE_DPI)
+        canvas.draw()
+        box = fig.get_tightbbox(canvas.get_renderer())  # inches, y upwards
+    width, height = fig.get_size_inches()
+    if box is None or box.x0 < 0 or box.y0 < 0 or box.x1 > width or box.y1 > height:
+        buffer = io.BytesIO()
+        fig.savefig(buffer, dpi=SAVE_DPI, bbox_inches="tight", format="png")
+        return buffer.getvalue()
+    assert isinstance(canvas, FigureCanvasAgg)
+    pixels = np.asarray(canvas.buffer_rgba())
+    n_rows, n_cols = pixels.shape[:2]
+    col0 = max(0, math.floor((box.x0 - PAD_INCHES) * SAVE_DPI))
+    col1 = min(n_cols, math.ceil((box.x1 + PAD_INCHES) * SAVE_DPI))
+    row0 = max(0, n_rows - math.ceil((box.y1 + PAD_INCHES) * SAVE_DPI))
+    row1 = min(n_rows, n_rows - math.floor((box.y0 - PAD_INCHES) * SAVE_DPI))
+    buffer = io.BytesIO()
+    PIL.Image.fromarray(pixels[row0:row1, col0:col1]).save(buffer, format="png", compress_level=1)
+    return buffer.getvalue()
 
 
 __all__ = [
@@ -819,6 +861,7 @@ __all__ = [
     "placements_figure",
     "plan_overview_figure",
     "plan_step_figure",
+    "png_bytes",
     "save",
     "set_equal_3d",
 ]

@@ -287,7 +287,7 @@ def _compiler() -> concurrent.futures.ThreadPoolExecutor:
     return concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="regrasp-compile")
 
 
-def _drain() -> None:
+def wait_for_background() -> None:
     """Wait for everything submitted to the compile thread so far (errors are their callers')."""
     concurrent.futures.wait(list(_submitted))
 
@@ -343,7 +343,7 @@ def enable_compilation_cache(folder: Path | None) -> Path | None:
     if getattr(jax.config, "jax_compilation_cache_dir", None) != want:
         # a compile thread may be writing a kernel into the old folder: let it finish first, since
         # switching the cache under a running write corrupts the entry
-        _drain()
+        wait_for_background()
         jax.config.update("jax_compilation_cache_dir", want)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", XLA_CACHE_MIN_COMPILE_S)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
