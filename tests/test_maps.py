@@ -575,3 +575,46 @@ def test_a_background_job_still_queued_runs_in_the_thread_that_needs_it() -> Non
     later = driver.in_background(lambda: (taken.set(), threading.current_thread().name)[1])
     assert taken.wait(60)  # the compile thread has it: result() waits for its value
     assert later.result().startswith("regrasp-compile")
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_run_chunks_gives_every_call_in_order(monkeypatch, threads):
+    """`driver.run_chunks`: each item's outputs, as numpy, in the items' order, however many run at once."""
+    monkeypatch.setattr(driver, "host_threads", lambda: threads)
+    items = list(range(23))
+    outs = list(driver.run_chunks(lambda k: (jnp.full(3, k), jnp.asarray(k) * 2), items, in_flight=4))
+    assert [int(a[0]) for a, _ in outs] == items and [int(b) for _, b in outs] == [2 * k for k in items]
+    assert all(isinstance(a, np.ndarray) and isinstance(b, np.ndarray) for a, b in outs)
+    assert list(driver.run_chunks(lambda k: jnp.asarray(k), [])) == []
+
+
+def test_run_chunks_runs_each_call_in_the_callers_precision(monkeypatch):
+    """x64 is a thread-local JAX setting: a worker thread runs in the caller's, not in the global one."""
+    monkeypatch.setattr(driver, "host_threads", lambda: 2)
+    for x64, want in ((False, np.float32), (True, np.float64)):
+        with jax.enable_x64(x64):
+            outs = list(driver.run_chunks(lambda k: jnp.asarray(float(k)) + 0.5, list(range(9)), in_flight=3))
+        assert {o.dtype for o in outs} == {np.dtype(want)}, x64
+
+
+def test_run_chunks_raises_a_workers_error(monkeypatch):
+    monkeypatch.setattr(driver, "host_threads", lambda: 2)
+
+    def call(k):
+        if k == 5:
+            raise ValueError("chunk 5")
+        return jnp.asarray(k)
+
+    with pytest.raises(ValueError, match="chunk 5"):
+        list(driver.run_chunks(call, list(range(12)), in_flight=2))
+
+
+def test_a_map_on_several_threads_equals_the_map_on_one(monkeypatch, mm, layout, fmap):
+    """Chunks run at once (and smaller: they share the memory budget) give the same map, cell for cell."""
+    monkeypatch.setattr(driver, "host_threads", lambda: 1)
+    one = grid.compute_map(mm, layout, N, N, progress=False)
+    monkeypatch.setattr(driver, "host_threads", lambda: 3)
+    three = grid.compute_map(mm, layout, N, N, progress=False, budget=N * N * driver.BYTES_PER_CELL)
+    for a, b in ((one, three), (one, fmap)):
+        np.testing.assert_array_equal(a.rejected_by, b.rejected_by)
+        np.testing.assert_array_equal(a.branch, b.branch)

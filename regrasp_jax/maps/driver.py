@@ -13,9 +13,10 @@ import concurrent.futures
 import functools
 import hashlib
 import math
+import os
 import threading
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,9 @@ CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compil
 
 
 IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
+
+
+MAX_HOST_THREADS = 8  # kernel calls run at once on a CPU backend (at most; `host_threads`)
 
 
 RESULTS_KEPT = 16  # results kept in memory per model (`KernelCache.result`): a map's verdicts, situations
@@ -388,6 +392,74 @@ def device_mesh() -> Mesh:
     return Mesh(np.array(jax.devices()), ("rows",))
 
 
+def host_threads() -> int:
+    """Kernel calls `run_chunks` runs at once: the cores of a one-device CPU backend, else 1.
+
+    XLA:CPU runs each call of these kernels on one core (measured: CPU time = wall time), so on a CPU
+    two calls from two threads take the time of one. A GPU, or several devices (a mesh), runs the
+    parts of one call itself.
+    """
+    if jax.default_backend() != "cpu" or len(jax.devices()) > 1:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, MAX_HOST_THREADS))
+
+
+@functools.cache
+def _chunk_pool(threads: int) -> concurrent.futures.ThreadPoolExecutor:
+    return concurrent.futures.ThreadPoolExecutor(max_workers=threads, thread_name_prefix="regrasp-chunks")
+
+
+def run_chunks(call: Callable[[Any], Any], items: Sequence[Any], in_flight: int = IN_FLIGHT) -> Iterator[Any]:
+    """``call(item)`` of each item as numpy, in order, at most ``in_flight`` calls ahead of the reader.
+
+    With one `host_threads` the calls are dispatched here and run one after another (JAX dispatch is
+    asynchronous); with more, they run in a pool of that many threads, each waiting for its own call.
+    The first call is always made here: a kernel's first call traces or loads it, once.
+    """
+    if not items:
+        return
+    threads = host_threads()
+
+    def on_host(out: Any) -> Any:
+        return jax.tree.map(np.asarray, out)
+
+    first = call(items[0])
+    if threads == 1:
+        queue = collections.deque([first])
+        for item in items[1:]:
+            queue.append(call(item))
+            if len(queue) > in_flight:
+                yield on_host(queue.popleft())
+        while queue:
+            yield on_host(queue.popleft())
+        return
+    pool = _chunk_pool(threads)
+    x64 = bool(jax.config.read("jax_enable_x64"))  # a thread-local setting: the caller's, in each worker
+
+    def in_worker(item: Any) -> Any:
+        with jax.enable_x64(x64):
+            return on_host(call(item))
+
+    futures: collections.deque[concurrent.futures.Future] = collections.deque()
+    rest = iter(items[1:])
+    try:
+        for item in rest:
+            futures.append(pool.submit(in_worker, item))
+            if len(futures) >= in_flight:
+                break
+        yield on_host(first)
+        while futures:
+            out = futures.popleft().result()
+            for item in rest:  # one more in, for the one out
+                futures.append(pool.submit(in_worker, item))
+                break
+            yield out
+    finally:  # an interrupt, or a reader that stopped: nothing more starts
+        for f in futures:
+            f.cancel()
+
+
 def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BUDGET) -> int:
     """Rows per chunk: the largest multiple of the device count whose temporaries fit the budget."""
     n_dev = n_devices or len(jax.devices())
@@ -418,17 +490,19 @@ def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: 
     ip = np.concatenate([i, np.repeat(i[:1], n_pad)])
     cp = np.cos(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
     sp = np.sin(np.concatenate([theta, np.repeat(theta[:1], n_pad)]))
-    pending = [
-        fn(
-            host(ip[start : start + chunk], np.int32),
-            host(cp[start : start + chunk], dtype),
-            host(sp[start : start + chunk], dtype),
-            table,
+    outs = list(
+        run_chunks(
+            lambda start: fn(
+                host(ip[start : start + chunk], np.int32),
+                host(cp[start : start + chunk], dtype),
+                host(sp[start : start + chunk], dtype),
+                table,
+            ),
+            range(0, n, chunk),
         )
-        for start in range(0, n, chunk)
-    ]  # dispatched asynchronously, read back below
-    ok = np.concatenate([np.asarray(o) for o, _ in pending])[:n] if pending else np.zeros(0, dtype=bool)
-    close = np.concatenate([np.asarray(c) for _, c in pending])[:n] if pending else np.zeros(0, dtype=bool)
+    )
+    ok = np.concatenate([o for o, _ in outs])[:n] if outs else np.zeros(0, dtype=bool)
+    close = np.concatenate([c for _, c in outs])[:n] if outs else np.zeros(0, dtype=bool)
     idx = np.flatnonzero(close)
     if len(idx):
         ho = kernels_for(mm).jitted(
@@ -513,12 +587,19 @@ def row_stage(
         )(*args),
     )
     n = bucket(len(i))
-    status = np.asarray(
-        rh(
-            host(padded(i, n), np.int32),
-            host(padded(np.asarray(j), n), np.int32),
-            host(padded(theta, n), dtype),
-            layout,
+    part = max(1, n // host_threads())  # a power of two again: one compile per bucket
+    ip, jp, tp = padded(i, n), padded(np.asarray(j), n), padded(theta, n)
+    status = np.concatenate(
+        list(
+            run_chunks(
+                lambda s: rh(
+                    host(ip[s : s + part], np.int32),
+                    host(jp[s : s + part], np.int32),
+                    host(tp[s : s + part], dtype),
+                    layout,
+                ),
+                range(0, n, part),
+            )
         )
     )[: len(i)]
     codes[(codes == 0) & (status == ROW_BLOCKED)] = HAND_TABLE
@@ -574,7 +655,7 @@ def compute_rows(
         (np.flatnonzero(alive), False),
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
-    chunk = rows_chunk(n_phi, n_dev, budget)
+    chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
     if cells_kind(mm) == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows)
@@ -584,18 +665,17 @@ def compute_rows(
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
     close_rows: list[np.ndarray] = []
     close_phi: list[np.ndarray] = []
-    pending: list[tuple[np.ndarray, bool, Any]] = []
 
     def collect(sel, hand: bool, out) -> None:
         if hand:
-            clear, cl = (np.asarray(x)[: len(sel)] for x in out)
+            clear, cl = (x[: len(sel)] for x in out)
             codes[sel] = np.where(clear, codes[sel], np.uint8(HAND_TABLE))
             branch[sel] = np.where(codes[sel] == 0, branch[sel], np.int8(-1))
         else:
             c, br, cl = out
-            codes[sel] = np.asarray(c)[: len(sel)]
-            branch[sel] = np.asarray(br)[: len(sel)]
-            cl = np.asarray(cl)[: len(sel)]
+            codes[sel] = c[: len(sel)]
+            branch[sel] = br[: len(sel)]
+            cl = cl[: len(sel)]
         rr, bb = np.nonzero(cl)
         close_rows.append(sel[rr])
         close_phi.append(bb)
@@ -607,27 +687,21 @@ def compute_rows(
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
     )
     cell_fn = cells_kernel(mm, decide if rechecked else None)
-    for idx, hand in todo:
-        if hand:
-            fn = hand_fn
-            while pending:  # the IK codes of these rows first
-                collect(*pending.pop(0))
-        else:
-            fn = cell_fn
-        for start in range(0, len(idx), chunk):
-            sel = idx[start : start + chunk]
-            pad = chunk - len(sel)
-            padded = np.concatenate([sel, np.repeat(sel[:1], pad)])  # fixed shape: one compile
+    for idx, hand in todo:  # the IK codes of the rows first: the hand-table cells amend them
+        fn = hand_fn if hand else cell_fn
+
+        def run(sel, fn=fn):
+            padded = np.concatenate([sel, np.repeat(sel[:1], chunk - len(sel))])  # fixed shape: one compile
             args = [
                 jax.device_put(host(i[padded], np.int32), rows_sharding),
                 jax.device_put(host(j[padded], np.int32), rows_sharding),
                 jax.device_put(host(theta[padded], dtype), rows_sharding),
             ]
-            pending.append((sel, hand, fn(*args, fast_layout, c_phi, s_phi)))  # dispatched, not waited for
-            if len(pending) > IN_FLIGHT:
-                collect(*pending.pop(0))
-    for item in pending:
-        collect(*item)
+            return fn(*args, fast_layout, c_phi, s_phi)
+
+        chunks = [idx[start : start + chunk] for start in range(0, len(idx), chunk)]
+        for sel, out in zip(chunks, run_chunks(run, chunks), strict=True):
+            collect(sel, hand, out)
     bar.close()
     if close_rows:
         recompute_close_calls(
@@ -816,20 +890,19 @@ def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes,
     dtype = layout.table_point.dtype
     fn = close_fn.result()
     n = CLOSE_CALL_BATCH
-    pending = []
-    for start in range(0, len(rows), n):
-        r, c = rows[start : start + n], cols[start : start + n]
-        pad = n - len(r)
-        rp, cp = np.concatenate([r, np.repeat(r[:1], pad)]), np.concatenate([c, np.repeat(c[:1], pad)])
-        out = fn(
-            host(i[rp], np.int32),
-            host(j[rp], np.int32),
-            host(theta[rp], dtype),
-            host(phi[cp], dtype),
-            layout,
+    batches = [(rows[start : start + n], cols[start : start + n]) for start in range(0, len(rows), n)]
+
+    def run(batch):
+        r, c = batch
+        rp, cp = (
+            np.concatenate([r, np.repeat(r[:1], n - len(r))]),
+            np.concatenate([c, np.repeat(c[:1], n - len(r))]),
         )
-        pending.append((r, c, out))  # every batch dispatched before the first is read back
-    for r, c, (code, br, _margin) in pending:
-        code, br = np.asarray(code)[: len(r)], np.asarray(br)[: len(r)]
+        return fn(
+            host(i[rp], np.int32), host(j[rp], np.int32), host(theta[rp], dtype), host(phi[cp], dtype), layout
+        )
+
+    for (r, c), (code, br, _margin) in zip(batches, run_chunks(run, batches), strict=True):
+        code, br = code[: len(r)], br[: len(r)]
         codes[r, c] = code
         branch[r, c] = np.where(code == 0, br, -1)

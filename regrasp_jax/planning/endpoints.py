@@ -49,6 +49,7 @@ from regrasp_jax.maps.driver import (
     grasp_verdicts,
     host,
     kernels_for,
+    run_chunks,
 )
 from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED
 from regrasp_jax.maps.types import Layout, MapModel
@@ -208,14 +209,18 @@ class MapRowPredicate:
         ii, jj, tt = host(self.i[rp], np.int32), host(self.j[rp], np.int32), host(self.theta[rp], dtype)
         cc, ss = host(np.cos(pp), dtype), host(np.sin(pp), dtype)  # as the map computes cos φ, sin φ
         fn = compiled(self.mm, self.layout, "fused").result()
-        pending = [
-            fn(ii[s : s + n], jj[s : s + n], tt[s : s + n], self.layout, cc[s : s + n], ss[s : s + n])
-            for s in range(0, rp.size, n)
-        ]  # every chunk dispatched before the first is read back
-        self.calls += len(pending)
+        outs = list(
+            run_chunks(
+                lambda s: fn(
+                    ii[s : s + n], jj[s : s + n], tt[s : s + n], self.layout, cc[s : s + n], ss[s : s + n]
+                ),
+                range(0, rp.size, n),
+            )
+        )
+        self.calls += len(outs)
         self.queries += int(q.size)
-        verdict = np.concatenate([np.asarray(v) for v, _ in pending])[: q.size]
-        near = np.flatnonzero(np.concatenate([np.asarray(c) for _, c in pending])[: q.size])
+        verdict = np.concatenate([v for v, _ in outs])[: q.size]
+        near = np.flatnonzero(np.concatenate([c for _, c in outs])[: q.size])
         if near.size:
             verdict[near] = self._close_calls(r[near], p[near])
         ok[q] = verdict
@@ -238,15 +243,17 @@ class MapRowPredicate:
         ii, jj, tt = host(self.i[rp], np.int32), host(self.j[rp], np.int32), host(self.theta[rp], dtype)
         ph = host(pp, dtype)
         fn = compiled(self.mm, self.layout, "probe").result()
-        pending = [
-            fn(ii[s : s + n], jj[s : s + n], tt[s : s + n], ph[s : s + n], self.layout)
-            for s in range(0, rp.size, n)
-        ]  # every chunk dispatched before the first is read back
-        self.calls += len(pending)
+        outs = list(
+            run_chunks(
+                lambda s: fn(ii[s : s + n], jj[s : s + n], tt[s : s + n], ph[s : s + n], self.layout),
+                range(0, rp.size, n),
+            )
+        )
+        self.calls += len(outs)
         self.queries += int(q.size)
         self.reference_cells += int(q.size)
-        ok[q] = np.concatenate([np.asarray(code) == 0 for code, _, _ in pending])[: q.size]
-        g[q] = np.concatenate([np.asarray(x, dtype=np.float64) for _, _, x in pending])[: q.size]
+        ok[q] = np.concatenate([code == 0 for code, _, _ in outs])[: q.size]
+        g[q] = np.concatenate([x.astype(np.float64) for _, _, x in outs])[: q.size]
         return ok, g
 
     def _close_calls(self, rows: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -255,19 +262,21 @@ class MapRowPredicate:
         fn = close_call_kernel(self.mm, self.layout).result()
         n = CLOSE_CALL_BATCH
         rp, pp = _pad(rows, n), _pad(phi, n)
-        pending = [
-            fn(
-                host(self.i[rp[s : s + n]], np.int32),
-                host(self.j[rp[s : s + n]], np.int32),
-                host(self.theta[rp[s : s + n]], dtype),
-                host(pp[s : s + n], dtype),
-                self.layout,
-            )[0]
-            for s in range(0, rp.size, n)
-        ]
-        self.calls += len(pending)
+        outs = list(
+            run_chunks(
+                lambda s: fn(
+                    host(self.i[rp[s : s + n]], np.int32),
+                    host(self.j[rp[s : s + n]], np.int32),
+                    host(self.theta[rp[s : s + n]], dtype),
+                    host(pp[s : s + n], dtype),
+                    self.layout,
+                )[0],
+                range(0, rp.size, n),
+            )
+        )
+        self.calls += len(outs)
         self.reference_cells += int(rows.size)
-        return np.concatenate([np.asarray(c) for c in pending])[: rows.size] == 0
+        return np.concatenate(outs)[: rows.size] == 0
 
 
 def _pad(x: np.ndarray, n: int) -> np.ndarray:
