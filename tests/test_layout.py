@@ -232,3 +232,23 @@ def test_figures_draw_the_heatmap_and_paths(report) -> None:
 
     for fig in figs.values():
         plt.close(fig)
+
+
+def test_the_objective_is_float64_where_the_caller_left_jax_in_float32(model, mm, obj4):
+    """The command line does not enable float64: the objective enables it itself (a thread-local
+    setting), and JAX truncates nothing (it would say so in a warning)."""
+    import warnings
+
+    x = obj4.params.initial()
+    want_val, want_grad = obj4.value_and_grad(x, TAU)  # the tests run with float64 on everywhere
+    want_metric = obj4.exact(x)
+    with jax.enable_x64(False), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        obj = L.objective(mm, L.layout_params(model, ("x", "y", "z", "yaw")), RES)
+        val, grad = obj.value_and_grad(x, TAU)
+        metric = obj.exact(x)
+    assert obj.compiled_value_and_grad is not None
+    # the same float64 program on the same inputs: equal up to the order of XLA's reductions
+    assert val == pytest.approx(want_val, rel=1e-12, abs=1e-15)
+    np.testing.assert_allclose(grad, want_grad, rtol=1e-9, atol=1e-13)
+    assert metric == want_metric

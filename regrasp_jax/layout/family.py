@@ -216,15 +216,15 @@ def task_surrogate(obj: lo.Objective) -> TaskSurrogate:
     alive = np.zeros((n_grasp, n_theta), dtype=bool)
     alive[obj.rows_i, obj.rows_a] = True
     theta = grid_angles(n_theta)
-    layout0 = mtypes.layout_of(mm.model, jnp.float64)
 
     def hand_ok(situation: Situation) -> np.ndarray:
-        T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
-        obs_T, obs_half = ref.obstacle_arrays(situation.obstacles, jnp.float64)
         ii, aa = np.nonzero(alive)
         ok = alive.copy()
         if len(ii):
-            with jax.numpy_rank_promotion("allow"):
+            with lo.in_precision(jnp.float64), jax.numpy_rank_promotion("allow"):
+                layout0 = mtypes.layout_of(mm.model, jnp.float64)
+                T_wo = jnp.asarray(situation.T_world_object, dtype=jnp.float64)
+                obs_T, obs_half = ref.obstacle_arrays(situation.obstacles, jnp.float64)
                 codes, _ = jax.jit(
                     jax.vmap(
                         lambda i, th: ref.situation_codes(
@@ -295,9 +295,10 @@ class FamilyObjective:
         if self.compiled_value_and_grad is None:
             self.compiled_value_and_grad = lo.forward_value_and_grad(self.soft_metric)
         self.counter["smooth"] += 1
-        val, g = self.compiled_value_and_grad(
-            jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
-        )
+        with lo.in_precision(self.dtype):
+            val, g = self.compiled_value_and_grad(
+                jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
+            )
         return float(val), np.asarray(g, dtype=np.float64)
 
     def task_at(self, k: int, vec: Any) -> Task:

@@ -36,6 +36,7 @@ baseline (``halton_search``, the same budget, beyond 3 parameters). One evaluati
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -451,18 +452,19 @@ class Objective:
         if self.compiled_value_and_grad is None:
             self.compiled_value_and_grad = forward_value_and_grad(self.soft_metric)
         self.counter["smooth"] += 1
-        val, g = self.compiled_value_and_grad(
-            jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
-        )
+        with in_precision(self.dtype):
+            val, g = self.compiled_value_and_grad(
+                jnp.asarray(vec, dtype=self.dtype), jnp.asarray(tau, dtype=self.dtype)
+            )
         return float(val), np.asarray(g, dtype=np.float64)
 
     def exact_map(self, vec: Any):
         """The exact ``FeasibilityMap`` at ``vec``: the model's task with H and yaw overridden."""
         task = self.params.task_at(vec)
         model = replace(self.mm.model, task=task)
-        layout = mtypes.layout_of(model, self.dtype)
         self.counter["exact"] += 1
-        with jax.numpy_rank_promotion("allow"):
+        with in_precision(self.dtype), jax.numpy_rank_promotion("allow"):
+            layout = mtypes.layout_of(model, self.dtype)
             return compute_map(self.mm, layout, self.n_theta, self.n_phi, progress=False)
 
     def exact(self, vec: Any) -> float:
@@ -506,12 +508,21 @@ def cell_margin(mm: MapModel, layout: Layout, i, j, theta, phi, t) -> Array:
     return smooth_min(m["hand_table"] / LENGTH_SCALE, smooth_max(branch, t, axis=0), t)
 
 
+def in_precision(dtype: Any) -> contextlib.AbstractContextManager:
+    """The JAX setting a ``dtype`` computation needs: float64 on (a thread-local setting), else as it is.
+
+    Without it a float64 objective would run in float32 wherever the caller has not enabled float64
+    (the command line does not): JAX truncates the arrays and says so only in a warning.
+    """
+    return jax.enable_x64(True) if jnp.dtype(dtype) == jnp.float64 else contextlib.nullcontext()
+
+
 def alive_rows(mm: MapModel, n_theta: int, dtype: Any = jnp.float64) -> tuple[np.ndarray, np.ndarray]:
     """(class, ϑ index) of the rows that pass hand-object and pad area (they do not depend on the layout)."""
     theta = grid_angles(n_theta)
     ii, tt = np.meshgrid(np.arange(mm.n_grasp), theta, indexing="ij")
     ho = jax.jit(jax.vmap(lambda a, t: ref.hand_object_margin(mm, a, t, dtype)))
-    with jax.numpy_rank_promotion("allow"):
+    with in_precision(dtype), jax.numpy_rank_promotion("allow"):
         hand_ok = np.asarray(
             ho(jnp.asarray(ii.ravel(), dtype=jnp.int32), jnp.asarray(tt.ravel(), dtype=dtype))
         )
