@@ -1,4 +1,5 @@
-"""``Chain``: the constant kinematics of a 6R serial chain, and its forward kinematics (JAX terms and numpy)."""
+"""``Chain``: the constant kinematics of a serial chain of revolute joints (6 for the maps and plans, 7 for
+the Panda family), and its forward kinematics (JAX terms and numpy)."""
 
 from __future__ import annotations
 
@@ -26,11 +27,11 @@ from regrasp_jax.kinematics.terms import (
 
 @dataclass(frozen=True)
 class Chain:
-    """Hashable kinematic constants of a 6R chain (static data for jit; floats only).
+    """Hashable kinematic constants of an nR chain (static data for jit; floats only), n = ``len(axes)``.
 
     ``T_prev_joint[k]``: from the frame after joint k-1's rotation (the root for k = 0) to joint k's
     frame, as a 4x4 nested tuple; ``axes[k]``: joint k's unit axis in its own frame;
-    ``T_last_flange``: from the frame after joint 5 to the flange.
+    ``T_last_flange``: from the frame after the last joint (joint 5 of a 6R arm) to the flange.
     """
 
     T_prev_joint: tuple[tuple[tuple[float, ...], ...], ...]
@@ -47,18 +48,18 @@ class Chain:
         return Chain(tuple(tup(T) for T in T_prev_joint), ax, tup(T_last_flange))  # type: ignore[arg-type]
 
 
-def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> list[tuple[Rot, Vec]]:
-    """Root-frame poses as scalar terms: [frame after joint 0, ..., after joint 5, flange] (7 entries)."""
+def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch n"]) -> list[tuple[Rot, Vec]]:
+    """Root-frame poses as scalar terms: [frame after joint 0, ..., after joint n-1, flange] (n + 1 entries)."""
     q = jnp.asarray(q)
-    return chain_frames_of(chain, [(jnp.cos(q[..., k]), jnp.sin(q[..., k])) for k in range(6)])
+    return chain_frames_of(chain, [(jnp.cos(q[..., k]), jnp.sin(q[..., k])) for k in range(len(chain.axes))])
 
 
 def chain_frames_of(chain: Chain, trig: Sequence[tuple[Any, Any]]) -> list[tuple[Rot, Vec]]:
-    """`chain_frames` from each joint's (cos q_k, sin q_k) terms (6 pairs, any one shape)."""
+    """`chain_frames` from each joint's (cos q_k, sin q_k) terms (n pairs, any one shape)."""
     frames: list[tuple[Rot, Vec]] = []
     R: Rot = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     p: Vec = (0.0, 0.0, 0.0)
-    for k in range(6):
+    for k in range(len(chain.axes)):
         Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
         p = vadd(rot_apply(R, pc), p)
         R = rot_mul(R, Rc)
@@ -69,8 +70,8 @@ def chain_frames_of(chain: Chain, trig: Sequence[tuple[Any, Any]]) -> list[tuple
     return frames
 
 
-def chain_fk(chain: Chain, q: Float[ArrayLike, "*batch 6"]) -> Float[Array, "*batch 4 4"]:
-    """T_root_flange (..., 4, 4) for q (..., 6) rad."""
+def chain_fk(chain: Chain, q: Float[ArrayLike, "*batch n"]) -> Float[Array, "*batch 4 4"]:
+    """T_root_flange (..., 4, 4) for q (..., n) rad, n = ``len(chain.axes)``."""
     q = jnp.asarray(q)
     if not jnp.issubdtype(q.dtype, jnp.floating):
         q = q.astype(jnp.result_type(float))
@@ -85,10 +86,10 @@ def axis_angle(u, t):
 
 
 def chain_fk_numpy(chain: Chain, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """float64 numpy FK of one q (6,): (joint frames before each rotation [6 x 4x4], T_root_flange)."""
+    """float64 numpy FK of one q (n,): (joint frames before each rotation [n x 4x4], T_root_flange)."""
     T = np.eye(4)
     joint_frames = []
-    for k in range(6):
+    for k in range(len(chain.axes)):
         T = T @ np.asarray(chain.T_prev_joint[k])
         joint_frames.append(T.copy())
         Rk = np.eye(4)

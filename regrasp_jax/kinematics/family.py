@@ -130,7 +130,7 @@ def wrap_to_limits(q, lower, upper):
 
 
 def fk_errors(chain: Chain, q, R_t, p_t):
-    """Largest position (m) and rotation-entry errors of FK(q) against the target; q (..., 6)."""
+    """Largest position (m) and rotation-entry errors of FK(q) against the target; q (..., n)."""
     R, p = chain_frames(chain, q)[-1]
     ep = jnp.max(jnp.stack([jnp.abs(p[i] - p_t[i]) for i in range(3)], axis=-1), axis=-1)
     er = jnp.max(
@@ -195,8 +195,13 @@ def closed_form_result(P: IKParams, br: dict[str, Any], R_root_flange, p_root_fl
 
 def finish(P: IKParams, q, margin_raw, R_t, p_t):
     """valid and margin (> 0 exactly where valid) from branch joints and their raw slack."""
+    return finish_chain(P.chain, q, margin_raw, R_t, p_t)
+
+
+def finish_chain(chain: Chain, q, margin_raw, R_t, p_t):
+    """`finish` on a chain of any number of joints: q (n_branch, n) rad, margin_raw (n_branch,) rad."""
     pos_tol, rot_tol, _ = ik_tolerances(q.dtype)
-    ep, er = fk_errors(P.chain, q, R_t, p_t)
+    ep, er = fk_errors(chain, q, R_t, p_t)
     fk_ok = (ep <= pos_tol) & (er <= rot_tol)
     finite = jnp.all(jnp.isfinite(q), axis=-1) & jnp.isfinite(margin_raw)
     valid = (margin_raw > 0) & fk_ok & finite

@@ -465,11 +465,28 @@ def _arm_from_arrays(a: dict[str, np.ndarray]) -> ArmDescription:
     )
 
 
-def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription:
-    """`read_arm` without the cache: our own parse, cross-checked by pytorch-kinematics."""
-    import pytorch_kinematics as pk
+@dataclass(frozen=True, eq=False)
+class SerialChain:
+    """The root-to-flange chain of revolute joints a URDF describes (numpy, SI units), any number n of them.
 
-    xml_root, data = _read_xml(path)
+    ``lower``/``upper``/``velocity`` (n,) rad and rad/s (velocity nan where the URDF gives none);
+    ``link_frames``: every link on the chain as (name, the joint after which it moves (-1: the root),
+    T from that joint's frame to the link (4, 4)).
+    """
+
+    root_link: str
+    flange_link: str
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    chain: Chain
+    link_frames: tuple[tuple[str, int, np.ndarray], ...]
+
+
+def _serial_chain(xml_root: Any, path: Path, n_joints: int | None) -> tuple[SerialChain, dict[str, Any]]:
+    """The root-to-flange chain of a parsed URDF (with its links by name); ``n_joints``:
+    the number of revolute joints required (None: any), checked before the joints' limits are read."""
     links, joints, parent_of, children, root_link = _parse_tree(xml_root, path)
     flange = _choose_flange(links, joints, parent_of, children)
     path_links = _path_to(flange, parent_of)
@@ -483,7 +500,7 @@ def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription
                 file=path,
                 fix="model a 6R arm (a linear track or gripper joint belongs off the root-to-flange chain)",
             )
-    if len(moving) != 6:
+    if n_joints is not None and len(moving) != n_joints:
         raise RegraspInputError(
             f"the chain {root_link!r} → {flange!r} has {len(moving)} revolute joints; only 6-joint arms are "
             "supported",
@@ -543,6 +560,38 @@ def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription
         link_frames.append((c, k, T_acc.copy()))
     chain = Chain.from_arrays(T_prev_joint, axes, T_acc)
 
+    serial = SerialChain(
+        root_link=root_link,
+        flange_link=flange,
+        joint_names=tuple(joints[c].get("name") for c in moving),
+        lower=np.asarray(lower, dtype=np.float64),
+        upper=np.asarray(upper, dtype=np.float64),
+        velocity=np.asarray(velocity, dtype=np.float64),
+        chain=chain,
+        link_frames=tuple(link_frames),
+    )
+    return serial, links
+
+
+def read_chain(path: Path) -> SerialChain:
+    """The root-to-flange chain of a URDF with any number of revolute joints (our float64 parse only: no
+    collision geometry, no pytorch-kinematics cross-check). `read_arm`, for the maps and plans, requires 6.
+
+    Raises `RegraspInputError` (naming the file) as `read_arm` does, but for the joint count.
+    """
+    xml_root, _ = _read_xml(Path(path))
+    return _serial_chain(xml_root, Path(path), None)[0]
+
+
+def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription:
+    """`read_arm` without the cache: our own parse, cross-checked by pytorch-kinematics."""
+    import pytorch_kinematics as pk
+
+    xml_root, data = _read_xml(path)
+    serial, links = _serial_chain(xml_root, path, 6)
+    root_link, flange, chain = serial.root_link, serial.flange_link, serial.chain
+    lower, upper, velocity, link_frames = serial.lower, serial.upper, serial.velocity, serial.link_frames
+
     cap_links, cap_frame, cap_a, cap_b, cap_r, cap_src, link_a, link_b = [], [], [], [], [], [], [], []
     geo_links, geo_vol = [], []
     for lname, kk, T_frame_link in link_frames:
@@ -570,7 +619,7 @@ def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription
     except Exception as e:  # the parser's own errors are not ours to expose raw
         raise RegraspInputError(f"pytorch-kinematics could not read the chain ({e})", file=path) from None
     pk_names = list(pk_chain.get_joint_parameter_names())
-    our_names = [joints[c].get("name") for c in moving]
+    our_names = list(serial.joint_names)
     if pk_names != our_names:
         raise RegraspInputError(
             f"pytorch-kinematics reads the joints {pk_names}, this loader {our_names}", file=path
