@@ -1,0 +1,463 @@
+"""The Panda family: the closed form of 7R arms like the Franka Emika Panda, q7 the free parameter (8 branches).
+
+After He & Liu 2021, "Analytical inverse kinematics for Franka Emika Panda – a geometrical solver for
+7-DOF manipulators with unconventional design" (ICCMA 2021): once q7 is fixed the other six joints follow
+in closed form, and sampling q7 over its range covers the redundancy. Written, as `kinematics.ur`, from
+the chain's axes at q = 0 in product-of-exponentials form (T(q) = e^{ξ1 q1} … e^{ξ7 q7} M, axes u_k
+through points P_k in the root frame), not from the DH table, so that any URDF of such an arm is
+accepted. The family (detected within `FAMILY_DETECT_REL`, scaled by the reach for lengths):
+
+- axes 1, 2, 3 meet at the shoulder S, u1 ⟂ u2 ⟂ u3 and u3 = ±u1 (a ZYZ spherical shoulder);
+- axes 5 and 6 meet at the wrist point W, u5 ⟂ u6; neither S nor W on axis 4 (the elbow);
+- axis 4 and axis 7 anywhere (the Panda's offsets a4 = 0.0825, a5 = −0.0825, a7 = 0.088 included).
+
+The solution for one pose T and one q7 (the paper's steps, in POE terms):
+
+1. q7 and T give the pose of link 6, G6 = T M⁻¹ e^{−ξ7 q7}: the wrist point W_t = G6 W and the axis
+   of joint 6, n = R_G6 u6 (joints 5, 6 do not move W; joints 1-3 do not move S);
+2. |W_t − S| depends on q4 only (rotation about axis 4 of W's lever): cos(q4 − φ) from the law of
+   cosines, q4 = φ ± acos (the elbow branches; the Panda's limits keep one);
+3. the shoulder rotation Q = Rot1 Rot2 Rot3 must turn S→W (q4 known) onto S→W_t, which leaves one
+   angle ψ about S→W_t; axis 5, Q Rot4 u5, must be ⟂ n (axes 5, 6 keep their right angle):
+   A cos ψ + B sin ψ = −C, ψ = atan2(B, A) ± acos (the paper's two "wrist" branches);
+4. Q = Rot1 Rot2 Rot3 with u3 = ±u1: q2 = ±atan2(|u1 × Q u1|, u1 · Q u1) (the shoulder branches),
+   q1 from Q u1, q3 from the rest; Rot5 Rot6 = (Q Rot4)ᵀ R_G6: q5 turns u6 onto it, q6 the rest.
+
+Branch order: index = 4 elbow + 2 wrist + shoulder (elbow 0: +acos in q4; wrist 0: +acos in ψ;
+shoulder 0: sin q2 ≥ 0). All 8 are computed whatever the limits; validity decides.
+
+Conventions at singularities (never NaN):
+- shoulder (axes 1 and 3 aligned, sin q2 ≈ 0): q1 at the centre of its range, q3 takes the rotation;
+- reach limit (elbow stretched or folded, |W_t − S| at the end of [D_min, D_max]): the acos argument is
+  clipped and the reach slack is ≤ 0;
+- wrist/elbow alignments where step 3 has no unique ψ (axis 6 along S→W_t, or axis 5 along S→W):
+  ψ = ±π/2 from the zero direction of the reference frame; such targets are a set of measure zero and
+  FK decides the branch's validity.
+
+Validity and margins: `family.finish_chain` (reachable, inside the limits, FK(q) = T within
+`ik_tolerances`); the margin (rad, > 0 exactly where valid) is the min of the reach slack / the upper
+arm's lever about axis 4, the angular slack of step 3 (how far the cone of axis 5 about S→W_t is from
+losing its crossing with the plane ⟂ n) and every joint's limit slack.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from regrasp_jax._typing import ArrayLike
+from regrasp_jax.kinematics.chain import Chain, chain_fk_numpy
+from regrasp_jax.kinematics.family import (
+    TINY,
+    finish_chain,
+    pose_error,
+    safe_acos,
+    safe_atan2,
+    safe_sqrt,
+    wrap_to_limits,
+)
+from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
+from regrasp_jax.kinematics.ur import axis_rot_numpy
+from regrasp_jax.tolerances import FAMILY_DETECT_REL, FAMILY_VERIFY_TOL, ik_tolerances
+
+N_JOINTS = 7
+N_BRANCH = 8
+DEFAULT_N_R = 16  # q7 samples per pose
+
+
+@dataclass(frozen=True)
+class PandaParams:
+    """IK constants of one Panda-like arm (a pytree: arrays are leaves; chain, scales and flags static).
+
+    In the root frame at q = 0: ``axes`` (7, 3) unit joint axes (the ideal arm's: u3 = ±u1, u2 ⟂ u1,
+    u6 ⟂ u5 exactly), ``S`` (3,) m the shoulder, ``W`` (3,) m the wrist point, ``P4``/``P7`` (3,) m points
+    on axes 4 and 7, ``R_M`` (3, 3)/``p_M`` (3,) m the flange pose. Law of cosines of q4: ``r_s``/``r_w``
+    (3,) m the parts of S − P4 and W − P4 ⟂ axis 4, ``dh`` m the difference of their parts along it,
+    ``d_min``/``d_max`` m the range of |W − S|. ``lower``/``upper`` (7,) rad. ``reach_scale`` m turns the
+    reach slack into rad; ``polish``: Gauss-Newton steps on the URDF's chain for rounded URDF numbers.
+    """
+
+    axes: Array
+    S: Array
+    W: Array
+    P4: Array
+    P7: Array
+    R_M: Array
+    p_M: Array
+    r_s: Array
+    r_w: Array
+    dh: Array
+    d_min: Array
+    d_max: Array
+    lower: Array
+    upper: Array
+    chain: Chain
+    reach_scale: float
+    model_error: float = 0.0
+    polish: int = 0
+
+
+_DATA = ["axes", "S", "W", "P4", "P7", "R_M", "p_M", "r_s", "r_w", "dh", "d_min", "d_max", "lower", "upper"]
+jax.tree_util.register_dataclass(
+    PandaParams, data_fields=_DATA, meta_fields=["chain", "reach_scale", "model_error", "polish"]
+)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def derive_panda(chain: Chain) -> tuple[dict[str, Any] | None, str]:
+    """The ideal Panda-like arm of a 7-joint chain from its axes at q = 0, or (None, why not, in numbers).
+
+    Axes count as orthogonal / parallel / meeting within `FAMILY_DETECT_REL` (rad, and that fraction of
+    the reach in m), as `opw.derive_opw` does; the returned arm has those relations exactly (the meeting
+    points by least squares), and `build_panda` measures its FK against the chain's.
+    """
+    if len(chain.axes) != N_JOINTS:
+        return None, f"the chain has {len(chain.axes)} joints, not 7"
+    tol = FAMILY_DETECT_REL
+    meet_tol = FAMILY_DETECT_REL * chain_reach(chain)
+    frames, T_flange0 = chain_fk_numpy(chain, np.zeros(N_JOINTS))
+    u = [_unit(f[:3, :3] @ np.asarray(chain.axes[k])) for k, f in enumerate(frames)]
+    pts = [f[:3, 3] for f in frames]
+    for i, j in ((0, 1), (1, 2), (4, 5)):
+        if abs(u[i] @ u[j]) > tol:
+            return None, (
+                f"joint axes {i + 1} and {j + 1} are not orthogonal (cos = {u[i] @ u[j]:.3g}, tolerance {tol:g})"
+            )
+    sin13 = float(np.linalg.norm(np.cross(u[0], u[2])))
+    if sin13 > tol:
+        return None, f"joint axes 1 and 3 are not parallel at q = 0 (sin = {sin13:.3g}, tolerance {tol:g})"
+    S, miss_s = line_meet(pts[0:3], u[0:3])
+    W, miss_w = line_meet(pts[4:6], u[4:6])
+    for what, miss in (("1, 2, 3 (no spherical shoulder)", miss_s), ("5 and 6", miss_w)):
+        if miss > meet_tol:
+            return None, (
+                f"joint axes {what} do not meet (off by {miss:.3g} m, more than {tol:g} of the reach, "
+                f"{meet_tol:.3g} m)"
+            )
+    # the ideal arm: the relations above exact
+    u[1] = _unit(u[1] - (u[1] @ u[0]) * u[0])
+    u[2] = np.sign(u[2] @ u[0]) * u[0]
+    u[5] = _unit(u[5] - (u[5] @ u[4]) * u[4])
+    P4 = pts[3]
+    rs_full, rw_full = S - P4, W - P4
+    r_s = rs_full - (rs_full @ u[3]) * u[3]
+    r_w = rw_full - (rw_full @ u[3]) * u[3]
+    ns, nw = float(np.linalg.norm(r_s)), float(np.linalg.norm(r_w))
+    if min(ns, nw) <= meet_tol:
+        return None, (
+            f"the shoulder or the wrist point lies on joint axis 4 ({min(ns, nw):.3g} m from it): no elbow"
+        )
+    dh = float((rw_full - rs_full) @ u[3])
+    p: dict[str, Any] = dict(
+        axes=np.stack(u),
+        S=S,
+        W=W,
+        P4=P4,
+        P7=pts[6],
+        P=[S, S, S, P4, W, W, pts[6]],  # a point on each ideal axis
+        R_M=T_flange0[:3, :3],
+        p_M=T_flange0[:3, 3],
+        r_s=r_s,
+        r_w=r_w,
+        dh=dh,
+        d_min=math.hypot(dh, ns - nw),
+        d_max=math.hypot(dh, ns + nw),
+        reach_scale=ns,
+    )
+    return p, ""
+
+
+def panda_fk_numpy(p: dict[str, Any], q: np.ndarray) -> np.ndarray:
+    """T_root_flange (4, 4) of the ideal arm ``p`` (`derive_panda`) at q (7,) rad, product of exponentials."""
+    T = np.eye(4)
+    for k in range(N_JOINTS):
+        E = np.eye(4)
+        E[:3, :3] = axis_rot_numpy(p["axes"][k], q[k])
+        E[:3, 3] = p["P"][k] - E[:3, :3] @ p["P"][k]
+        T = T @ E
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = p["R_M"], p["p_M"]
+    return T @ M
+
+
+def build_panda(
+    chain: Chain, lower: np.ndarray, upper: np.ndarray, n: int = 200
+) -> tuple[PandaParams | None, str]:
+    """Panda parameters of a 7-joint chain, verified by FK on ``n`` random q inside the limits; or (None, why).
+
+    As `opw.fit_closed_form`: the largest |chain FK − ideal-arm FK| entry decides between the closed form as
+    it is (≤ `FAMILY_VERIFY_TOL`), the closed form polished on the chain (what rounded URDF numbers explain),
+    or not of the family.
+    """
+    p, reason = derive_panda(chain)
+    if p is None:
+        return None, f"not a Panda-type arm: {reason}"
+    lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    rng = np.random.default_rng(0)
+    err = 0.0
+    for _ in range(n):
+        q = rng.uniform(lower, upper)
+        err = max(err, float(np.abs(chain_fk_numpy(chain, q)[1] - panda_fk_numpy(p, q)).max()))
+    polish = 0
+    if err > FAMILY_VERIFY_TOL:
+        # seven joint frames, each off by up to the detection tolerance, move the flange by up to this
+        near = 7.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
+        if err > near:
+            return None, (
+                f"the derived Panda model misses the chain's FK by {err:.3g} (m / rotation entries), more than "
+                f"the {near:.3g} that rounded numbers explain"
+            )
+        polish = POLISH_STEPS
+    # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
+    f = lambda x: jax.device_put(np.asarray(x, dtype=jnp.result_type(float)))  # noqa: E731
+    return PandaParams(
+        **{k: f(p[k]) for k in _DATA if k not in ("lower", "upper")},
+        lower=f(lower),
+        upper=f(upper),
+        chain=chain,
+        reach_scale=float(p["reach_scale"]),
+        model_error=err if polish else 0.0,
+        polish=polish,
+    ), ""
+
+
+# --- scalar terms: 3-vectors as lists of terms, 3x3 as nested lists (they fuse into one loop on CPU) --------
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _mv(R, v):
+    return [_dot(R[i], v) for i in range(3)]
+
+
+def _mtv(R, v):
+    """Rᵀ v."""
+    return [R[0][j] * v[0] + R[1][j] * v[1] + R[2][j] * v[2] for j in range(3)]
+
+
+def _mm(A, B):
+    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)] for i in range(3)]
+
+
+def _mtm(A, B):
+    """Aᵀ B."""
+    return [[A[0][i] * B[0][j] + A[1][i] * B[1][j] + A[2][i] * B[2][j] for j in range(3)] for i in range(3)]
+
+
+def _mmt(A, B):
+    """A Bᵀ."""
+    return [[_dot(A[i], B[j]) for j in range(3)] for i in range(3)]
+
+
+def _vec(x) -> list[Any]:
+    return [x[i] for i in range(3)]
+
+
+def _basis(v):
+    """Two unit vectors completing the unit v to a right-handed frame (Duff et al. 2017, branchless: no
+    direction is degenerate, unlike a cross product with a fixed helper)."""
+    sign = jnp.where(v[2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + v[2])
+    b = v[0] * v[1] * a
+    return [1.0 + sign * v[0] * v[0] * a, sign * b, -sign * v[0]], [b, sign + v[1] * v[1] * a, -v[1]]
+
+
+def _normalised(v):
+    n = safe_sqrt(_dot(v, v))
+    # a zero vector reads as z (its frame is then arbitrary, and the branch unreachable or singular)
+    ok = n > TINY
+    return [jnp.where(ok, v[0] / n, 0.0), jnp.where(ok, v[1] / n, 0.0), jnp.where(ok, v[2] / n, 1.0)], n
+
+
+def _rot(u, c, s):
+    """Rotation about the unit axis u (3 terms) by the angle of cosine c and sine s (Rodrigues), nested lists."""
+    ux, uy, uz = u
+    v = 1.0 - c
+    return [
+        [c + ux * ux * v, ux * uy * v - uz * s, ux * uz * v + uy * s],
+        [uy * ux * v + uz * s, c + uy * uy * v, uy * uz * v - ux * s],
+        [uz * ux * v - uy * s, uz * uy * v + ux * s, c + uz * uz * v],
+    ]
+
+
+def _angle_about(R, u):
+    """The angle (rad) of a rotation R about the unit axis u (exact when R is such a rotation, the nearest
+    otherwise: sin from the skew part along u, cos from the trace)."""
+    vee = [R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1]]
+    return safe_atan2(_dot(vee, u), R[0][0] + R[1][1] + R[2][2] - 1.0, 0.0)
+
+
+def panda_branches(
+    P: PandaParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"], q7: Any
+) -> dict[str, Array]:
+    """The 8 closed-form branches for one pose and one q7 (rad): q (8, 7) rad, reach_slack (8,) rad (the
+    reach slack over ``reach_scale``), wrist_slack (8,) rad (step 3's), joint_slack (8, 7) rad."""
+    R_t, p_t = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
+    dtype = p_t.dtype
+    q7 = jnp.asarray(q7, dtype)
+    b = jnp.arange(N_BRANCH, dtype=jnp.int32)
+    elbow = 1.0 - 2.0 * ((b >> 2) & 1).astype(dtype)
+    wrist = 1.0 - 2.0 * ((b >> 1) & 1).astype(dtype)
+    shoulder = 1.0 - 2.0 * (b & 1).astype(dtype)
+    u = [_vec(P.axes[k]) for k in range(N_JOINTS)]
+    S, W0, P4, P7 = _vec(P.S), _vec(P.W), _vec(P.P4), _vec(P.P7)
+    centre = 0.5 * (P.lower + P.upper)
+    _, _, sing_eps = ik_tolerances(dtype)
+    Rt = [[R_t[i, j] for j in range(3)] for i in range(3)]
+    RM = [[P.R_M[i, j] for j in range(3)] for i in range(3)]
+
+    # 1. link 6's pose G6 = T M⁻¹ e^{−ξ7 q7}: the wrist point and the axis of joint 6
+    Rot7 = _rot(u[6], jnp.cos(q7), jnp.sin(q7))
+    A = _mmt(Rt, RM)  # R_t R_Mᵀ
+    R_G6 = _mmt(A, Rot7)
+    x = [w - c for w, c in zip(W0, P7, strict=True)]
+    x = [a + c - m for a, c, m in zip(_mtv(Rot7, x), P7, _vec(P.p_M), strict=True)]
+    W_t = [a + c for a, c in zip(_mv(A, x), _vec(p_t), strict=True)]
+    n = _mv(R_G6, u[5])
+
+    # 2. q4 from |W_t − S| (law of cosines about axis 4)
+    k, Dn = _normalised([w - s for w, s in zip(W_t, S, strict=True)])
+    r_s, r_w = _vec(P.r_s), _vec(P.r_w)
+    cos0 = _dot(r_s, r_w)
+    sin0 = _dot(r_s, _cross(u[3], r_w))
+    amp = jnp.sqrt(cos0 * cos0 + sin0 * sin0)  # |r_s| |r_w| > 0 (derive_panda)
+    phi = jnp.arctan2(sin0, cos0)
+    arg = (_dot(r_s, r_s) + _dot(r_w, r_w) + P.dh * P.dh - Dn * Dn) / (2.0 * amp)
+    q4 = phi + elbow * safe_acos(arg)
+    reach = jnp.minimum(P.d_max - Dn, Dn - P.d_min)  # m; ≤ 0 where the acos argument is clipped
+
+    # 3. ψ about S→W_t: axis 5 (Q Rot4 u5) ⟂ n, in the frames F_d (of S→W at q4) and F_t (of S→W_t)
+    c4, s4 = jnp.cos(q4), jnp.sin(q4)
+    Rot4 = _rot(u[3], c4, s4)
+    d = [
+        a + p4 - s
+        for a, p4, s in zip(_mv(Rot4, [w - p4 for w, p4 in zip(W0, P4, strict=True)]), P4, S, strict=True)
+    ]
+    dd, _ = _normalised(d)
+    e1d, e2d = _basis(dd)
+    e1t, e2t = _basis(k)
+    a5 = _mv(Rot4, u[4])
+    a_d = [_dot(a5, dd), _dot(a5, e1d), _dot(a5, e2d)]
+    n_t = [_dot(n, k), _dot(n, e1t), _dot(n, e2t)]
+    cA = n_t[1] * a_d[1] + n_t[2] * a_d[2]
+    cB = n_t[2] * a_d[1] - n_t[1] * a_d[2]
+    cC = n_t[0] * a_d[0]
+    rr = safe_sqrt(cA * cA + cB * cB)
+    psi = safe_atan2(cB, cA, 0.0) + wrist * safe_acos(-cC / jnp.maximum(rr, TINY))
+    # solvable iff the cone of half-angle θa about k meets the plane ⟂ n (θn: the angle of n to k)
+    th_n = jnp.arctan2(safe_sqrt(n_t[1] * n_t[1] + n_t[2] * n_t[2]), n_t[0])
+    th_a = jnp.arctan2(safe_sqrt(a_d[1] * a_d[1] + a_d[2] * a_d[2]), a_d[0])
+    half = 0.5 * jnp.pi
+    wrist_slack = jnp.minimum(
+        jnp.minimum(th_n + th_a - half, 3.0 * half - th_n - th_a), half - jnp.abs(th_n - th_a)
+    )
+    cp, sp = jnp.cos(psi), jnp.sin(psi)
+    # Q = F_t Rx(ψ) F_dᵀ: turns S→W (q4) onto S→W_t
+    cols_t = [
+        k,
+        [cp * a + sp * c for a, c in zip(e1t, e2t, strict=True)],
+        [cp * c - sp * a for a, c in zip(e1t, e2t, strict=True)],
+    ]
+    cols_d = [dd, e1d, e2d]
+    Q = [[sum(cols_t[m][i] * cols_d[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
+
+    # 4a. shoulder: Q = Rot1 Rot2 Rot3 with u3 = ±u1
+    v = _mv(Q, u[0])
+    w12 = _cross(u[1], u[0])
+    s2_mag = safe_sqrt(_dot(_cross(u[0], v), _cross(u[0], v)))
+    q2 = jnp.arctan2(shoulder * s2_mag, _dot(u[0], v))
+    # Only where sin q2 is below sing_eps² is q1 the convention's: above it the formula's q1 error
+    # (round-off / sin q2) is a turn about the nearly aligned axes that q3 takes back, while q1 = centre
+    # would leave sin q2 · |Δq1| (up to π sing_eps²: 3e-16 in float64, 3e-6 in float32) in FK
+    sing = s2_mag < sing_eps * sing_eps
+    q1_reg = safe_atan2(shoulder * _dot(v, u[1]), shoulder * _dot(v, w12), centre[0])
+    q1 = jnp.where(sing, centre[0], q1_reg)
+    R12 = _mm(_rot(u[0], jnp.cos(q1), jnp.sin(q1)), _rot(u[1], jnp.cos(q2), jnp.sin(q2)))
+    # q3 from what is left: near the singularity it absorbs q1's error along the aligned axes
+    q3 = _angle_about(_mtm(R12, Q), u[2])
+    # 4b. wrist: Rot5 Rot6 = (Q Rot4)ᵀ R_G6
+    N = _mtm(_mm(Q, Rot4), R_G6)
+    Nu6 = _mv(N, u[5])
+    q5 = safe_atan2(_dot(Nu6, _cross(u[4], u[5])), _dot(Nu6, u[5]), 0.0)
+    Rot5 = _rot(u[4], jnp.cos(q5), jnp.sin(q5))
+    q6 = _angle_about(_mtm(Rot5, N), u[5])
+
+    lo, hi = P.lower, P.upper
+    q16 = jnp.stack(jnp.broadcast_arrays(q1, q2, q3, q4, q5, q6, jnp.zeros(N_BRANCH, dtype)), axis=-1)
+    q16 = wrap_to_limits(q16, lo, hi)
+    q = jnp.concatenate([q16[:, :6], jnp.broadcast_to(q7, (N_BRANCH, 1))], axis=-1)
+    joint_slack = jnp.minimum(q - lo[None, :], hi[None, :] - q)
+    return dict(
+        q=q,
+        reach_slack=jnp.broadcast_to(reach / P.reach_scale, (N_BRANCH,)),
+        wrist_slack=jnp.broadcast_to(wrist_slack, (N_BRANCH,)),
+        joint_slack=joint_slack,
+    )
+
+
+def _polish(chain: Chain, q, R_t, p_t, steps: int):
+    """``steps`` Gauss-Newton steps on joints 1-6 (q7 fixed: it is the sample) of FK(q) → T; q (8, 7) rad."""
+
+    def one(qb):
+        q7 = qb[6:]
+        err = lambda x: pose_error(chain, jnp.concatenate([x, q7]), R_t, p_t)  # noqa: E731
+        x = qb[:6]
+        for _ in range(steps):
+            e, J = err(x), jax.jacfwd(err)(x)
+            H = J.T @ J + 1e-12 * jnp.eye(6, dtype=x.dtype)
+            x = x - jnp.linalg.solve(H, J.T @ e)
+        return jnp.concatenate([x, q7])
+
+    return jax.vmap(one)(q)
+
+
+def panda_kernel(
+    P: PandaParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"], q7: Any
+) -> tuple[Float[Array, "8 7"], Bool[Array, " 8"], Float[Array, " 8"]]:
+    """Panda IK for one pose and one q7 (rad): q (8, 7) rad, valid (8,), margin (8,) rad (> 0 exactly where
+    valid: reachable, inside the limits, FK(q) = T within `ik_tolerances`)."""
+    br = panda_branches(P, R_root_flange, p_root_flange, q7)
+    q, joint_slack = br["q"], br["joint_slack"]
+    R_t, p_t = jnp.asarray(R_root_flange), jnp.asarray(p_root_flange)
+    if P.polish:
+        q = _polish(P.chain, q, R_t, p_t, P.polish)
+        q = jnp.concatenate([wrap_to_limits(q[:, :6], P.lower[:6], P.upper[:6]), q[:, 6:]], axis=-1)
+        joint_slack = jnp.minimum(q - P.lower[None, :], P.upper[None, :] - q)
+    margin_raw = jnp.minimum(jnp.minimum(br["reach_slack"], br["wrist_slack"]), jnp.min(joint_slack, axis=-1))
+    return finish_chain(P.chain, q, margin_raw, R_t, p_t)
+
+
+def q7_samples(P: PandaParams, n_r: int = DEFAULT_N_R) -> Float[Array, " n_r"]:
+    """n_r values of q7 (rad), the midpoints of n_r equal parts of its range (the ends, where its limit
+    slack is 0, are never sampled)."""
+    t = (jnp.arange(n_r, dtype=P.lower.dtype) + 0.5) / n_r
+    return P.lower[6] + t * (P.upper[6] - P.lower[6])
+
+
+def panda_candidates(
+    P: PandaParams,
+    R_root_flange: Float[ArrayLike, "3 3"],
+    p_root_flange: Float[ArrayLike, "3"],
+    n_r: int = DEFAULT_N_R,
+) -> tuple[Float[Array, "m 7"], Bool[Array, " m"], Float[Array, " m"]]:
+    """Every branch at each of `q7_samples`' n_r values, for one pose: q (8·n_r, 7) rad, valid (8·n_r,),
+    margin (8·n_r,) rad; row 8 i + branch is sample i. Batch over poses with ``vmap`` (n_r static)."""
+    qs, valid, margin = jax.vmap(panda_kernel, in_axes=(None, None, None, 0))(
+        P, R_root_flange, p_root_flange, q7_samples(P, n_r)
+    )
+    return qs.reshape(N_BRANCH * n_r, N_JOINTS), valid.reshape(-1), margin.reshape(-1)
