@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.kinematics import panda
 from regrasp_jax.kinematics.chain import chain_fk, chain_fk_numpy
+from regrasp_jax.kinematics.family import pose_error
 from regrasp_jax.kinematics.urdf import read_arm, read_chain
 from regrasp_jax.resources import robots_dir
 from regrasp_jax.tolerances import IK_POS_TOL_F32, IK_ROT_TOL_F32
@@ -415,3 +416,54 @@ def test_single_kernel_shapes(arms):
 def test_file_is_listed_in_readme():
     readme = (robots_dir() / "README.md").read_text()
     assert "## `panda.urdf`" in readme
+
+
+@functools.cache
+def _newton_fn(chain, steps: int = 40):
+    """Damped Gauss-Newton on joints 1-6 (q7 fixed) from many seeds, vmapped: a numeric IK to compare with."""
+
+    def one(x, q7, R_t, p_t):
+        err = lambda y: pose_error(chain, jnp.concatenate([y, q7[None]]), R_t, p_t)  # noqa: E731
+
+        def step(_, y):
+            e, J = err(y), jax.jacfwd(err)(y)
+            return y - jnp.linalg.solve(J.T @ J + 1e-9 * jnp.eye(6), J.T @ e)
+
+        x = jax.lax.fori_loop(0, steps, step, x)  # a loop, not unrolled: one step to compile
+        return x, jnp.max(jnp.abs(err(x)))
+
+    return jax.jit(jax.vmap(one, in_axes=(0, None, None, None)))
+
+
+@pytest.mark.parametrize("name", ["panda", "variant"])
+def test_every_solution_is_a_branch(arms, name):
+    """All mathematically distinct solutions: with the limits opened to a full turn, every solution a
+    numeric IK finds from 128 random seeds (joints 1-6, q7 fixed) is one of the 8 valid branches."""
+    sc = arms[name][0]
+    lo, hi = np.full(7, -np.pi), np.full(7, np.pi)
+    P_open, _ = panda.build_panda(sc.chain, lo, hi)
+    assert P_open is not None
+    rng = np.random.default_rng(11)
+    kernel = jax.jit(panda.panda_kernel)
+    newton = _newton_fn(sc.chain)
+    n_found = 0
+    for q in _random_q(sc, rng, 4):
+        T = chain_fk_numpy(sc.chain, q)[1]
+        qs, valid, _ = (np.asarray(x) for x in kernel(P_open, T[:3, :3], T[:3, 3], q[6]))
+        seeds = jnp.asarray(rng.uniform(-np.pi, np.pi, size=(128, 6)))
+        x, res = (
+            np.asarray(v)
+            for v in newton(seeds, jnp.asarray(q[6]), jnp.asarray(T[:3, :3]), jnp.asarray(T[:3, 3]))
+        )
+        sols = x[res < 1e-12]
+        assert len(sols) > 0
+        for s in sols:
+            d = _angle_diff(qs[valid][:, :6], s[None]).max(axis=1)
+            assert d.min() < 1e-6, (q, s, qs[valid])
+        # and each valid branch is a distinct solution
+        vq = qs[valid]
+        for i in range(len(vq)):
+            for j in range(i):
+                assert _angle_diff(vq[i], vq[j]).max() > 1e-6
+        n_found += len({tuple(np.round(np.mod(s, 2 * np.pi), 4)) for s in sols})
+    assert n_found >= 4 * 2  # the numeric IK finds more than one solution per pose
