@@ -416,12 +416,14 @@ def _polish(chain: Chain, q, R_t, p_t, steps: int):
     def one(qb):
         q7 = qb[6:]
         err = lambda x: pose_error(chain, jnp.concatenate([x, q7]), R_t, p_t)  # noqa: E731
-        x = qb[:6]
-        for _ in range(steps):
+
+        def step(_, x):
             e, J = err(x), jax.jacfwd(err)(x)
             H = J.T @ J + 1e-12 * jnp.eye(6, dtype=x.dtype)
-            x = x - jnp.linalg.solve(H, J.T @ e)
-        return jnp.concatenate([x, q7])
+            return x - jnp.linalg.solve(H, J.T @ e)
+
+        # a loop rather than unrolled steps: XLA compiles one step (the FK and its Jacobian) once
+        return jnp.concatenate([jax.lax.fori_loop(0, steps, step, qb[:6]), q7])
 
     return jax.vmap(one)(q)
 
