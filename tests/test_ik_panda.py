@@ -27,6 +27,7 @@ from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.kinematics import panda
 from regrasp_jax.kinematics.chain import chain_fk, chain_fk_numpy
 from regrasp_jax.kinematics.family import pose_error
+from regrasp_jax.kinematics.robot import load_robot
 from regrasp_jax.kinematics.urdf import read_arm, read_chain
 from regrasp_jax.resources import robots_dir
 from regrasp_jax.tolerances import IK_POS_TOL_F32, IK_ROT_TOL_F32
@@ -208,10 +209,14 @@ def test_fk_matches_pytorch_kinematics():
 
 
 def test_6r_loaders_refuse_the_panda():
-    """`read_arm` (the maps' and plans' loader) refuses a 7-joint arm with an error naming the file."""
+    """`read_arm` and `load_robot` (the maps' and plans' loaders) refuse a 7-joint arm with an error naming
+    the file."""
     with pytest.raises(RegraspInputError, match="7 revolute joints; only 6-joint arms") as e:
         read_arm(PANDA)
-    assert str(PANDA) in str(e.value) or PANDA.name in str(e.value)
+    assert PANDA.name in str(e.value)
+    with pytest.raises(RegraspInputError, match="7 revolute joints; only 6-joint arms") as e:
+        load_robot(PANDA)
+    assert PANDA.name in str(e.value)
 
 
 # --- detection --------------------------------------------------------------------------------------------

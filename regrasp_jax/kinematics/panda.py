@@ -27,7 +27,9 @@ Branch order: index = 4 elbow + 2 wrist + shoulder (elbow 0: +acos in q4; wrist 
 shoulder 0: sin q2 ≥ 0). All 8 are computed whatever the limits; validity decides.
 
 Conventions at singularities (never NaN):
-- shoulder (axes 1 and 3 aligned, sin q2 ≈ 0): q1 at the centre of its range, q3 takes the rotation;
+- shoulder (axes 1 and 3 aligned): below |sin q2| = WRIST_SING² (1e-16 in float64, 1e-6 in float32;
+  `ik_tolerances`) q1 is at the centre of its range and q3 takes the rotation; above it q1 comes from
+  the formula and q3 from what Q leaves, which absorbs q1's round-off about the nearly aligned axes;
 - reach limit (elbow stretched or folded, |W_t − S| at the end of [D_min, D_max]): the acos argument is
   clipped and the reach slack is ≤ 0;
 - wrist/elbow alignments where step 3 has no unique ψ (axis 6 along S→W_t, or axis 5 along S→W):
