@@ -297,24 +297,69 @@ def wait_for_background() -> None:
 
 
 class Job:
-    """A call queued in the compile thread; `result` runs it in the calling thread if it has not started.
+    """A call queued in the compile thread; whoever needs it first and finds it queued runs it.
 
-    A caller that needs a kernel still queued behind others compiles it itself rather than wait, so
-    the queue's order costs no waiting. An interrupt of such a call leaves the job to the next caller.
+    ``result`` runs a job still queued in the calling thread (a caller that needs a kernel queued
+    behind others compiles it itself rather than wait, so the queue's order costs no waiting). A
+    caller whose job is already running in the compile thread runs the jobs queued behind it
+    meanwhile, on the core it would leave idle. An interrupt of a job run that way leaves it queued
+    for the next caller; its other errors are its own caller's.
     """
 
     def __init__(self, fn: Callable[[], Any]):
         self._fn = fn
-        self._future: concurrent.futures.Future = _compiler().submit(fn)
-        _submitted.add(self._future)
+        self._lock = threading.Lock()
+        self._state = "queued"  # then "running", then "done" ("queued" again after an interrupt)
+        self._value: concurrent.futures.Future = concurrent.futures.Future()
+        with _QUEUE_LOCK:
+            _queue.append(weakref.ref(self))
+        self._trigger = _compiler().submit(self._run_here)
+        _submitted.add(self._trigger)
+
+    def _run_here(self) -> bool:
+        """Run ``fn`` in this thread if it is still queued; whether this thread ran it."""
+        with self._lock:
+            if self._state != "queued":
+                return False
+            self._state = "running"
+        try:
+            value = self._fn()
+        except KeyboardInterrupt:
+            with self._lock:
+                self._state = "queued"
+            raise
+        except BaseException as e:  # the caller of `result` gets it, not the thread that ran it
+            self._value.set_exception(e)
+        else:
+            self._value.set_result(value)
+        with self._lock:
+            self._state = "done"
+        return True
 
     def result(self) -> Any:
         """``fn()``'s value (its exception raised again)."""
-        if self._future.cancel():  # still queued (or interrupted before): run it here
-            value = self._fn()
-            self._future = concurrent.futures.Future()
-            self._future.set_result(value)
-        return self._future.result()
+        self._run_here()
+        while not self._value.done():
+            other = _next_queued()
+            if other is None:
+                break
+            other._run_here()
+        return self._value.result()
+
+
+_QUEUE_LOCK = threading.Lock()
+_queue: collections.deque[weakref.ref[Job]] = collections.deque()
+
+
+def _next_queued() -> Job | None:
+    """The oldest job still queued (the finished and the forgotten leave the queue)."""
+    with _QUEUE_LOCK:
+        while _queue:
+            job = _queue[0]()
+            if job is not None and job._state == "queued":
+                return job
+            _queue.popleft()
+    return None
 
 
 def in_background(fn: Callable[[], Any]) -> Job:
