@@ -17,7 +17,7 @@ interleaved with this one's, and the table gives the ratio baseline / this. The 
 is in ``python scripts/bench.py``; the numbers here are end to end (imports, parsing, compiling,
 pictures, writing). Commands run as the console script ``regrasp`` does (`apps.cli.run`), with Python's default bytecode
 caching (PYTHONDONTWRITEBYTECODE is dropped from their environment). Run: ``python scripts/bench_cli.py
-[--baseline DIR [--baseline-site DIR]] [--resolution N] [--commands map,plan] [--no-api] [--rounds N]``.
+[--baseline DIR [--baseline-site DIR]] [--resolution N] [--commands map,plan] [--no-api] [--no-served] [--rounds N]``.
 """
 
 from __future__ import annotations
@@ -124,14 +124,14 @@ def run(root: Path, argv: list[str], cache: Path) -> float:
     return seconds
 
 
-def measure(root: Path, name: str, argv: list[str], tmp: Path) -> dict[str, float]:
-    """Cold, warm with a new table point, and warm with the same one."""
+def measure(root: Path, name: str, argv: list[str], tmp: Path, served: bool = True) -> dict[str, float]:
+    """Cold, warm with a new table point, and warm with the same one (then served, with ``served``)."""
     cache = Path(tempfile.mkdtemp(prefix=f"cache-{name}-", dir=tmp))
     return {
         "cold": run(root, [*argv, "--table-point", H1], cache),
         "warm, new H": run(root, [*argv, "--table-point", H2], cache),
         "warm, same H": run(root, [*argv, "--table-point", H2], cache),
-        **measure_served(root, argv, cache),
+        **(measure_served(root, argv, cache) if served else {}),
     }
 
 
@@ -180,6 +180,7 @@ def main() -> None:
         "(e.g. `pip install --target DIR ml_dtypes==0.7.0`)",
     )
     ap.add_argument("--rounds", type=int, default=1, help="interleaved rounds; the table gives medians")
+    ap.add_argument("--no-served", action="store_true", help="leave out the served columns")
     args = ap.parse_args()
     roots = [("this", REPO)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     if args.baseline and args.baseline_site:
@@ -196,7 +197,9 @@ def main() -> None:
             for name in args.commands.split(","):
                 for label, root in roots:  # interleaved: both see the same machine state
                     argv = commands(root, tmp / label, args.resolution)[name]
-                    runs.setdefault(name, {}).setdefault(label, []).append(measure(root, name, argv, tmp))
+                    runs.setdefault(name, {}).setdefault(label, []).append(
+                        measure(root, name, argv, tmp, served=not args.no_served)
+                    )
             if not args.no_api:
                 for label, root in roots:
                     apis.setdefault(label, []).append(api_second_solve(root, args.resolution))
