@@ -20,6 +20,7 @@ from PIL import Image
 
 from regrasp_jax.apps import animate
 from regrasp_jax.model import load_model
+from regrasp_jax.resources import builtin_robot, grippers_dir, parts_dir
 from regrasp_jax.task import task_from_resolved
 
 matplotlib.use("Agg")
@@ -30,6 +31,10 @@ PLAN1 = Path(__file__).resolve().parent / "data" / "plan_fig1_36.json"
 @pytest.fixture(scope="module")
 def plan2_and_model():
     data = json.loads(PLAN1.read_text())
+    # the stored plan names the files of the machine that wrote it: point them at this package's copies
+    data["task"]["object_file"] = str(parts_dir() / "l_bracket.stl")
+    data["task"]["gripper_file"] = str(grippers_dir() / "parallel_jaw.yaml")
+    data["task"]["robot_file"] = str(builtin_robot("puma560"))
     model = load_model(task_from_resolved(data["task"], file=PLAN1))
     q0, q1 = np.asarray(data["q_start"], float), np.asarray(data["q_goal"], float)
     t = np.linspace(0.0, 1.2, 7)

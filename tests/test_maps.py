@@ -618,3 +618,20 @@ def test_a_map_on_several_threads_equals_the_map_on_one(monkeypatch, mm, layout,
     for a, b in ((one, three), (one, fmap)):
         np.testing.assert_array_equal(a.rejected_by, b.rejected_by)
         np.testing.assert_array_equal(a.branch, b.branch)
+
+
+def test_a_float64_kernel_compiled_where_float64_is_off_takes_float64():
+    """`driver.aot_compile` in a thread whose float64 is off (a command line's compile thread): the
+    float64 signature stays float64, and a float64 caller's call is accepted."""
+    import concurrent.futures
+
+    double = jax.jit(lambda x: 2.0 * x)
+
+    def in_thread():
+        with jax.enable_x64(False):
+            return driver.aot_compile(double, (jax.ShapeDtypeStruct((3,), jnp.float64),), jnp.float64)
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        compiled = pool.submit(in_thread).result()
+    out = compiled(jnp.full(3, 1.0 + 1e-12, dtype=jnp.float64))
+    assert out.dtype == jnp.float64 and float(out[0]) == 2.0 + 2e-12

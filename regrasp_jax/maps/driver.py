@@ -924,8 +924,19 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> Job:
     reals = jax.ShapeDtypeStruct((n,), dtype)
     lay = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), layout)
     return kc.compile_in_background(
-        f"close_calls_{jnp.dtype(dtype).name}", lambda: fn.lower(ints, ints, reals, reals, lay).compile()
+        f"close_calls_{jnp.dtype(dtype).name}",
+        lambda: aot_compile(fn, (ints, ints, reals, reals, lay), dtype),
     )
+
+
+def aot_compile(fn: Any, args: Sequence[Any], dtype: Any) -> Any:
+    """``fn.lower(*args).compile()`` with float64 on exactly when ``dtype`` is 64-bit.
+
+    x64 is a thread-local JAX setting, and the compile thread has the global one: a float64 signature
+    lowered there without it becomes float32, and the float64 caller's calls are refused.
+    """
+    with jax.enable_x64(jnp.dtype(dtype).itemsize == 8):
+        return fn.lower(*args).compile()
 
 
 def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:

@@ -45,6 +45,7 @@ from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.driver import (
     CLOSE_CALL_BATCH,
     Job,
+    aot_compile,
     close_call_kernel,
     grasp_verdicts,
     host,
@@ -141,7 +142,10 @@ def compiled(mm: MapModel, layout: Layout, kind: str = "probe") -> Job:
         return close_call_kernel(mm, layout)
     name = jnp.dtype(layout.table_point.dtype).name
     fn, args = fused_kernel(mm), _shapes(layout, FUSED_CHUNK, "int", "int", "real", "layout", "real", "real")
-    return kernels_for(mm).compile_in_background(f"endpoint_{kind}_{name}", lambda: fn.lower(*args).compile())
+    dtype = layout.table_point.dtype
+    return kernels_for(mm).compile_in_background(
+        f"endpoint_{kind}_{name}", lambda: aot_compile(fn, args, dtype)
+    )
 
 
 # -------------------------------------------------------------------------------------------- predicate
