@@ -125,6 +125,7 @@ def load_model(
             cache_dir=cache_dir,
             package_paths=[Path(d) for d in task.package_paths],
             arm_collision=task.arm_collision,
+            ik_samples=task.ik_samples,
         )
         if with_robot
         else None
@@ -151,6 +152,7 @@ MODEL_FIELDS = (
     "body",
     "gripper_source",
     "robot_source",
+    "ik_samples",
     "package_paths",
     "arm_collision",
 )

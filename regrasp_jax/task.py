@@ -33,6 +33,8 @@ import yaml
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import finite_vector, pose_from_spec
 from regrasp_jax.resources import BUILTIN_ROBOTS, builtin_robot, grippers_dir, robots_dir
+from regrasp_jax.tolerances import IK_SAMPLES as DEFAULT_IK_SAMPLES
+from regrasp_jax.tolerances import IK_SAMPLES_MAX as MAX_IK_SAMPLES
 
 ROBOTS_DIR = robots_dir()  # built-in URDFs (package data)
 GRIPPERS_DIR = grippers_dir()
@@ -137,6 +139,7 @@ class Task:
     body: str = "one"  # "one" or "largest": what a mesh file of several separate bodies gives
     package_paths: tuple[str, ...] = ()  # absolute folders searched for the URDF's package:// meshes
     arm_collision: bool = True  # False: the arm's links are checked against nothing (outputs say so)
+    ik_samples: int = DEFAULT_IK_SAMPLES  # n_r: q7 samples per pose of a 7R arm's IK (kinematics.panda)
     home: np.ndarray | None = None  # (n_joints,) rad: where motions start and end (None: the robot's zero)
     velocity_limits: np.ndarray | None = None  # (n_joints,) rad/s, replacing the URDF's <limit velocity>
     acceleration_limits: np.ndarray | None = None  # (n_joints,) rad/s², replacing the documented default
@@ -227,6 +230,7 @@ class Task:
             "robot": self.robot_source,
             **({"package_path": list(self.package_paths)} if self.package_paths else {}),
             **({"arm_collision": False} if not self.arm_collision else {}),
+            **({"ik_samples": int(self.ik_samples)} if self.ik_samples != DEFAULT_IK_SAMPLES else {}),
             **({"home": _floats(self.home)} if self.home is not None else {}),
             **({"limits": _limits_dict(self)} if _limits_dict(self) else {}),
             "gripper": self.gripper_source,
@@ -351,6 +355,7 @@ def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None
             "robot",
             "package_path",
             "arm_collision",
+            "ik_samples",
             "home",
             "limits",
             "gripper",
@@ -402,6 +407,7 @@ def task_from_dict(data: Any, *, file: Path | None = None, base_dir: Path | None
         body=_body(data.get("body", "one"), label, "body"),
         package_paths=tuple(_package_paths(data.get("package_path", []), base_dir, label, "package_path")),
         arm_collision=_flag(data.get("arm_collision", True), label, "arm_collision"),
+        ik_samples=_ik_samples(data.get("ik_samples", DEFAULT_IK_SAMPLES), label),
         home=_joint_values(data.get("home"), label, "home", "rad", positive=False),
         **_limits(data.get("limits"), label),
     )
@@ -923,6 +929,23 @@ def _resolution(value: Any, label: str) -> tuple[int, int]:
         _checked_resolution(data["theta"], label, "resolution.theta"),
         _checked_resolution(data["phi"], label, "resolution.phi"),
     )
+
+
+def _ik_samples(value: Any, label: str | None) -> int:
+    """The task's ``ik_samples``: an integer in 1..`MAX_IK_SAMPLES`."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or not 1 <= int(value) <= MAX_IK_SAMPLES
+    ):
+        raise RegraspInputError(
+            f"ik_samples: {_brief(value) if isinstance(value, (int, np.integer)) else _kind(value)} is not an "
+            f"integer in 1..{MAX_IK_SAMPLES} (q7 samples per pose of a 7-joint arm: 8 IK candidates each, and "
+            "the map's int8 branch array holds a candidate's index)",
+            file=label,
+            fix=f"give ik_samples between 1 and {MAX_IK_SAMPLES} (default {DEFAULT_IK_SAMPLES})",
+        )
+    return int(value)
 
 
 def _checked_resolution(value: Any, label: str | None, field_name: str) -> int:

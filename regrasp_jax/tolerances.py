@@ -63,6 +63,16 @@ def close_call_band(dtype: Any) -> float:
     return CLOSE_CALL_F32 if is_f32(dtype) else CLOSE_CALL_F64
 
 
+# A 7-joint arm's IK (the Panda family, `kinematics.panda`; He & Liu 2021) samples its free joint q7 at
+# IK_SAMPLES values per pose, 8 branches each: K = 8·IK_SAMPLES candidates, and a cell is feasible iff
+# one of them is. The task's ``ik_samples`` sets it; at most IK_SAMPLES_MAX, since the map's int8
+# ``branch`` array holds the candidate's index (8·16 − 1 = 127).
+IK_SAMPLES = 16
+
+
+IK_SAMPLES_MAX = 16
+
+
 def ik_tolerances(dtype: Any) -> tuple[float, float, float]:
     """(position m, rotation entries, wrist singularity) tolerances of IK in ``dtype``."""
     if is_f32(dtype):
@@ -82,6 +92,8 @@ __all__ = [
     "IK_POS_TOL_F32",
     "IK_ROT_TOL",
     "IK_ROT_TOL_F32",
+    "IK_SAMPLES",
+    "IK_SAMPLES_MAX",
     "PARALLEL_EDGE_EPS",
     "POSE_TOL",
     "RETREAT",

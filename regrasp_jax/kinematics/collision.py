@@ -227,9 +227,10 @@ AXIS_SNAP = 0.02
 def snap_to_axes(
     chain: Chain, k: int, a: Float[np.ndarray, "3"], b: Float[np.ndarray, "3"], radius: float
 ) -> tuple[Float[np.ndarray, "3"], Float[np.ndarray, "3"], float]:
-    """A capsule in the frame after joint k (0-based), moved onto the axes of joints k+1..5 when it is
-    within `AXIS_SNAP` of its radius of a point they all leave in place; else as it is."""
-    if k < 0 or k >= 5:
+    """A capsule in the frame after joint k (0-based), moved onto the axes of joints k+1..n−1 (every later
+    joint of the n-joint chain) when it is within `AXIS_SNAP` of its radius of a point they all leave in
+    place; else as it is."""
+    if k < 0 or k >= len(chain.axes) - 1:
         return a, b, radius
     moved = []
     for p in (a, b):
@@ -244,11 +245,11 @@ def snap_to_axes(
 
 
 def _on_later_axes(chain: Chain, k: int, p: np.ndarray) -> np.ndarray | None:
-    """The point nearest p (frame after joint k) on every axis of joints k+1..5 in turn, by alternating
+    """The point nearest p (frame after joint k) on every axis of joints k+1..n−1 in turn, by alternating
     projections; None when they have no common point."""
     frames = []  # (origin, direction) of axis m in frame k at zero angles of the joints between
     T = np.eye(4)
-    for m in range(k + 1, 6):
+    for m in range(k + 1, len(chain.axes)):
         T = T @ np.asarray(chain.T_prev_joint[m])
         frames.append((T[:3, 3].copy(), T[:3, :3] @ np.asarray(chain.axes[m], dtype=np.float64)))
     x = p.copy()

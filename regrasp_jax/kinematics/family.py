@@ -53,7 +53,7 @@ class IKParams:
     p_tool_flange: Array
     seeds: Array
     chain: Chain
-    family: str  # the `IKFamily` name: "opw", "ur", "numeric"
+    family: str  # the `IKFamily` name: "opw", "ur", "numeric" (the Panda's params are its own pytree)
     reach_scale: float
     # A closed form fitted to a URDF whose numbers are rounded misses its FK by ``model_error`` (m and
     # rotation entries); ``polish`` Gauss-Newton steps on the URDF's own chain then make FK(q) = T exact.
@@ -86,25 +86,34 @@ jax.tree_util.register_dataclass(
 )
 
 
-Kernel = Callable[[IKParams, Any, Any], tuple[Array, Array, Array]]
+Kernel = Callable[[Any, Any, Any], tuple[Array, Array, Array]]
 
 
 @dataclass(frozen=True)
 class IKFamily:
     """One family of arms: ``build(chain, lower, upper)`` → (params or None, why not); ``kernel``.
 
-    ``kernel(params, R_root_flange (3, 3), p_root_flange (3,))`` → q (n_branch, 6) rad, valid
-    (n_branch,), margin (n_branch,) rad; written for one pose. ``branch_terms``: a closed form's
-    elementwise solver (``kinematics.ur.ur_branch_terms``), which lets the map's fused kernel
+    ``kernel(params, R_root_flange (3, 3), p_root_flange (3,))`` → q (K, n_joints) rad, valid (K,),
+    margin (K,) rad; written for one pose. K, the candidates a pose gets, is ``n_branch`` (the closed
+    forms' and the numeric fallback's 8 branches) unless ``candidates(params)`` says otherwise (the
+    Panda's 8 branches at each of its q7 samples). ``params`` is an `IKParams` for the 6R families,
+    the family's own pytree otherwise (with ``family``, ``chain``, ``lower``, ``upper``,
+    ``reach_scale`` and ``model_error`` as `IKParams` has them). ``n_joints``: the chains it is tried
+    on. ``with_samples(params, n_r)``: the params with n_r samples of a redundant arm's free joint
+    (None: the family has no free joint). ``branch_terms``: a closed form's elementwise solver
+    (``kinematics.ur.ur_branch_terms``), which lets the map's fused kernel
     (``maps.fused.cells_by_branch``) solve one branch over a whole block of cells; None: the map uses
     the kernel per cell.
     """
 
     name: str
     n_branch: int
-    build: Callable[[Chain, np.ndarray, np.ndarray], tuple[IKParams | None, str]]
+    build: Callable[[Chain, np.ndarray, np.ndarray], tuple[Any, str]]
     kernel: Kernel
     branch_terms: Callable[..., dict[str, Any]] | None = None
+    n_joints: int = 6
+    candidates: Callable[[Any], int] | None = None
+    with_samples: Callable[[Any, int], Any] | None = None
 
 
 def safe_sqrt(x):

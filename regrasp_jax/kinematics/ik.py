@@ -1,13 +1,18 @@
-"""Inverse kinematics of 6R arms behind one interface: the first `IKFamily` whose builder accepts the chain.
+"""Inverse kinematics behind one interface: the first `IKFamily` whose builder accepts the chain.
 
-Families, tried in order: OPW (`kinematics.opw`, the closed form of ortho-parallel arms with a spherical
-wrist), UR (`kinematics.ur`, the closed form of arms with three parallel middle axes and an offset wrist),
-then the numeric fallback (`kinematics.numeric`), which accepts any 6R chain. Every kernel
-returns, for one pose, q (n_branch, 6) rad, valid (n_branch,) and margin (n_branch,) rad, > 0 exactly
-where valid. A new family is one module with a ``FAMILY`` added to ``FAMILIES``.
+Families, tried in order on the chains of their joint count: for 6R arms OPW (`kinematics.opw`, the
+closed form of ortho-parallel arms with a spherical wrist), UR (`kinematics.ur`, the closed form of arms
+with three parallel middle axes and an offset wrist), then the numeric fallback (`kinematics.numeric`),
+which accepts any 6R chain; for 7R arms the Panda family (`kinematics.panda`, He & Liu 2021: q7 sampled,
+the other six in closed form), and nothing else: a 7-joint arm of another kind has no family (the
+numeric fallback is 6R). Every kernel returns, for one pose, its K candidates: q (K, n_joints) rad,
+valid (K,) and margin (K,) rad, > 0 exactly where valid (K = 8 for the 6R families, 8·n_r for the
+Panda). A new family is one module with a ``FAMILY`` added to ``FAMILIES``.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -15,40 +20,65 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.kinematics import numeric, opw, ur
+from regrasp_jax.kinematics import numeric, opw, panda, ur
 from regrasp_jax.kinematics.chain import Chain
-from regrasp_jax.kinematics.family import IKFamily, IKParams
+from regrasp_jax.kinematics.family import IKFamily
 
-FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY)
+FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY, panda.FAMILY)
 _BY_NAME = {f.name: f for f in FAMILIES}
 
+#: q7 samples per pose of a redundant arm (the Panda family) unless the task's ``ik_samples`` says
+#: otherwise; at most `panda.MAX_N_R` (the map's int8 ``branch`` holds the candidate's index).
+DEFAULT_IK_SAMPLES = panda.DEFAULT_N_R
+MAX_IK_SAMPLES = panda.MAX_N_R
 
-def build_ik_params(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKParams, str]:
-    """IK parameters of the first family that accepts the chain, and why the ones before it did not."""
+
+def build_ik_params(
+    chain: Chain, lower: np.ndarray, upper: np.ndarray, n_samples: int = DEFAULT_IK_SAMPLES
+) -> tuple[Any | None, str]:
+    """IK parameters of the first family that accepts the chain, and why the ones before it did not.
+
+    ``n_samples``: the free joint's samples per pose of a family that has one (the Panda's q7);
+    (None, why) when no family of the chain's joint count accepts it (a 7-joint arm that is not
+    Panda-like).
+    """
     reasons: list[str] = []
+    n = len(chain.axes)
     for family in FAMILIES:
+        if family.n_joints != n:
+            continue
         params, reason = family.build(chain, lower, upper)
         if params is not None:
+            if family.with_samples is not None:
+                params = family.with_samples(params, n_samples)
             return params, "; ".join(reasons)
         reasons.append(reason)
-    raise AssertionError("the numeric family accepts every chain")
+    if not reasons:
+        reasons.append(f"no IK family takes {n}-joint chains")
+    return None, "; ".join(reasons)
 
 
-def family_of(params: IKParams) -> IKFamily:
+def family_of(params: Any) -> IKFamily:
     """The `IKFamily` whose builder produced ``params``."""
     return _BY_NAME[params.family]
 
 
+def n_candidates(params: Any) -> int:
+    """K: the candidates `ik_kernel` returns per pose (8 for the 6R families, 8·n_r for the Panda)."""
+    family = family_of(params)
+    return family.n_branch if family.candidates is None else int(family.candidates(params))
+
+
 def ik_kernel(
-    params: IKParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
-) -> tuple[Float[Array, "n_branch 6"], Bool[Array, " n_branch"], Float[Array, " n_branch"]]:
-    """IK for ONE pose: q (8, 6) rad, valid (8,), margin (8,) rad (> 0 exactly where valid)."""
+    params: Any, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
+) -> tuple[Float[Array, "K n_joints"], Bool[Array, " K"], Float[Array, " K"]]:
+    """IK for ONE pose: q (K, n_joints) rad, valid (K,), margin (K,) rad (> 0 exactly where valid)."""
     return _BY_NAME[params.family].kernel(params, R_root_flange, p_root_flange)
 
 
 def ik_batched(
-    params: IKParams, T_root_flange: Float[ArrayLike, "*batch 4 4"]
-) -> tuple[Float[Array, "*batch 8 6"], Bool[Array, "*batch 8"], Float[Array, "*batch 8"]]:
+    params: Any, T_root_flange: Float[ArrayLike, "*batch 4 4"]
+) -> tuple[Float[Array, "*batch K n_joints"], Bool[Array, "*batch K"], Float[Array, "*batch K"]]:
     """`ik_kernel` vmapped over any batch shape of 4x4 targets."""
     T = jnp.asarray(T_root_flange)
     if not jnp.issubdtype(T.dtype, jnp.floating):
@@ -56,7 +86,8 @@ def ik_batched(
     batch = T.shape[:-2]
     flat = T.reshape((-1, 4, 4))
     q, valid, margin = jax.vmap(lambda t: ik_kernel(params, t[:3, :3], t[:3, 3]))(flat)
-    return q.reshape((*batch, 8, 6)), valid.reshape((*batch, 8)), margin.reshape((*batch, 8))
+    k, n = q.shape[-2:]
+    return q.reshape((*batch, k, n)), valid.reshape((*batch, k)), margin.reshape((*batch, k))
 
 
 def soft_max_margin(

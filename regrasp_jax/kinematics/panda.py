@@ -44,6 +44,7 @@ losing its crossing with the plane ⟂ n) and every joint's limit slack.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -57,6 +58,7 @@ from regrasp_jax._typing import ArrayLike
 from regrasp_jax.kinematics.chain import Chain, chain_fk_numpy
 from regrasp_jax.kinematics.family import (
     TINY,
+    IKFamily,
     finish_chain,
     pose_error,
     safe_acos,
@@ -66,11 +68,18 @@ from regrasp_jax.kinematics.family import (
 )
 from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
 from regrasp_jax.kinematics.ur import axis_rot_numpy
-from regrasp_jax.tolerances import FAMILY_DETECT_REL, FAMILY_VERIFY_TOL, ik_tolerances
+from regrasp_jax.tolerances import (
+    FAMILY_DETECT_REL,
+    FAMILY_VERIFY_TOL,
+    IK_SAMPLES,
+    IK_SAMPLES_MAX,
+    ik_tolerances,
+)
 
 N_JOINTS = 7
 N_BRANCH = 8
-DEFAULT_N_R = 16  # q7 samples per pose
+DEFAULT_N_R = IK_SAMPLES  # q7 samples per pose (the task's ``ik_samples``)
+MAX_N_R = IK_SAMPLES_MAX  # the map's int8 ``branch`` holds a candidate's index 8 i + branch ≤ 127
 
 
 @dataclass(frozen=True)
@@ -83,6 +92,8 @@ class PandaParams:
     (3,) m the parts of S − P4 and W − P4 ⟂ axis 4, ``dh`` m the difference of their parts along it,
     ``d_min``/``d_max`` m the range of |W − S|. ``lower``/``upper`` (7,) rad. ``reach_scale`` m turns the
     reach slack into rad; ``polish``: Gauss-Newton steps on the URDF's chain for rounded URDF numbers.
+    ``n_r``: the q7 samples `panda_candidates` takes per pose as the family's kernel (the task's
+    ``ik_samples``, `with_samples`).
     """
 
     axes: Array
@@ -103,11 +114,27 @@ class PandaParams:
     reach_scale: float
     model_error: float = 0.0
     polish: int = 0
+    n_r: int = DEFAULT_N_R
+
+    @property
+    def family(self) -> str:
+        """The `IKFamily` name."""
+        return "panda"
+
+    @property
+    def is_opw(self) -> bool:
+        """Never: the OPW closed form is a 6R family's."""
+        return False
+
+    @property
+    def n_candidates(self) -> int:
+        """K = 8 n_r: the candidates of one pose (`panda_candidates`)."""
+        return N_BRANCH * self.n_r
 
 
 _DATA = ["axes", "S", "W", "P4", "P7", "R_M", "p_M", "r_s", "r_w", "dh", "d_min", "d_max", "lower", "upper"]
 jax.tree_util.register_dataclass(
-    PandaParams, data_fields=_DATA, meta_fields=["chain", "reach_scale", "model_error", "polish"]
+    PandaParams, data_fields=_DATA, meta_fields=["chain", "reach_scale", "model_error", "polish", "n_r"]
 )
 
 
@@ -465,3 +492,28 @@ def panda_candidates(
         P, R_root_flange, p_root_flange, q7_samples(P, n_r)
     )
     return qs.reshape(N_BRANCH * n_r, N_JOINTS), valid.reshape(-1), margin.reshape(-1)
+
+
+def with_samples(P: PandaParams, n_r: int) -> PandaParams:
+    """``P`` with n_r q7 samples per pose, 1 ≤ n_r ≤ `MAX_N_R` (`ValueError` otherwise)."""
+    if not (isinstance(n_r, int) and 1 <= n_r <= MAX_N_R):
+        raise ValueError(f"n_r = {n_r!r}: the Panda's q7 samples must be an integer in 1..{MAX_N_R}")
+    return dataclasses.replace(P, n_r=n_r)
+
+
+def family_kernel(
+    P: PandaParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"]
+) -> tuple[Float[Array, "m 7"], Bool[Array, " m"], Float[Array, " m"]]:
+    """The family's kernel: `panda_candidates` at ``P.n_r`` samples, m = 8 n_r."""
+    return panda_candidates(P, R_root_flange, p_root_flange, P.n_r)
+
+
+FAMILY = IKFamily(
+    "panda",
+    N_BRANCH,
+    build_panda,
+    family_kernel,
+    n_joints=N_JOINTS,
+    candidates=lambda P: P.n_candidates,
+    with_samples=with_samples,
+)

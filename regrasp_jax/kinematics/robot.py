@@ -1,8 +1,11 @@
-"""`Robot`: a 6R serial arm read from a URDF at load time, then constants; `fk`, `ik` and link capsules.
+"""`Robot`: a 6R or 7R serial arm read from a URDF at load time, then constants; `fk`, `ik` and link capsules.
 
 The URDF's numbers become Python-float constants (`kinematics.chain`), so that `fk` is scalar
 rotation/translation arithmetic with zeros and ones folded away at trace time; IK comes from the arm's
-family (`kinematics.ik`). Collision primitives on the chain's links are capsules (segment + radius).
+family (`kinematics.ik`): K candidates per pose, 8 for a 6R arm, 8·n_r for a Panda-like 7R arm (n_r
+samples of q7, the task's ``ik_samples``). Collision primitives on the chain's links are capsules
+(segment + radius). Maps take both; plans (and what needs a plan's 6-joint vectors: motions, layout,
+explore) take 6R arms only (`Robot.require_six_joints`).
 """
 
 from __future__ import annotations
@@ -23,9 +26,15 @@ from regrasp_jax._typing import ArrayLike
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.kinematics.chain import chain_fk, chain_frames
 from regrasp_jax.kinematics.collision import Capsule, LinkCollision
-from regrasp_jax.kinematics.ik import build_ik_params, ik_batched
+from regrasp_jax.kinematics.ik import (
+    DEFAULT_IK_SAMPLES,
+    MAX_IK_SAMPLES,
+    build_ik_params,
+    ik_batched,
+    n_candidates,
+)
 from regrasp_jax.kinematics.terms import IDENTITY, rot_apply, terms_to_matrix, vadd
-from regrasp_jax.kinematics.urdf import ArmDescription, read_arm
+from regrasp_jax.kinematics.urdf import ArmDescription, read_arm, read_chain
 from regrasp_jax.resources import BUILTIN_ROBOTS, builtin_robot
 
 # One jitted function each for every robot: the chain and the IK family are static (hashable) data.
@@ -35,9 +44,9 @@ _ik_jit = jax.jit(ik_batched)
 
 @dataclass(frozen=True, eq=False)
 class Robot(ArmDescription):
-    """A 6R serial arm: what its URDF says (`ArmDescription`, numpy) plus its IK family, with jitted kinematics.
+    """A 6R or 7R serial arm: what its URDF says (`ArmDescription`, numpy) plus its IK family, jitted kinematics.
 
-    ``lower``/``upper`` (6,) rad; capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m in
+    ``lower``/``upper`` (n_joints,) rad; capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m in
     the frame after joint ``capsule_frame`` (-1 = root), radii ``capsule_radii`` (n_capsule,) m.
     """
 
@@ -45,6 +54,30 @@ class Robot(ArmDescription):
     ik_params: Any = None
     opw_reason: str = ""
     arm_collision: bool = True  # False: loaded with --no-arm-collision, the links are checked against nothing
+
+    @property
+    def n_joints(self) -> int:
+        """Number of revolute joints on the root-to-flange chain (6 or 7)."""
+        return len(self.joint_names)
+
+    @property
+    def ik_family(self) -> str:
+        """The name of the arm's IK family (`kinematics.ik.FAMILIES`): "opw", "ur", "numeric", "panda"."""
+        return str(self.ik_params.family)
+
+    @property
+    def ik_candidates(self) -> int:
+        """K, the IK candidates per pose: 8 for the 6R families, 8·n_r for the Panda family."""
+        return n_candidates(self.ik_params)
+
+    def require_six_joints(self, what: str = "plans") -> None:
+        """Refuse, with `RegraspInputError`, what needs a plan's 6-joint vectors on a 7-joint arm."""
+        if self.n_joints != 6:
+            raise RegraspInputError(
+                f"{self.n_joints}-joint {what} are not supported yet; `regrasp map` works",
+                file=self.source,
+                fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
+            )
 
     @property
     def n_capsule(self) -> int:
@@ -65,18 +98,18 @@ class Robot(ArmDescription):
             out.append(LinkCollision(link, caps, float(volume)))
         return tuple(out)
 
-    def fk(self, q: Float[ArrayLike, "*batch 6"]) -> Float[Array, "*batch 4 4"]:
-        """T_root_flange (..., 4, 4) for q (..., 6) rad; jitted, differentiable."""
+    def fk(self, q: Float[ArrayLike, "*batch n_joints"]) -> Float[Array, "*batch 4 4"]:
+        """T_root_flange (..., 4, 4) for q (..., n_joints) rad; jitted, differentiable."""
         return _fk_jit(self.chain, jnp.asarray(q))
 
-    def link_frames(self, q: Float[ArrayLike, "*batch 6"]) -> Float[Array, "*batch 7 4 4"]:
-        """Root-frame poses of the frames after joints 0..5 and the flange, (..., 7, 4, 4)."""
+    def link_frames(self, q: Float[ArrayLike, "*batch n_joints"]) -> Float[Array, "*batch n_frames 4 4"]:
+        """Root-frame poses of the frames after joints 0..n_joints−1 and the flange, (..., n_joints + 1, 4, 4)."""
         q = jnp.asarray(q)
         mats = [terms_to_matrix(R, p, q.shape[:-1], q.dtype) for R, p in chain_frames(self.chain, q)]
         return jnp.stack(mats, axis=-3)
 
     def link_capsules(
-        self, q: Float[ArrayLike, "*batch 6"]
+        self, q: Float[ArrayLike, "*batch n_joints"]
     ) -> tuple[Float[Array, "*batch n_capsule 3"], Float[Array, "*batch n_capsule 3"]]:
         """Capsule segment endpoints (a, b) in the ROOT frame, m; radii in ``capsule_radii``."""
         q = jnp.asarray(q)
@@ -96,13 +129,14 @@ class Robot(ArmDescription):
 
     def ik(
         self, T_root_flange: Float[ArrayLike, "*batch 4 4"]
-    ) -> tuple[Float[Array, "*batch 8 6"], Bool[Array, "*batch 8"]]:
-        """Every IK branch: q (..., 8, 6) rad and valid (..., 8) (limits and FK(q) = T)."""
+    ) -> tuple[Float[Array, "*batch K n_joints"], Bool[Array, "*batch K"]]:
+        """Every IK candidate: q (..., K, n_joints) rad and valid (..., K) (limits and FK(q) = T);
+        K = `ik_candidates`."""
         q, valid, _ = self._ik_full(T_root_flange)
         return q, valid
 
-    def ik_margins(self, T_root_flange: Float[ArrayLike, "*batch 4 4"]) -> Float[Array, "*batch 8"]:
-        """Smooth IK slack per branch (..., 8), rad: > 0 exactly where the branch is valid."""
+    def ik_margins(self, T_root_flange: Float[ArrayLike, "*batch 4 4"]) -> Float[Array, "*batch K"]:
+        """Smooth IK slack per candidate (..., K), rad: > 0 exactly where the candidate is valid."""
         return self._ik_full(T_root_flange)[2]
 
     def _ik_full(self, T: Float[ArrayLike, "*batch 4 4"]):
@@ -124,25 +158,51 @@ def _resolve(path_or_builtin: str | Path) -> Path:
     return Path(s).expanduser().resolve()
 
 
+def chain_joint_count(path_or_builtin: str | Path) -> int:
+    """The revolute joints on the root-to-flange chain of ``builtin:NAME`` or a URDF (a cheap parse: no
+    meshes, no torch), for refusing early what a 7-joint arm cannot do (`Robot.require_six_joints`)."""
+    return len(read_chain(_resolve(path_or_builtin)).joint_names)
+
+
 def load_robot(
     path_or_builtin: str | Path,
     *,
     cache_dir: Path | None = None,
     package_paths: Sequence[Path] = (),
     arm_collision: bool = True,
+    ik_samples: int = DEFAULT_IK_SAMPLES,
 ) -> Robot:
-    """Load a 6R arm from ``builtin:NAME`` or a URDF path, with its IK family and collision model.
+    """Load a 6R or Panda-like 7R arm from ``builtin:NAME`` or a URDF path, with its IK family and collision model.
 
     ``cache_dir``: where the parsed URDF and its fitted capsules are kept (`kinematics.urdf.read_arm`;
     None: parsed every time). ``package_paths``: folders searched for ``package://`` meshes after those
     above the URDF. ``arm_collision=False`` drops the links' collision geometry (nothing is checked
-    against the arm; outputs say so).
+    against the arm; outputs say so). ``ik_samples``: n_r, the q7 samples per pose of a 7R arm (the
+    task's ``ik_samples``; 1..16, ignored for a 6R arm).
     Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity declarations, a
-    non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain, missing limits.
+    non-tree link graph, joints other than 6 or 7 revolute ones on the root-to-flange chain, a 7-joint arm
+    that is not of the Panda family, missing limits.
     """
     path = _resolve(path_or_builtin)
+    if not (isinstance(ik_samples, int) and 1 <= ik_samples <= MAX_IK_SAMPLES):
+        raise RegraspInputError(
+            f"ik_samples = {ik_samples!r}: a 7-joint arm's q7 samples per pose must be an integer in "
+            f"1..{MAX_IK_SAMPLES} (the map's int8 branch array holds the candidate's index, 8·n_r ≤ 128)",
+            file=str(path_or_builtin),
+            fix=f"give ik_samples between 1 and {MAX_IK_SAMPLES}",
+        )
     arm = read_arm(path, cache_dir, package_paths)
-    params, reason = build_ik_params(arm.chain, arm.lower, arm.upper)
+    params, reason = build_ik_params(arm.chain, arm.lower, arm.upper, ik_samples)
+    if params is None:
+        n = len(arm.joint_names)
+        raise RegraspInputError(
+            f"the chain {arm.root_link!r} → {arm.flange_link!r} has {n} revolute joints but no IK family takes "
+            f"it ({reason}); only 6-joint arms and 7-joint arms of the Panda family are supported (the numeric "
+            "IK fallback is 6R)",
+            file=path,
+            fix="give a 6-joint arm, or a 7-joint arm with a ZYZ spherical shoulder and axes 5 ⟂ 6 meeting "
+            "at the wrist, as the Franka Panda's (builtin:panda)",
+        )
     if params.family == "numeric":
         warnings.warn(
             f"{path}: no closed-form IK family fits ({reason}); using the numeric IK "

@@ -28,6 +28,10 @@ from regrasp_jax.kinematics.chain import Chain
 from regrasp_jax.kinematics.collision import fit_capsules, primitive_capsule, snap_to_axes
 from regrasp_jax.resources import robots_dir
 
+# The joint counts `read_arm` accepts: 6R arms, and 7R arms (the Panda family, `kinematics.panda`; whether
+# a 7-joint arm is of that family is `kinematics.ik`'s to decide).
+ARM_JOINTS = (6, 7)
+
 # Limits given to a `continuous` joint: one turn either way, as UR-style arms state theirs.
 CONTINUOUS_LIMIT = 2.0 * math.pi
 
@@ -277,10 +281,10 @@ def _capsules_of(
 
 @dataclass(frozen=True, eq=False)
 class ArmDescription:
-    """What a URDF says about a 6R arm: the chain, joint limits and collision capsules (numpy, SI units).
+    """What a URDF says about a 6R or 7R arm: the chain, joint limits and collision capsules (numpy, SI units).
 
-    Capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m in the frame after joint
-    ``capsule_frame`` (−1 = root), radii ``capsule_radii`` (n_capsule,) m.
+    ``lower``/``upper`` (n_joints,) rad. Capsules: ``capsule_a_local``/``capsule_b_local`` (n_capsule, 3) m
+    in the frame after joint ``capsule_frame`` (−1 = root), radii ``capsule_radii`` (n_capsule,) m.
     """
 
     name: str
@@ -301,7 +305,7 @@ class ArmDescription:
     capsule_link_b: np.ndarray
     geometry_links: tuple[str, ...]  # the chain's links with collision geometry
     geometry_volumes: np.ndarray  # (n_geometry_link,) m³ of that geometry
-    velocity: np.ndarray  # (6,) rad/s from <limit velocity>; nan where the URDF gives none
+    velocity: np.ndarray  # (n_joints,) rad/s from <limit velocity>; nan where the URDF gives none
 
 
 def read_arm(
@@ -315,8 +319,8 @@ def read_arm(
     its parse from the package (``use_shipped``; ``scripts/make_robots.py`` writes it, keyed like a cache
     entry, so a stale one is parsed again). ``package_paths``:
     folders searched for ``package://`` meshes after those above the URDF. Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity
-    declarations, a non-tree link graph, joints other than 6 revolute ones on the root-to-flange chain,
-    missing limits.
+    declarations, a non-tree link graph, joints other than 6 or 7 revolute ones on the root-to-flange
+    chain (`ARM_JOINTS`), missing limits.
     """
     if not path.is_file():
         return _parse_arm(path, package_paths)
@@ -484,9 +488,11 @@ class SerialChain:
     link_frames: tuple[tuple[str, int, np.ndarray], ...]
 
 
-def _serial_chain(xml_root: Any, path: Path, n_joints: int | None) -> tuple[SerialChain, dict[str, Any]]:
+def _serial_chain(
+    xml_root: Any, path: Path, n_joints: tuple[int, ...] | None
+) -> tuple[SerialChain, dict[str, Any]]:
     """The root-to-flange chain of a parsed URDF (with its links by name); ``n_joints``:
-    the number of revolute joints required (None: any), checked before the joints' limits are read."""
+    the numbers of revolute joints accepted (None: any), checked before the joints' limits are read."""
     links, joints, parent_of, children, root_link = _parse_tree(xml_root, path)
     flange = _choose_flange(links, joints, parent_of, children)
     path_links = _path_to(flange, parent_of)
@@ -500,12 +506,12 @@ def _serial_chain(xml_root: Any, path: Path, n_joints: int | None) -> tuple[Seri
                 file=path,
                 fix="model a 6R arm (a linear track or gripper joint belongs off the root-to-flange chain)",
             )
-    if n_joints is not None and len(moving) != n_joints:
+    if n_joints is not None and len(moving) not in n_joints:
         raise RegraspInputError(
-            f"the chain {root_link!r} → {flange!r} has {len(moving)} revolute joints; only 6-joint arms are "
-            "supported",
+            f"the chain {root_link!r} → {flange!r} has {len(moving)} revolute joints; only 6-joint arms "
+            "(and 7-joint arms of the Panda family) are supported",
             file=path,
-            fix="give a 6-joint serial arm (redundant arms are not supported yet)",
+            fix="give a 6-joint serial arm or a Panda-like 7-joint one (other redundant arms are not supported)",
         )
     lower, upper, axes, velocity = [], [], [], []
     for c in moving:
@@ -575,7 +581,8 @@ def _serial_chain(xml_root: Any, path: Path, n_joints: int | None) -> tuple[Seri
 
 def read_chain(path: Path) -> SerialChain:
     """The root-to-flange chain of a URDF with any number of revolute joints (our float64 parse only: no
-    collision geometry, no pytorch-kinematics cross-check). `read_arm`, for the maps and plans, requires 6.
+    collision geometry, no pytorch-kinematics cross-check). `read_arm`, for the maps and plans, requires 6
+    or 7 (`ARM_JOINTS`).
 
     Raises `RegraspInputError` (naming the file) as `read_arm` does, but for the joint count.
     """
@@ -588,7 +595,7 @@ def _parse_arm(path: Path, package_paths: Sequence[Path] = ()) -> ArmDescription
     import pytorch_kinematics as pk
 
     xml_root, data = _read_xml(path)
-    serial, links = _serial_chain(xml_root, path, 6)
+    serial, links = _serial_chain(xml_root, path, ARM_JOINTS)
     root_link, flange, chain = serial.root_link, serial.flange_link, serial.chain
     lower, upper, velocity, link_frames = serial.lower, serial.upper, serial.velocity, serial.link_frames
 

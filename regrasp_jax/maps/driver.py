@@ -658,9 +658,11 @@ def compute_rows(
     chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
     if cells_kind(mm) == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
-        # two, not to the memory budget (a coarse map's budget chunk is thousands of rows)
+        # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
+        # temporaries grow with the IK candidates (a Panda's 128 against 8): the budget's rows shrink so
+        budget_rows = rows_chunk(n_phi, n_dev, budget // host_threads() // candidate_scale(mm))
         need = max((len(idx) for idx, _ in todo), default=1)
-        chunk = min(chunk, -(-bucket(need) // n_dev) * n_dev)
+        chunk = min(chunk, budget_rows, -(-bucket(need) // n_dev) * n_dev)
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
     close_rows: list[np.ndarray] = []
@@ -719,9 +721,17 @@ def compute_rows(
     return Rows(i, j, theta, codes, branch)
 
 
+def candidate_scale(mm: MapModel) -> int:
+    """How many times a 6R arm's 8 IK branches the robot's candidates per pose are (1 for 6R, 16 for a
+    Panda at 16 q7 samples): the factor of `BYTES_PER_CELL` for the reference per-cell path."""
+    robot = mm.model.robot
+    return 1 if robot is None else max(1, -(-robot.ik_candidates // 8))
+
+
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
-    solver) or "reference" (the reference predicate per cell)."""
+    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the Panda's
+    K = 8·n_r candidates, exact)."""
     if kernels_for(mm).tables.opw is not None:
         return "opw"
     robot = mm.model.robot
@@ -786,7 +796,7 @@ def layout_as(layout: Layout, dtype: Any) -> Layout:
 
 
 def flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Every IK branch of ONE flange pose (4, 4) in the root frame: q (n_branch, 6) rad, valid (n_branch,).
+    """Every IK candidate of ONE flange pose (4, 4) in the root frame: q (K, n_joints) rad, valid (K,).
 
     The robot's `ik_kernel` as a kernel of the model (kept between processes like the map's), not an
     eager call traced anew by every process.

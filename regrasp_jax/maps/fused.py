@@ -219,7 +219,7 @@ def capsule_plan(robot) -> list[tuple[str, Any, Any]]:
         moved = []
         for point in ends:
             p: Any = point.copy()
-            for m in range(k + 1, 6):  # into the frame after joint m, if joint m leaves it in place
+            for m in range(k + 1, len(chain.axes)):  # into the frame after joint m, if it leaves it in place
                 T = np.asarray(chain.T_prev_joint[m])
                 u = T[:3, :3].T @ (p - T[:3, 3])
                 if np.linalg.norm(np.cross(u, np.asarray(chain.axes[m]))) > 1e-12:
