@@ -1,7 +1,8 @@
 """IK of the Panda family (`kinematics.panda`) on the Franka Emika Panda and Panda-like arms of other numbers:
 the URDF against Franka's DH table and pytorch-kinematics, FK(IK(T)) = T on every valid candidate (float64
 and float32), completeness at sampled q7, unreachable targets, no NaN at singular configurations, detection
-of the family, and the 6R loaders' refusal of a 7-joint arm."""
+of the family, and the loaders: the Panda loads as a 7-joint `Robot` of the Panda family, a 7-joint arm of
+another kind is refused naming the file."""
 
 from __future__ import annotations
 
@@ -208,15 +209,26 @@ def test_fk_matches_pytorch_kinematics():
     np.testing.assert_allclose(_fk_batch(sc, q), T32m, rtol=0, atol=1e-6)
 
 
-def test_6r_loaders_refuse_the_panda():
-    """`read_arm` and `load_robot` (the maps' and plans' loaders) refuse a 7-joint arm with an error naming
-    the file."""
-    with pytest.raises(RegraspInputError, match="7 revolute joints; only 6-joint arms") as e:
-        read_arm(PANDA)
-    assert PANDA.name in str(e.value)
-    with pytest.raises(RegraspInputError, match="7 revolute joints; only 6-joint arms") as e:
-        load_robot(PANDA)
-    assert PANDA.name in str(e.value)
+def test_loaders_take_the_panda_and_refuse_other_7_joint_arms(tmp_path):
+    """`read_arm` and `load_robot` read the Panda as a 7-joint arm of the Panda family (K = 8·n_r IK
+    candidates); a 7-joint arm that is not Panda-like is refused by `load_robot` naming the file, and
+    an ``ik_samples`` beyond the int8 branch array likewise."""
+    arm = read_arm(PANDA)
+    assert len(arm.joint_names) == 7 and arm.flange_link == "tool0" and len(arm.capsule_radii) > 0
+    robot = load_robot("builtin:panda", ik_samples=4)
+    assert (robot.n_joints, robot.ik_family, robot.ik_candidates) == (7, "panda", 32)
+    T = np.asarray(robot.fk(np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.7])))
+    q, valid = robot.ik(T)
+    assert q.shape == (32, 7) and valid.shape == (32,) and robot.ik_margins(T).shape == (32,)
+    assert robot.link_frames(q[0]).shape == (8, 4, 4)
+    with pytest.raises(RegraspInputError, match="ik_samples") as e:
+        load_robot(PANDA, ik_samples=17)
+    # axes 1 and 2 no longer orthogonal: no family takes it, and the numeric fallback is 6R
+    bent = tmp_path / "bent_panda.urdf"
+    bent.write_text(PANDA.read_text().replace('rpy="-1.5707963267948966 0 0"', 'rpy="-1.2 0 0"', 1))
+    with pytest.raises(RegraspInputError, match="7 revolute joints but no IK family") as e:
+        load_robot(bent)
+    assert bent.name in str(e.value) and "only 6-joint arms" in str(e.value)
 
 
 # --- detection --------------------------------------------------------------------------------------------

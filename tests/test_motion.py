@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import regrasp_jax as rj
+from regrasp_jax.kinematics.robot import chain_joint_count
 from regrasp_jax.motion.build import NEAR_REST, MotionPlanner, solve_motions
 from regrasp_jax.motion.checker import CODES, FREE, StateChecker, cell_scene, context
 from regrasp_jax.motion.ompl_planner import densify, plan_joint_path
@@ -230,7 +231,10 @@ def test_transfer_across_a_branch_change(demo):
     assert planner.checker.valid(q, ctx, False, near(q))
 
 
-EXAMPLES = sorted(p.stem for p in tasks_dir().glob("*.yaml"))
+# 7-joint arms are mapped, not planned (tests/test_panda_map.py checks the refusal)
+EXAMPLES = sorted(
+    p.stem for p in tasks_dir().glob("*.yaml") if chain_joint_count(load_task(p).robot_source) == 6
+)
 
 
 @pytest.mark.slow  # a map, a plan, a compiled checker and the verifier per task: 20-40 s each on 2 cores

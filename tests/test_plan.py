@@ -12,6 +12,7 @@ import jsonschema
 import numpy as np
 import pytest
 
+from regrasp_jax.kinematics.robot import chain_joint_count
 from regrasp_jax.model import write_part_file
 from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.planning.plan import Plan, verify_plan
@@ -31,6 +32,8 @@ def solved(tmp_path_factory) -> dict:
     os.environ["REGRASP_CACHE_DIR"] = str(cache)
     for path in sorted(TASKS.glob("*.yaml")):
         task = load_task(path).with_overrides(resolution=RESOLUTION)
+        if chain_joint_count(task.robot_source) != 6:
+            continue  # 7-joint arms are mapped, not planned (tests/test_panda_map.py: the refusal)
         solution = solve(task, progress=False, object_dir=cache)
         write_part_file(solution.model)  # the plan names its part's STL beside its outputs
         prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks

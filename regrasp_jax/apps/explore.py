@@ -31,7 +31,7 @@ from jaxtyping import Float, Int
 
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import pose_matrix
-from regrasp_jax.kinematics.robot import Robot
+from regrasp_jax.kinematics.robot import Robot, require_six_joint_arm
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import cell_margins, compute_rows
@@ -498,10 +498,14 @@ def _restyle(handle: Any, rgb: tuple[int, int, int], opacity: float | None = Non
 
 
 def _load(task: Task | Prepared | str | Path, resolution: Any, **options: Any) -> Prepared:
+    what = "plans (regrasp explore plans as H moves)"
     if isinstance(task, Prepared):
+        assert task.model.robot is not None
+        task.model.robot.require_six_joints(what)
         return task
     if not isinstance(task, Task):
         task = load_task(task)
+    require_six_joint_arm(task.robot_source, what)
     if resolution is not None:
         task = task.with_overrides(resolution=resolution)
     return prepare(task, **options)

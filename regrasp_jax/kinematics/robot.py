@@ -164,6 +164,19 @@ def chain_joint_count(path_or_builtin: str | Path) -> int:
     return len(read_chain(_resolve(path_or_builtin)).joint_names)
 
 
+def require_six_joint_arm(path_or_builtin: str | Path, what: str = "plans") -> None:
+    """Refuse early, with `RegraspInputError`, ``what`` needs a plan's 6-joint vectors on a 7-joint arm
+    (from the URDF's chain alone: before any model is loaded or map computed); other joint counts are
+    `load_robot`'s to refuse."""
+    n = chain_joint_count(path_or_builtin)
+    if n == 7:
+        raise RegraspInputError(
+            f"7-joint {what} are not supported yet; `regrasp map` works",
+            file=str(path_or_builtin),
+            fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
+        )
+
+
 def load_robot(
     path_or_builtin: str | Path,
     *,

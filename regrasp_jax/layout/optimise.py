@@ -48,6 +48,7 @@ import optax
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax.frames import grid_angles
+from regrasp_jax.kinematics.robot import require_six_joint_arm
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import compiler_options
@@ -751,6 +752,8 @@ def layout_report(
     """
     from regrasp_jax.model import load_model
 
+    # its metric reads the map and the plans' joints of a 6R arm: a 7-joint arm stops here
+    require_six_joint_arm(task.robot_source, "layouts")
     model = model if model is not None else load_model(task)
     if model.task is not task:
         model = replace(model, task=task)

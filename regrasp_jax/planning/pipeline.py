@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from regrasp_jax.frames import grid_angles
+from regrasp_jax.kinematics.robot import require_six_joint_arm
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import (
     Rows,
@@ -460,9 +461,16 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
     """Map, search and plan a task; the plan is verified before it is returned.
 
     ``task``: a task (mapped by `prepare`, which takes ``options``) or what `prepare` returned.
+    `RegraspInputError` for a 7-joint arm, before anything is computed (its plans are not supported yet).
     """
     from regrasp_jax.planning.search import search
 
+    # a plan's joint vectors are 6R (regrasp-plan/1): a 7-joint arm stops here, before its map
+    if isinstance(task, Prepared):
+        assert task.model.robot is not None
+        task.model.robot.require_six_joints("plans")
+    else:
+        require_six_joint_arm(task.robot_source, "plans")
     prep = task if isinstance(task, Prepared) else prepare(task, **{"plan_ahead": True, **options})
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
