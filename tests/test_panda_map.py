@@ -14,6 +14,7 @@ with one line (exit 2): 7-joint plans are not supported yet.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from regrasp_jax.apps.cli import main
 from regrasp_jax.kinematics.panda import panda_candidates
 from regrasp_jax.maps import grid
 from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.store import map_key
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, CONTACT_AREA, HAND_OBJECT, HAND_TABLE, IK
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
@@ -274,3 +276,11 @@ def test_the_command_line_refuses_a_7_joint_plan(tmp_path, monkeypatch, capsys):
         assert len(err.splitlines()) == 1, err
         assert "7-joint plans are not supported yet; `regrasp map` works" in err
         assert not (tmp_path / "plan.json").exists()
+
+
+def test_the_q7_samples_are_part_of_the_maps_cache_key(mapped):
+    model, mm, _fmap = mapped
+    fewer = load_model(dataclasses.replace(model.task, ik_samples=4))
+    assert fewer.robot is not None and fewer.robot.ik_candidates == 32
+    layout = mtypes.layout_of(model, jnp.float64)
+    assert map_key(mm, layout, N, N, "float64") != map_key(mtypes.map_model(fewer), layout, N, N, "float64")
