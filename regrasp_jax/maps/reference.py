@@ -9,12 +9,17 @@ Constraints, in the order ``rejected_by`` reports the first that fails:
 2 ``contact-area`` the pad covers less than the gripper's minimum contact area;
 3 ``hand-table``   a hand box within ``clearance`` of the table box, with the jaw closed, opened to
                    min(width + 2·retreat, max opening), or opened and backed off ``retreat`` along −i;
-4 ``ik``           no IK branch within the joint limits reaches the flange pose;
-5 ``arm-table``    every branch that reaches it has a link capsule within ``clearance`` of the table;
-8 ``arm-part``     every branch that clears the table has a link capsule within ``clearance`` of the part
+4 ``ik``           no IK candidate within the joint limits reaches the flange pose;
+5 ``arm-table``    every candidate that reaches it has a link capsule within ``clearance`` of the table;
+8 ``arm-part``     every candidate that clears the table has a link capsule within ``clearance`` of the part
                    resting there (its oriented bounding box: conservative for a concave part);
 and at the pick / destination situations 6 ``hand-obstacle``, 7 ``arm-obstacle`` (obstacle boxes), then
 ``arm-part`` (the part at its pick / destination pose).
+
+The IK candidates of a pose are the arm's family's K (`kinematics.ik`): the 8 branches of a 6R arm, or
+the 8 branches at each of a Panda-like 7R arm's n_r q7 samples (K = 8·n_r, He & Liu 2021); the shapes
+below hold for any K and any number of joints, and ``branch`` is the index of the first candidate that
+passes (int8: K ≤ 128).
 """
 
 from __future__ import annotations
@@ -147,8 +152,8 @@ def cell_margins(
     """Margins of ONE cell at the regrasp place: hand-table (m), per-branch IK (rad), arm-table and
     arm-part (m).
 
-    Returns ``hand_table`` (), ``ik`` (8,), ``arm_table`` (8,), ``arm_part`` (8,), ``q`` (8, 6); each > 0
-    iff satisfied.
+    Returns ``hand_table`` (), ``ik`` (K,), ``arm_table`` (K,), ``arm_part`` (K,), ``q`` (K, n_joints);
+    each > 0 iff satisfied (K: the IK candidates per pose).
     """
     dtype = layout.table_point.dtype
     T_world_object = T_world_object_at(mm, j, phi, layout.table_point)
@@ -167,28 +172,28 @@ def cell_margins(
 
 
 def arm(mm: MapModel, T_world_root: Array, T_world_flange: Array, center: Array, half: Array):
-    """IK at the flange pose and, per branch, the arm's clearance from one axis-aligned box."""
+    """IK at the flange pose and, per candidate (K,), the arm's clearance from one axis-aligned box."""
     robot = mm.model.robot
     assert robot is not None
     R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
     R_rf = R_wr.T @ T_world_flange[:3, :3]
     p_rf = R_wr.T @ (T_world_flange[:3, 3] - p_wr)
     q, valid, ik_margin = ik_kernel(robot.ik_params, R_rf, p_rf)
-    a_root, b_root = robot.link_capsules(q)  # (8, n_capsule, 3)
+    a_root, b_root = robot.link_capsules(q)  # (K, n_capsule, 3)
     a_world = a_root @ R_wr.T + p_wr[None, None, :]
     b_world = b_root @ R_wr.T + p_wr[None, None, :]
-    gaps = capsule_box_gaps(mm, a_world, b_world, center, half)  # (8, n_capsule)
+    gaps = capsule_box_gaps(mm, a_world, b_world, center, half)  # (K, n_capsule)
     # an arm without collision capsules has nothing to clear (the fused kernel reads it the same way)
     arm_margin = jnp.min(gaps, axis=1, initial=jnp.inf) - mm.clearance
     return q, valid, ik_margin, arm_margin
 
 
 def arm_part_margin(mm: MapModel, T_world_root: Array, q: Array, T_world_object: Array) -> Array:
-    """(8,) m per branch: the arm capsules' clearance from the part's oriented bounding box, minus
+    """(K,) m per candidate: the arm capsules' clearance from the part's oriented bounding box, minus
     ``clearance``; > 0 iff clear (inf for an arm without collision geometry)."""
     robot = mm.model.robot
     assert robot is not None
-    a_root, b_root = robot.link_capsules(q)  # (8, n_capsule, 3)
+    a_root, b_root = robot.link_capsules(q)  # (K, n_capsule, 3)
     a_box, b_box = part_box_frame(mm, T_world_root, T_world_object, a_root, b_root)
     dtype = T_world_object.dtype
     gaps = capsule_box_gaps(
@@ -253,7 +258,8 @@ def codes_of_margins(m: dict[str, Array]) -> tuple[Array, Array]:
 
 def first_failure(hand_ok, ik_ok, arm_ok, part_ok, hand_code: int, arm_code: int) -> tuple[Array, Array]:
     """The code of the first test that fails, in the order hand, IK, arm (``arm_code``), arm-part (0: none),
-    and the first branch that passes them all (int8, −1: none). ``*_ok`` per branch (8,), ``hand_ok`` ()."""
+    and the first candidate that passes them all (int8, −1: none). ``*_ok`` per candidate (K,),
+    ``hand_ok`` ()."""
     branch = jnp.where(jnp.any(part_ok), jnp.argmax(part_ok), -1).astype(jnp.int8)
     code = jnp.where(
         ~hand_ok,
@@ -308,7 +314,7 @@ def situation_codes(
             gaps = capsule_box_gaps(mm, a_l, b_l, jnp.zeros(3, dtype=dtype), h_o)
             return jnp.min(gaps, axis=1, initial=jnp.inf)
 
-        arm_gap = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (8,)
+        arm_gap = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (K,)
         arm_ok = ik_ok & (arm_gap > 0)
     else:
         arm_ok = ik_ok
