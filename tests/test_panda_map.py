@@ -269,13 +269,24 @@ def test_the_command_line_maps_the_panda_task(tmp_path, monkeypatch, capsys):
 
 
 def test_the_command_line_refuses_a_7_joint_plan(tmp_path, monkeypatch, capsys):
+    """``plan`` (with ``--motions`` too), ``layout`` and ``explore`` need a plan's 6-joint vectors: each
+    stops before any map, with one line and exit 2."""
     monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
-    for extra in ([], ["--motions"]):
-        assert main(["plan", str(TASK), "--out", str(tmp_path / "plan.json"), *extra]) == 2
-        err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1, err
-        assert "7-joint plans are not supported yet; `regrasp map` works" in err
-        assert not (tmp_path / "plan.json").exists()
+    plan = tmp_path / "plan.json"
+    commands = {
+        "7-joint plans are not supported yet; `regrasp map` works": [
+            ["plan", str(TASK), "--out", str(plan)],
+            ["plan", str(TASK), "--out", str(plan), "--motions"],
+        ],
+        "7-joint layouts are not supported yet; `regrasp map` works": [["layout", str(TASK)]],
+        "are not supported yet; `regrasp map` works": [["explore", str(TASK), "--port", "0"]],
+    }
+    for line, runs in commands.items():
+        for argv in runs:
+            assert main(argv) == 2, argv
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1 and line in err, (argv, err)
+    assert not plan.exists()
 
 
 def test_the_q7_samples_are_part_of_the_maps_cache_key(mapped):
