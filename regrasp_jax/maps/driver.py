@@ -41,6 +41,14 @@ MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (th
 BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` (float32, 8 branches)
 
 
+# Per IK candidate, what one cell of the reference predicate (`maps.reference.cell_codes`) holds in
+# memory, XLA's buffers counted: sized on the Panda task (128 candidates, 13 capsules, float32, 2 threads)
+# so that its 12 x 12 and 36 x 36 maps peak at 0.6 GB of RSS (1.8 GB at the fused kernels'
+# BYTES_PER_CELL, no faster); an arm of more candidates than a 6R arm's 8 sizes its chunks by it
+# (`reference_bytes_per_cell`).
+REFERENCE_BYTES_PER_CANDIDATE = 6_000
+
+
 CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
 
 
@@ -460,10 +468,15 @@ def run_chunks(call: Callable[[Any], Any], items: Sequence[Any], in_flight: int 
             f.cancel()
 
 
-def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BUDGET) -> int:
+def rows_chunk(
+    n_phi: int,
+    n_devices: int | None = None,
+    budget: int = MEMORY_BUDGET,
+    bytes_per_cell: int = BYTES_PER_CELL,
+) -> int:
     """Rows per chunk: the largest multiple of the device count whose temporaries fit the budget."""
     n_dev = n_devices or len(jax.devices())
-    rows = max(1, budget // (BYTES_PER_CELL * max(n_phi, 1)))
+    rows = max(1, budget // (bytes_per_cell * max(n_phi, 1)))
     return max(n_dev, (rows // n_dev) * n_dev)
 
 
@@ -660,7 +673,7 @@ def compute_rows(
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
         # temporaries grow with the IK candidates (a Panda's 128 against 8): the budget's rows shrink so
-        budget_rows = rows_chunk(n_phi, n_dev, budget // host_threads() // candidate_scale(mm))
+        budget_rows = rows_chunk(n_phi, n_dev, budget // host_threads(), reference_bytes_per_cell(mm))
         need = max((len(idx) for idx, _ in todo), default=1)
         chunk = min(chunk, budget_rows, -(-bucket(need) // n_dev) * n_dev)
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
@@ -721,11 +734,13 @@ def compute_rows(
     return Rows(i, j, theta, codes, branch)
 
 
-def candidate_scale(mm: MapModel) -> int:
-    """How many times a 6R arm's 8 IK branches the robot's candidates per pose are (1 for 6R, 16 for a
-    Panda at 16 q7 samples): the factor of `BYTES_PER_CELL` for the reference per-cell path."""
+def reference_bytes_per_cell(mm: MapModel) -> int:
+    """Temporaries of one cell of the reference per-cell path: `BYTES_PER_CELL` for a 6R arm's 8 IK
+    branches (as the fused kernels), `REFERENCE_BYTES_PER_CANDIDATE` per candidate beyond (a Panda's
+    8·n_r)."""
     robot = mm.model.robot
-    return 1 if robot is None else max(1, -(-robot.ik_candidates // 8))
+    k = 8 if robot is None else robot.ik_candidates
+    return BYTES_PER_CELL if k <= 8 else k * REFERENCE_BYTES_PER_CANDIDATE
 
 
 def cells_kind(mm: MapModel) -> str:
