@@ -289,6 +289,21 @@ def test_override_bad_resolution_refused(tmp_path: Path, resolution: Any) -> Non
         task.with_overrides(resolution=resolution)
 
 
+@pytest.mark.parametrize("value", [0, 17, 2.5, "16", True, None])
+def test_bad_ik_samples_refused(tmp_path: Path, value: Any) -> None:
+    """``ik_samples`` (a 7-joint arm's q7 samples): an integer in 1..16, named with the fix."""
+    with pytest.raises(RegraspInputError, match="ik_samples") as info:
+        load_task(_write(tmp_path, _with(("ik_samples", value))))
+    assert "1..16" in str(info.value) and info.value.fix
+
+
+def test_ik_samples_round_trips(tmp_path: Path) -> None:
+    task = load_task(_write(tmp_path, _with(("ik_samples", 4))))
+    assert task.ik_samples == 4 and task.to_dict()["ik_samples"] == 4
+    assert task_from_dict(yaml.safe_load(yaml.safe_dump(task.to_dict())), file=task.file).ik_samples == 4
+    assert "ik_samples" not in load_task(_write(tmp_path, BASE)).to_dict()  # the default is not written
+
+
 @pytest.mark.parametrize("text", ["1,2", "a,b,c", "0.5,0,nan", "", "0.5;0;0.3"])
 def test_parse_table_point_refuses(text: str) -> None:
     with pytest.raises(RegraspInputError, match="--table-point") as info:
