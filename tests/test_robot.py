@@ -92,6 +92,17 @@ def test_puma_shoulder_height():
     assert float(robot.ik_params.b) == pytest.approx(0.15005, abs=1e-9)
 
 
+def test_a_6r_arm_has_8_candidates_of_6_joints(robot):
+    """The n-joint interface on a 6R arm: 6 joints, its family's name, K = 8 branches, shapes (K, 6)."""
+    assert robot.n_joints == 6 and robot.ik_candidates == 8
+    assert robot.ik_family == robot.ik_params.family and robot.ik_family in ("opw", "ur", "numeric")
+    T = np.asarray(robot.fk(np.full(6, 0.3)))
+    q, valid = robot.ik(T)
+    assert q.shape == (8, 6) and valid.shape == (8,) and robot.ik_margins(T).shape == (8,)
+    assert robot.link_frames(q[0]).shape == (7, 4, 4)
+    robot.require_six_joints()  # nothing to refuse
+
+
 def test_ik_params_is_a_pytree(robot):
     leaves = jax.tree_util.tree_leaves(robot.ik_params)
     assert len(leaves) == 16 and all(isinstance(x, jax.Array) for x in leaves)

@@ -1,5 +1,5 @@
-"""``Chain``: the constant kinematics of a serial chain of revolute joints (6 for the maps and plans, 7 for
-the Panda family), and its forward kinematics (JAX terms and numpy)."""
+"""``Chain``: the constant kinematics of a serial chain of revolute joints (6 or 7 for the maps, the 7R
+arms of the Panda family; 6 for the plans), and its forward kinematics (JAX terms and numpy)."""
 
 from __future__ import annotations
 
