@@ -41,6 +41,14 @@ MEMORY_BUDGET = 256 * 2**20  # bytes of per-cell temporaries a chunk may use (th
 BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` (float32, 8 branches)
 
 
+# Per IK candidate, what one cell of the reference predicate (`maps.reference.cell_codes`) holds in
+# memory, XLA's buffers counted: sized on the Panda task (128 candidates, 13 capsules, float32, 2 threads)
+# so that its 12 x 12 and 36 x 36 maps peak at 0.6 GB of RSS (1.8 GB at the fused kernels'
+# BYTES_PER_CELL, no faster); an arm of more candidates than a 6R arm's 8 sizes its chunks by it
+# (`reference_bytes_per_cell`).
+REFERENCE_BYTES_PER_CANDIDATE = 6_000
+
+
 CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
 
 
@@ -505,10 +513,15 @@ def run_chunks(call: Callable[[Any], Any], items: Sequence[Any], in_flight: int 
             f.cancel()
 
 
-def rows_chunk(n_phi: int, n_devices: int | None = None, budget: int = MEMORY_BUDGET) -> int:
+def rows_chunk(
+    n_phi: int,
+    n_devices: int | None = None,
+    budget: int = MEMORY_BUDGET,
+    bytes_per_cell: int = BYTES_PER_CELL,
+) -> int:
     """Rows per chunk: the largest multiple of the device count whose temporaries fit the budget."""
     n_dev = n_devices or len(jax.devices())
-    rows = max(1, budget // (BYTES_PER_CELL * max(n_phi, 1)))
+    rows = max(1, budget // (bytes_per_cell * max(n_phi, 1)))
     return max(n_dev, (rows // n_dev) * n_dev)
 
 
@@ -703,9 +716,11 @@ def compute_rows(
     chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
     if cells_kind(mm) == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
-        # two, not to the memory budget (a coarse map's budget chunk is thousands of rows)
+        # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
+        # temporaries grow with the IK candidates (a Panda's 128 against 8): the budget's rows shrink so
+        budget_rows = rows_chunk(n_phi, n_dev, budget // host_threads(), reference_bytes_per_cell(mm))
         need = max((len(idx) for idx, _ in todo), default=1)
-        chunk = min(chunk, -(-bucket(need) // n_dev) * n_dev)
+        chunk = min(chunk, budget_rows, -(-bucket(need) // n_dev) * n_dev)
     total = sum(math.ceil(len(idx) / chunk) for idx, _ in todo)
     bar = tqdm(total=total, desc=desc, unit="chunk", disable=not progress or total < 2, leave=False)
     close_rows: list[np.ndarray] = []
@@ -764,9 +779,19 @@ def compute_rows(
     return Rows(i, j, theta, codes, branch)
 
 
+def reference_bytes_per_cell(mm: MapModel) -> int:
+    """Temporaries of one cell of the reference per-cell path: `BYTES_PER_CELL` for a 6R arm's 8 IK
+    branches (as the fused kernels), `REFERENCE_BYTES_PER_CANDIDATE` per candidate beyond (a Panda's
+    8·n_r)."""
+    robot = mm.model.robot
+    k = 8 if robot is None else robot.ik_candidates
+    return BYTES_PER_CELL if k <= 8 else k * REFERENCE_BYTES_PER_CANDIDATE
+
+
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
-    solver) or "reference" (the reference predicate per cell)."""
+    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the Panda's
+    K = 8·n_r candidates, exact)."""
     if kernels_for(mm).tables.opw is not None:
         return "opw"
     robot = mm.model.robot
@@ -831,7 +856,7 @@ def layout_as(layout: Layout, dtype: Any) -> Layout:
 
 
 def flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Every IK branch of ONE flange pose (4, 4) in the root frame: q (n_branch, 6) rad, valid (n_branch,).
+    """Every IK candidate of ONE flange pose (4, 4) in the root frame: q (K, n_joints) rad, valid (K,).
 
     The robot's `ik_kernel` as a kernel of the model (kept between processes like the map's), not an
     eager call traced anew by every process.
