@@ -26,7 +26,7 @@ import traceback
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from regrasp_jax.apps.serve import IDLE_TIMEOUT_MIN, SERVED
 from regrasp_jax.apps.serve import forward as forward_to_server
@@ -914,7 +914,7 @@ def main(argv: Sequence[str] | None = None, *, forward: bool = True) -> int:
         return EXIT_BROKEN_PIPE
 
 
-def run() -> None:
+def run() -> NoReturn:
     """The ``regrasp`` console script: `main`, then an exit without the interpreter's teardown.
 
     Everything a command writes is on disk (and fsynced) when `main` returns. The interpreter's own

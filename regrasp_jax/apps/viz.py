@@ -276,8 +276,8 @@ def map_table_figure(
     # Axis units are inches, y downwards, so cell (i, j) sits at row i, column j like a printed table.
     ax.set_axis_off()
     fractions = fmap.grid.mean(axis=(2, 3)) if fmap.rejected_by.size else np.zeros((n_grasp, n_place))
-    # One image for the whole table (drawing 50 images took 0.2 s of a warm `regrasp map`), laid out in
-    # pixels of _CELL_PIXELS per cell side; the gaps stay transparent.
+    # One image for the whole table (one resampling when drawn, not one per pair), laid out in pixels
+    # of _CELL_PIXELS per cell side; the gaps stay transparent.
     ppi = _CELL_PIXELS / cell
     canvas = np.zeros((round(grid_h * ppi), round(grid_w * ppi), 4))
     feasible_frames, hatched = [], []

@@ -717,7 +717,7 @@ def compute_rows(
     if cells_kind(mm) == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
-        # temporaries grow with the IK candidates (a Panda's 128 against 8): the budget's rows shrink so
+        # temporaries grow with the IK candidates (a Panda's 128 against 8), and its rows shrink with them
         budget_rows = rows_chunk(n_phi, n_dev, budget // host_threads(), reference_bytes_per_cell(mm))
         need = max((len(idx) for idx, _ in todo), default=1)
         chunk = min(chunk, budget_rows, -(-bucket(need) // n_dev) * n_dev)
