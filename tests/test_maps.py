@@ -635,3 +635,32 @@ def test_a_float64_kernel_compiled_where_float64_is_off_takes_float64():
         compiled = pool.submit(in_thread).result()
     out = compiled(jnp.full(3, 1.0 + 1e-12, dtype=jnp.float64))
     assert out.dtype == jnp.float64 and float(out[0]) == 2.0 + 2e-12
+
+
+def test_a_caller_waiting_for_a_running_job_runs_the_jobs_queued_behind_it() -> None:
+    """`driver.Job`: while its job runs in the compile thread, the caller runs the queued ones; their
+    errors are their own callers', not the waiting caller's."""
+    import threading
+
+    started, release = threading.Event(), threading.Event()
+    busy = driver.in_background(lambda: (started.set(), release.wait(60))[1])
+    assert started.wait(60)  # the compile thread is busy with it
+    ran_in: list[str] = []
+
+    def failing():
+        ran_in.append(threading.current_thread().name)
+        raise ValueError("its own error")
+
+    def releasing():
+        ran_in.append(threading.current_thread().name)
+        release.set()
+        return 5
+
+    bad = driver.in_background(failing)
+    good = driver.in_background(releasing)
+    assert busy.result() is True  # ran both queued jobs meanwhile, the second released it
+    here = threading.current_thread().name
+    assert ran_in == [here, here]
+    assert good.result() == 5
+    with pytest.raises(ValueError, match="its own error"):
+        bad.result()
