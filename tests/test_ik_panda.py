@@ -21,6 +21,7 @@ import pytorch_kinematics.transforms as pk_tf
 import pytorch_kinematics.transforms.transform3d as pk_t3
 import pytorch_kinematics.urdf as pk_urdf
 import torch
+from franka import FLANGE_D, FRANKA_DH
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -34,17 +35,6 @@ from regrasp_jax.resources import robots_dir
 from regrasp_jax.tolerances import IK_POS_TOL_F32, IK_ROT_TOL_F32
 
 PANDA = robots_dir() / "panda.urdf"
-# Franka Control Interface docs: the modified (Craig) DH table (a, d, α) of joints 1-7 and the flange (m, rad)
-FRANKA_DH = [
-    (0.0, 0.333, 0.0),
-    (0.0, 0.0, -math.pi / 2),
-    (0.0, 0.316, math.pi / 2),
-    (0.0825, 0.0, math.pi / 2),
-    (-0.0825, 0.384, -math.pi / 2),
-    (0.0, 0.0, math.pi / 2),
-    (0.088, 0.0, math.pi / 2),
-]
-FLANGE_D = 0.107
 # A Panda-like arm of other numbers: every length changed, an offset d4 = 0.02 m along axis 4 (the Panda
 # has none: it makes |W − S| depend on q4 through an out-of-plane part) and a4 ≠ −a3 (the wrist point is
 # not above the shoulder at q = 0)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from franka import FLANGE_D, FRANKA_DH
 
 from regrasp_jax.apps.cli import main
 from regrasp_jax.kinematics.panda import panda_candidates
@@ -36,18 +37,7 @@ TASK = Path(__file__).resolve().parent.parent / "scripts" / "tasks" / "panda_dem
 N = 12  # map resolution (ϑ and φ)
 N_R = 16  # the task's ik_samples: 8 branches at 16 q7 samples
 PER_CODE = 60  # sampled cells of each code the map gives (all of them where there are fewer)
-# Franka Control Interface docs: the modified (Craig) DH table (a, d, α) of joints 1-7 (m, rad); the
-# flange is 0.107 m along joint 7's z, and tool0 (the gripper's mount) is turned by −π/4 about it
-FRANKA_DH = [
-    (0.0, 0.333, 0.0),
-    (0.0, 0.0, -math.pi / 2),
-    (0.0, 0.316, math.pi / 2),
-    (0.0825, 0.0, math.pi / 2),
-    (-0.0825, 0.384, -math.pi / 2),
-    (0.0, 0.0, math.pi / 2),
-    (0.088, 0.0, math.pi / 2),
-]
-FLANGE_D = 0.107
+# tool0 (the gripper's mount) is turned by −π/4 about the flange (tests/franka.py: Franka's DH table)
 FK_TOL = 1e-9  # m and rotation entries: float64 closed form, exact for this URDF
 # m: a margin this close to 0 is decided by round-off (two code paths; some are 0 by construction, e.g.
 # the flange's capsule exactly the clearance above the table for every q7): such cells are not compared
