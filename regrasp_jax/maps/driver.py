@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import contextlib
 import functools
 import hashlib
 import math
@@ -955,12 +956,13 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> Job:
 
 
 def aot_compile(fn: Any, args: Sequence[Any], dtype: Any) -> Any:
-    """``fn.lower(*args).compile()`` with float64 on exactly when ``dtype`` is 64-bit.
+    """``fn.lower(*args).compile()``, with float64 on when ``dtype`` is 64-bit (else as the thread has it).
 
     x64 is a thread-local JAX setting, and the compile thread has the global one: a float64 signature
     lowered there without it becomes float32, and the float64 caller's calls are refused.
     """
-    with jax.enable_x64(jnp.dtype(dtype).itemsize == 8):
+    wide = jnp.dtype(dtype).itemsize == 8
+    with jax.enable_x64(True) if wide else contextlib.nullcontext():
         return fn.lower(*args).compile()
 
 
