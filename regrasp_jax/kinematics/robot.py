@@ -73,11 +73,7 @@ class Robot(ArmDescription):
     def require_six_joints(self, what: str = "plans") -> None:
         """Refuse, with `RegraspInputError`, what needs a plan's 6-joint vectors on a 7-joint arm."""
         if self.n_joints != 6:
-            raise RegraspInputError(
-                f"{self.n_joints}-joint {what} are not supported yet; `regrasp map` works",
-                file=self.source,
-                fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
-            )
+            raise _plans_refused(self.n_joints, what, self.source)
 
     @property
     def n_capsule(self) -> int:
@@ -170,11 +166,16 @@ def require_six_joint_arm(path_or_builtin: str | Path, what: str = "plans") -> N
     `load_robot`'s to refuse."""
     n = chain_joint_count(path_or_builtin)
     if n == 7:
-        raise RegraspInputError(
-            f"7-joint {what} are not supported yet; `regrasp map` works",
-            file=str(path_or_builtin),
-            fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
-        )
+        raise _plans_refused(n, what, str(path_or_builtin))
+
+
+def _plans_refused(n_joints: int, what: str, file: Any) -> RegraspInputError:
+    """The one refusal of what needs a plan's 6-joint vectors on an arm of ``n_joints``."""
+    return RegraspInputError(
+        f"{n_joints}-joint {what} are not supported yet; `regrasp map` works",
+        file=file,
+        fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
+    )
 
 
 def load_robot(
