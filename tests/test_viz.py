@@ -12,8 +12,9 @@ import matplotlib.colors as mcolors
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from matplotlib.patches import Rectangle
 
-from regrasp_jax.apps import viz
+from regrasp_jax.apps import map_picture, viz
 from regrasp_jax.maps import grid
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
@@ -107,25 +108,19 @@ def test_feasible_colour_differs_from_every_other_code():
         assert not np.allclose(colours[0], colours[c]), mtypes.REJECTED_BY_NAMES[c]
     # Codes this module does not know still get a colour (a newer map file must not crash the picture).
     assert viz.code_colours(12).shape == (12, 4)
-    assert mcolors.to_hex(colours[0]) == viz.REJECTED_BY_COLOURS[0]
+    # matplotlib reads the hex colours as map_picture does
+    np.testing.assert_allclose(colours, [mcolors.to_rgba(c) for c in viz.REJECTED_BY_COLOURS])
 
 
-def test_map_table_figure(fmap, model, tmp_path):
+def test_map_table_figure_shows_the_map_picture(fmap, model, tmp_path):
+    """The notebook figure is `map_picture.map_table_image`, pixel for pixel, at its own size."""
     fig = viz.map_table_figure(fmap, model.grasps, model.placements)
     assert _n_axes(fig) == 1
-    texts = [t.get_text() for t in fig.axes[0].texts]
-    assert any(t.startswith("G0") for t in texts) and any(t.startswith("P0") for t in texts)
-    n_grasp, n_place = fmap.shape[:2]
-    # One fraction label per cell.
-    assert sum(t.endswith("%") for t in texts) == n_grasp * n_place
+    image = np.asarray(map_picture.map_table_image(fmap, model.grasps, model.placements))
+    np.testing.assert_allclose(fig.get_size_inches() * viz.SAVE_DPI, image.shape[1::-1])
+    shown = fig.axes[0].images[0].get_array()
+    np.testing.assert_array_equal(np.asarray(shown), image)
     _saved(fig, tmp_path, "table.png")
-
-
-def test_map_table_figure_truncates(fmap, tmp_path):
-    fig = viz.map_table_figure(fmap, max_rows=3, max_cols=2)
-    assert sum(t.get_text().endswith("%") for t in fig.axes[0].texts) == 6
-    assert "first 3 × 2" in fig.get_suptitle()
-    _saved(fig, tmp_path, "table_small.png")
 
 
 def test_pair_heatmap_figure(fmap, model, tmp_path):
@@ -229,11 +224,16 @@ def _savefig_tight(fig) -> bytes:
 
 def test_png_bytes_is_savefigs_tight_crop(fmap):
     """One render, cropped: the picture savefig(bbox_inches="tight") draws, to a pixel of the crop."""
-    fig = viz.map_table_figure(fmap)
+    fig = plt.figure(figsize=(5, 4))
+    ax = fig.add_axes((0.15, 0.2, 0.7, 0.65))
+    ax.imshow(viz.code_image(fmap.rejected_by[0, 2], viz.code_colours()), interpolation="nearest")
+    ax.add_patch(Rectangle((3, 3), 20, 20, hatch="////", facecolor="none", edgecolor="#7a7a7a"))
+    ax.set_title("a title over a map")
+    fig.text(0.5, 0.05, "a caption under it", ha="center")
     ours, theirs = _png(viz.png_bytes(fig)), _png(_savefig_tight(fig))
     plt.close(fig)
-    # the crop's edges are rounded to whole pixels on each side: at most one row or column apart
-    assert all(abs(a - b) <= 1 for a, b in zip(ours.shape[:2], theirs.shape[:2], strict=True))
+    # each edge of the crop is rounded outwards to a whole pixel: at most one pixel per side
+    assert all(abs(a - b) <= 2 for a, b in zip(ours.shape[:2], theirs.shape[:2], strict=True))
     # savefig's tight render shifts the figure by a fraction of a pixel, so images and hatching snap
     # up to 2 px apart: compare 8-pixel block means (a crop 20 px off differs by 19 levels here)
     h, w = (min(ours.shape[k], theirs.shape[k]) // 8 * 8 for k in (0, 1))

@@ -89,6 +89,14 @@ def _cache_args(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _save_table(fmap: Any, model: Any, path: Path) -> str:
+    """Write the grasp-placement table picture of a map (`apps.map_picture`: no matplotlib), atomically."""
+    from regrasp_jax.apps.map_picture import map_table_image, png
+    from regrasp_jax.files import atomic_write_bytes
+
+    return str(atomic_write_bytes(path, png(map_table_image(fmap, model.grasps, model.placements))))
+
+
 def _viz() -> Any:
     """The pictures module, drawing off-screen."""
     import matplotlib
@@ -213,10 +221,9 @@ def cmd_map(args: argparse.Namespace) -> int:
     write_part_file(prep.model)  # everything is computed and checked: the outputs follow
     files = {"map": str(atomic_save_npz(out / "map.npz", prep.map_arrays()))}
     if not args.no_pictures:
-        viz = _viz()
-        fig = viz.map_table_figure(prep.fmap, prep.model.grasps, prep.model.placements)
-        files["table"] = str(viz.save(fig, out / "map_table.png"))
+        files["table"] = _save_table(prep.fmap, prep.model, out / "map_table.png")
     for i, j in pairs:
+        viz = _viz()
         files[f"pair_{i}_{j}"] = str(
             viz.save(viz.pair_heatmap_figure(prep.fmap, i, j), out / f"pair_G{i}_P{j}.png")
         )
@@ -289,8 +296,7 @@ def cmd_layout(args: argparse.Namespace) -> int:
             moved = task.with_overrides(table_point=report[label]["table_point"])
             mm = mtypes.map_model(load_model(moved, object_dir=out))
             fmap = grid.compute_map(mm, mtypes.layout_of(mm.model), *resolution, progress=False)
-            fig = viz.map_table_figure(fmap, mm.model.grasps, mm.model.placements)
-            files[f"table_{label}"] = str(viz.save(fig, out / f"layout_table_{label}.png"))
+            files[f"table_{label}"] = _save_table(fmap, mm.model, out / f"layout_table_{label}.png")
         report["files"] = files
     public = {k: v for k, v in report.items() if k not in ("grid", "path", "resolution")}
     if args.json:
@@ -550,9 +556,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         viz.save(viz.placements_figure(model.geometry, model.placements), out / "placements.png")
     )
     files["map"] = str(atomic_save_npz(out / "map.npz", prep.map_arrays()))
-    files["map_table"] = str(
-        viz.save(viz.map_table_figure(prep.fmap, model.grasps, model.placements), out / "map_table.png")
-    )
+    files["map_table"] = _save_table(prep.fmap, model, out / "map_table.png")
     print(
         f"  {model.grasps.n_grasp} grasp classes, {model.placements.n_place} placements, map "
         f"{task.n_theta} x {task.n_phi}: {100 * prep.fmap.grid.mean():.1f} % feasible"
@@ -687,7 +691,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(
                 "--no-pictures",
                 action="store_true",
-                help="write map.npz only (no map_table.png: about a second less)",
+                help="write map.npz only (no map_table.png)",
             )
         if name == "layout":
             p.add_argument(

@@ -29,6 +29,7 @@ import viser
 import viser.transforms as vtf
 from jaxtyping import Float, Int
 
+from regrasp_jax.apps.map_picture import code_colours, code_name
 from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.frames import pose_matrix
 from regrasp_jax.kinematics.robot import Robot, require_six_joint_arm
@@ -96,12 +97,12 @@ class CellView:
     @property
     def verdict(self) -> str:
         """The map's verdict: ``feasible`` or the first rejecting constraint (`maps.types.REJECTED_BY_NAMES`)."""
-        return _code_name(self.code)
+        return code_name(self.code)
 
     @property
     def branch_verdict(self) -> str:
         """The verdict of the branch shown."""
-        return _code_name(self.branch_code)
+        return code_name(self.branch_code)
 
 
 @dataclass(frozen=True)
@@ -113,11 +114,6 @@ class Update:
     regrasps: int | None
     feasible_fraction: float
     seconds: dict[str, float]
-
-
-def _code_name(code: int) -> str:
-    names = mtypes.REJECTED_BY_NAMES
-    return names[code] if 0 <= code < len(names) else f"code {code}"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -265,8 +261,7 @@ def _capsule_gaps(mm: mtypes.MapModel, layout: mtypes.Layout, q, T_world_object,
 
 
 def code_rgb() -> Int[np.ndarray, "n_code 3"]:
-    """uint8 RGB of every `rejected_by` code, the colours of the map pictures (`apps.viz.code_colours`)."""
-    from regrasp_jax.apps.viz import code_colours
+    """uint8 RGB of every `rejected_by` code, the colours of the map pictures (`apps.map_picture.code_colours`)."""
 
     return np.round(255 * code_colours(len(mtypes.REJECTED_BY_NAMES))[:, :3]).astype(np.uint8)
 

@@ -17,20 +17,31 @@ import matplotlib.pyplot as plt
 import numpy as np
 import PIL.Image
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Patch, Rectangle
+from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d import Axes3D
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from regrasp_jax.apps.map_picture import (
+    DPI,
+    REJECTED_BY_COLOURS,
+    code_colours,
+    code_image,
+    code_name,
+    grasp_label,
+    legend_entries,
+    map_colours,
+    map_table_image,
+    percent,
+    place_label,
+)
 from regrasp_jax.files import atomic_write_bytes
 from regrasp_jax.geometry.grasps import GraspClasses
 from regrasp_jax.geometry.mesh import ObjectGeometry
 from regrasp_jax.geometry.placements import PlacementClasses
 from regrasp_jax.maps.grid import FeasibilityMap
-from regrasp_jax.maps.types import REJECTED_BY_NAMES
 from regrasp_jax.model import Model
 
 PART_COLOUR = "#b8c4d6"
@@ -153,97 +164,13 @@ def placements_figure(geometry: ObjectGeometry, placements: PlacementClasses) ->
 # --------------------------------------------------------------------------------------------------
 # Feasibility maps: one fixed colour per `rejected_by` code, so every picture reads the same way.
 
-# Feasible is the one saturated colour; the reasons are muted so that the eye goes to what works.
-REJECTED_BY_COLOURS = (
-    "#1a9641",  # feasible
-    "#9db7d5",  # hand-object
-    "#cbb5dc",  # contact-area
-    "#e8d6a6",  # hand-table
-    "#e2a2a2",  # ik
-    "#b8a082",  # arm-table
-    "#a3d3ca",  # hand-obstacle
-    "#8e8e8e",  # arm-obstacle
-)
-_UNKNOWN_CODE_COLOUR = "#4d4d4d"  # a code this module does not know (a newer map file)
-_NO_FEASIBLE_EDGE = "#7a7a7a"
-_FEASIBLE_EDGE = "#0b4d22"
-_CELL_PIXELS = 90  # display resolution of one table cell; finer maps are block-reduced to this
-
-
-def code_colours(n_codes: int | None = None) -> np.ndarray:
-    """RGBA (n_codes, 4) of the `rejected_by` codes 0..n_codes−1 (code 0 = feasible, strong green)."""
-    n = len(REJECTED_BY_COLOURS) if n_codes is None else int(n_codes)
-    names = [
-        REJECTED_BY_COLOURS[c] if c < len(REJECTED_BY_COLOURS) else _UNKNOWN_CODE_COLOUR for c in range(n)
-    ]
-    return np.array([matplotlib.colors.to_rgba(c) for c in names])
-
-
-def _code_name(c: int) -> str:
-    return REJECTED_BY_NAMES[c] if c < len(REJECTED_BY_NAMES) else f"code {c}"
-
-
-def _reduce_codes(codes: np.ndarray, max_pixels: int) -> np.ndarray:
-    """Block-reduce a (n_theta, n_phi) code grid to at most ``max_pixels`` per axis.
-
-    A block is shown feasible when any of its cells is (a narrow feasible band is what the planner
-    uses, so it must not vanish at display size), else by its most frequent rejection code.
-    """
-    fa = max(1, math.ceil(codes.shape[0] / max_pixels))
-    fb = max(1, math.ceil(codes.shape[1] / max_pixels))
-    if fa == 1 and fb == 1:
-        return codes
-    na, nb = math.ceil(codes.shape[0] / fa), math.ceil(codes.shape[1] / fb)
-    # Pad by repeating the edge so that partial blocks vote with their own cells only.
-    padded = np.pad(codes, ((0, na * fa - codes.shape[0]), (0, nb * fb - codes.shape[1])), mode="edge")
-    blocks = padded.reshape(na, fa, nb, fb).transpose(0, 2, 1, 3).reshape(na, nb, fa * fb)
-    n_codes = int(codes.max()) + 1
-    counts = np.stack([(blocks == c).sum(axis=-1) for c in range(n_codes)], axis=-1)
-    out = np.argmax(counts[..., 1:], axis=-1).astype(codes.dtype) + 1 if n_codes > 1 else np.zeros((na, nb))
-    return np.where(counts[..., 0] > 0, 0, out).astype(codes.dtype)
-
-
-def _code_image(codes: np.ndarray, colours: np.ndarray, max_pixels: int | None = None) -> np.ndarray:
-    """RGBA image (n_phi, n_theta, 4) of a (n_theta, n_phi) code grid: ϑ to the right, φ upwards."""
-    c = codes if max_pixels is None else _reduce_codes(codes, max_pixels)
-    c = np.minimum(c.astype(np.int64), len(colours) - 1)
-    return colours[c.T]
-
-
-def _map_colours(fmap: FeasibilityMap) -> np.ndarray:
-    top = int(fmap.rejected_by.max()) + 1 if fmap.rejected_by.size else 1
-    return code_colours(max(len(REJECTED_BY_COLOURS), top))
-
 
 def _legend_handles(rejected_by: np.ndarray, colours: np.ndarray) -> list[Patch]:
     """One legend entry per code, labelled with its share of ``rejected_by``; every known code is listed."""
-    total = max(rejected_by.size, 1)
-    counts = np.bincount(rejected_by.ravel().astype(np.int64), minlength=len(colours))
-    handles = []
-    for c in range(len(colours)):
-        label = f"{_code_name(c)}  {_percent(counts[c] / total)}"
-        handles.append(Patch(facecolor=colours[c], edgecolor="#333333", linewidth=0.5, label=label))
-    return handles
-
-
-def _percent(f: float) -> str:
-    if f <= 0:
-        return "0%"
-    if f < 0.01:
-        return f"{100 * f:.1f}%"
-    return f"{100 * f:.0f}%"
-
-
-def _grasp_label(fmap: FeasibilityMap, grasps: GraspClasses | None, i: int) -> str:
-    width = f"w = {1000 * float(fmap.widths[i]):.0f} mm"
-    kind = grasps.kinds[i] if grasps is not None and i < len(grasps.kinds) else ""
-    return f"G{i} {kind}\n{width}" if kind else f"G{i}\n{width}"
-
-
-def _place_label(placements: PlacementClasses | None, j: int) -> str:
-    if placements is None or j >= placements.n_place:
-        return f"P{j}"
-    return f"P{j}\nmargin {1000 * float(placements.stability_margin[j]):.0f} mm"
+    return [
+        Patch(facecolor=colours[c], edgecolor="#333333", linewidth=0.5, label=label)
+        for c, label in legend_entries(rejected_by, len(colours))
+    ]
 
 
 def map_table_figure(
@@ -253,103 +180,16 @@ def map_table_figure(
     max_rows: int = 30,
     max_cols: int = 12,
 ) -> Figure:
-    """The grasp-placement table (the paper's Figure 5): a (ϑ, φ) picture per pair (G_i, P_j).
+    """`apps.map_picture.map_table_image` (the paper's Figure 5) as a figure, at its own pixel size.
 
-    Rows are grasp classes, columns placement classes; each cell shows ``fmap.rejected_by[i, j]``
-    (n_theta, n_phi) with ϑ to the right and φ upwards (both 0..360°), coloured by the reason a cell
-    fails, with the pair's feasible fraction under it. Pairs with no feasible cell are greyed and
-    hatched. At most ``max_rows`` × ``max_cols`` pairs are drawn (the first classes).
+    The table is drawn by `apps.map_picture` (what `regrasp map` writes); here it is shown in one
+    axis-free matplotlib figure, for notebooks.
     """
-    n_grasp, n_place = fmap.shape[0], fmap.shape[1]
-    rows, cols = min(n_grasp, max_rows), min(n_place, max_cols)
-    colours = _map_colours(fmap)
-    cell, gap_x, gap_y = 0.8, 0.12, 0.32  # inches: cell side, gap between columns / rows (fraction text)
-    label_w, header_h, legend_h = 1.45, 1.1, 1.0
-    grid_w = max(cols, 1) * (cell + gap_x)
-    grid_h = max(rows, 1) * (cell + gap_y)
-    fig_w, fig_h = label_w + grid_w + 0.3, header_h + grid_h + legend_h
-    fig = plt.figure(figsize=(max(fig_w, 7.5), fig_h))
-    left = label_w + 0.5 * (fig.get_figwidth() - fig_w)  # centred when the title makes the page wider
-    ax = fig.add_axes(
-        (left / fig.get_figwidth(), legend_h / fig_h, grid_w / fig.get_figwidth(), grid_h / fig_h)
-    )
-    # Axis units are inches, y downwards, so cell (i, j) sits at row i, column j like a printed table.
+    image = map_table_image(fmap, grasps, placements, max_rows, max_cols)
+    fig = plt.figure(figsize=(image.width / DPI, image.height / DPI), dpi=DPI)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.set_axis_off()
-    fractions = fmap.grid.mean(axis=(2, 3)) if fmap.rejected_by.size else np.zeros((n_grasp, n_place))
-    # One image for the whole table (one resampling when drawn, not one per pair), laid out in pixels
-    # of _CELL_PIXELS per cell side; the gaps stay transparent.
-    ppi = _CELL_PIXELS / cell
-    canvas = np.zeros((round(grid_h * ppi), round(grid_w * ppi), 4))
-    feasible_frames, hatched = [], []
-    for i in range(rows):
-        y0 = i * (cell + gap_y)
-        ax.text(-0.1, y0 + 0.5 * cell, _grasp_label(fmap, grasps, i), ha="right", va="center", fontsize=8)
-        for j in range(cols):
-            x0 = j * (cell + gap_x)
-            img = _code_image(fmap.rejected_by[i, j], colours, _CELL_PIXELS)[::-1]  # φ upwards
-            rows_px = (np.arange(_CELL_PIXELS) * img.shape[0]) // _CELL_PIXELS
-            cols_px = (np.arange(_CELL_PIXELS) * img.shape[1]) // _CELL_PIXELS
-            block = img[rows_px][:, cols_px]
-            f = float(fractions[i, j])
-            if f > 0:
-                feasible_frames.append(Rectangle((x0, y0), cell, cell))
-                style: dict[str, Any] = {"color": _FEASIBLE_EDGE, "fontweight": "bold"}
-            else:
-                block = 0.55 * block + 0.45  # greyed: 45 % white over it
-                hatched.append(Rectangle((x0, y0), cell, cell))
-                style = {"color": "#777777"}
-            py, px = round(y0 * ppi), round(x0 * ppi)
-            canvas[py : py + _CELL_PIXELS, px : px + _CELL_PIXELS] = block
-            ax.text(
-                x0 + 0.5 * cell, y0 + cell + 0.04, _percent(f), ha="center", va="top", fontsize=7, **style
-            )
-    height, width = canvas.shape[0] / ppi, canvas.shape[1] / ppi
-    ax.imshow(canvas, extent=(0, width, height, 0), origin="upper", interpolation="nearest")
-    ax.add_collection(
-        PatchCollection(feasible_frames, facecolor="none", edgecolor=_FEASIBLE_EDGE, linewidth=1.2)
-    )
-    ax.add_collection(
-        PatchCollection(hatched, facecolor="none", hatch="////", edgecolor=_NO_FEASIBLE_EDGE, linewidth=0.6)
-    )
-    # imshow rescales the view to each image; put the whole table back in view.
-    ax.set_xlim(0, grid_w)
-    ax.set_ylim(grid_h, 0)
-    for j in range(cols):
-        x0 = j * (cell + gap_x)
-        ax.text(x0 + 0.5 * cell, -0.08, _place_label(placements, j), ha="center", va="bottom", fontsize=8)
-    shown = (
-        ""
-        if (rows, cols) == (n_grasp, n_place)
-        else f" (first {rows} × {cols} of {n_grasp} × {n_place} shown)"
-    )
-    total = float(fmap.grid.mean()) if fmap.rejected_by.size else 0.0
-    fig.suptitle(
-        f"Grasp-placement table: {n_grasp} grasp classes × {n_place} placements{shown}, "
-        f"{_percent(total)} of all (ϑ, φ) feasible",
-        fontsize=11,
-        y=1 - 0.08 / fig_h,
-        va="top",
-    )
-    fig.text(
-        0.5,
-        1 - 0.36 / fig_h,
-        "each cell: grasp angle ϑ 0→360° left to right, table rotation φ 0→360° bottom to top\n"
-        "number under a cell = its feasible fraction; hatched = the pair has no feasible (ϑ, φ)",
-        ha="center",
-        va="top",
-        fontsize=8,
-        color="#444444",
-    )
-    fig.legend(
-        handles=_legend_handles(fmap.rejected_by, colours),
-        loc="lower center",
-        bbox_to_anchor=(0.5, 0.05 / fig_h),
-        ncol=4,
-        fontsize=8,
-        frameon=False,
-        title="colour = first constraint that rejects the cell (share of the whole map)",
-        title_fontsize=8,
-    )
+    ax.imshow(np.asarray(image), interpolation="nearest")
     return fig
 
 
@@ -365,7 +205,7 @@ def pair_heatmap_figure(
     ``fmap.rejected_by[i, j]`` is (n_theta, n_phi); ``grasps``/``placements`` only add labels.
     """
     codes = fmap.rejected_by[i, j]  # (n_theta, n_phi)
-    colours = _map_colours(fmap)
+    colours = map_colours(fmap)
     theta, phi = np.degrees(fmap.theta), np.degrees(fmap.phi)
     dt = 360.0 / max(len(theta), 1)
     dp = 360.0 / max(len(phi), 1)
@@ -376,7 +216,7 @@ def pair_heatmap_figure(
     fig, ax = plt.subplots(figsize=(8.8, 6.2))
     if codes.size:
         ax.imshow(
-            _code_image(codes, colours), extent=extent, origin="lower", interpolation="nearest", aspect="auto"
+            code_image(codes, colours), extent=extent, origin="lower", interpolation="nearest", aspect="auto"
         )
     ax.set_xlabel("ϑ (deg), grasp angle about w_i")
     ax.set_ylabel("φ (deg), rotation about the vertical")
@@ -387,10 +227,10 @@ def pair_heatmap_figure(
     ax.set_ylim(0 - dp / 2, 360 - dp / 2)
     ax.set_aspect("equal")
     frac = float((codes == 0).mean()) if codes.size else 0.0
-    g_label = _grasp_label(fmap, grasps, i).replace("\n", ", ")
-    p_label = _place_label(placements, j).replace("\n", ", ")
+    g_label = grasp_label(fmap, grasps, i).replace("\n", ", ")
+    p_label = place_label(placements, j).replace("\n", ", ")
     ax.set_title(
-        f"G{i} × P{j}: {_percent(frac)} of (ϑ, φ) feasible  ({codes.shape[0]} × {codes.shape[1]} samples)\n"
+        f"G{i} × P{j}: {percent(frac)} of (ϑ, φ) feasible  ({codes.shape[0]} × {codes.shape[1]} samples)\n"
         f"{g_label};  {p_label}",
         fontsize=11,
     )
@@ -408,11 +248,11 @@ def pair_heatmap_figure(
 
 def map_summary_figure(fmap: FeasibilityMap) -> Figure:
     """Bar chart: the share of all map cells (n_grasp·n_place·n_theta·n_phi) per ``rejected_by`` code."""
-    colours = _map_colours(fmap)
+    colours = map_colours(fmap)
     total = max(fmap.rejected_by.size, 1)
     counts = np.bincount(fmap.rejected_by.ravel().astype(np.int64), minlength=len(colours))
     shares = counts / total
-    names = [_code_name(c) for c in range(len(colours))]
+    names = [code_name(c) for c in range(len(colours))]
     fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(names) + 1.2))
     y = np.arange(len(names))
     ax.barh(y, 100 * shares, color=colours, edgecolor="#333333", linewidth=0.5)
@@ -421,7 +261,7 @@ def map_summary_figure(fmap: FeasibilityMap) -> Figure:
     ax.set_xlim(0, 105)
     ax.set_xlabel("share of all (G_i, P_j, ϑ, φ) cells (%)")
     for k, s in enumerate(shares):
-        ax.text(100 * s + 1, k, f"{_percent(float(s))}  ({counts[k]:,})", va="center", fontsize=8)
+        ax.text(100 * s + 1, k, f"{percent(float(s))}  ({counts[k]:,})", va="center", fontsize=8)
     g, p, t, f = fmap.shape
     ax.set_title(f"Why cells fail: {g} grasps × {p} placements × {t} ϑ × {f} φ", fontsize=10)
     ax.spines[["top", "right"]].set_visible(False)
@@ -814,7 +654,7 @@ def save(fig: Figure, path: Path) -> Path:
     return atomic_write_bytes(Path(path), png)
 
 
-SAVE_DPI = 110
+SAVE_DPI = DPI  # every saved picture at the map table's scale
 PAD_INCHES = 0.1  # around the drawn content, as savefig(bbox_inches="tight")'s default
 
 
@@ -822,7 +662,7 @@ def png_bytes(fig: Figure) -> bytes:
     """PNG of a figure cropped to what it draws, as ``savefig(bbox_inches="tight")`` but rendered once.
 
     savefig's tight crop draws the figure twice (once to measure it); here it is drawn once and the
-    pixels are cropped. That was 0.1 s of the 0.35 s a map table took to save, and zlib level 1 (PNG
+    pixels are cropped. That was 0.1 s of the 0.35 s a large figure took to save, and zlib level 1 (PNG
     is lossless at any level) another 0.05 s. Content reaching beyond the figure's edges, which only
     a canvas larger than the figure could hold, goes through savefig as before.
     """
