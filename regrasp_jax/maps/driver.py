@@ -82,13 +82,21 @@ _CPU_COMPILER_OPTIONS: dict[str, Any] = {
     "xla_cpu_experimental_ynn_fusion_type": "",
     "xla_cpu_use_fusion_emitters": False,
 }
+# A kernel that runs on a few cells or poses per call (a plan's margins and IK, a situation's few
+# thousand (class, ϑ) pairs) is waited for while it compiles, not while it runs. Without LLVM's
+# optimisation passes it compiles 2-3x faster (one process: `cell_margins` 0.40 against 0.77 s, the
+# situation kernel 0.61 against 1.64 s), and runs up to 2.5x slower (the situation: 0.97 against
+# 0.39 s for 4096 pairs, once per situation), which a first plan gains back.
+_QUICK_COMPILE_OPTIONS: dict[str, Any] = {"xla_backend_optimization_level": 0}
 
 
 @functools.cache
-def _known_cpu_options() -> tuple[tuple[str, Any], ...]:
-    """The options of `_CPU_COMPILER_OPTIONS` this jaxlib has (it refuses a compile with any other)."""
+def _known_cpu_options(quick: bool = False) -> tuple[tuple[str, Any], ...]:
+    """The options of `_CPU_COMPILER_OPTIONS` (and ``quick``: `_QUICK_COMPILE_OPTIONS`) this jaxlib
+    has (it refuses a compile with any other)."""
     known = []
-    for name, value in _CPU_COMPILER_OPTIONS.items():
+    wanted = {**_CPU_COMPILER_OPTIONS, **(_QUICK_COMPILE_OPTIONS if quick else {})}
+    for name, value in wanted.items():
         try:
             jax.jit(lambda x: x + 1, compiler_options={name: value}).lower(np.float32(1)).compile()
         except Exception:  # "No such compile option": an older or newer jaxlib
@@ -97,9 +105,13 @@ def _known_cpu_options() -> tuple[tuple[str, Any], ...]:
     return tuple(known)
 
 
-def compiler_options() -> dict[str, Any] | None:
-    """XLA options of every kernel of the package (the map's, the motions', the layout's); None off CPU."""
-    return dict(_known_cpu_options()) if jax.default_backend() == "cpu" else None
+def compiler_options(quick: bool = False) -> dict[str, Any] | None:
+    """XLA options of every kernel of the package (the map's, the motions', the layout's); None off CPU.
+
+    ``quick``: for a kernel that runs on a few inputs per call, compiled without LLVM's optimisation
+    passes (see `_QUICK_COMPILE_OPTIONS`).
+    """
+    return dict(_known_cpu_options(quick)) if jax.default_backend() == "cpu" else None
 
 
 class KernelCache:
@@ -146,8 +158,10 @@ class KernelCache:
         # the registry drops a cache with its last model: only a kept reference gets here
         raise RuntimeError("this KernelCache outlived its MapModel; call kernels_for(mm) again")
 
-    def jitted(self, name: str, fn: Callable[..., Any]) -> Any:
+    def jitted(self, name: str, fn: Callable[..., Any], *, quick: bool = False) -> Any:
         """``jax.jit(lambda *args: fn(model, *args))`` once per name, named in compile logs.
+
+        ``quick``: compiled with `compiler_options` ``(quick=True)``, for a kernel run on a few inputs.
 
         ``fn(mm, *args)`` gets the model when it is traced, so the compiled function does not keep it.
         With a kernel folder (`maps.persist`), the traced program is exported there and loaded by the
@@ -159,7 +173,8 @@ class KernelCache:
                 return fn(self.model, *args)
 
             named.__name__ = named.__qualname__ = name  # names it in JAX's compile logs and cache files
-            self._jitted[name] = persist.StoredKernel(name, named, self._digest_with(fn), compiler_options())
+            options = compiler_options(quick)
+            self._jitted[name] = persist.StoredKernel(name, named, self._digest_with(fn), options)
         return self._jitted[name]
 
     def names(self) -> list[str]:
@@ -870,6 +885,7 @@ def _flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.
     fn = kernels_for(mm).jitted(
         f"flange_ik_{jnp.dtype(dtype).name}",
         lambda m, T: ik_kernel(m.model.robot.ik_params, T[:3, :3], T[:3, 3])[:2],
+        quick=True,
     )
     q, valid = fn(host(T_root_flange, dtype))
     return np.asarray(q, dtype=np.float64), np.asarray(valid, dtype=bool)
@@ -877,7 +893,7 @@ def _flange_ik(mm: MapModel, T_root_flange: np.ndarray, dtype: Any) -> tuple[np.
 
 def cell_margins_kernel(mm: MapModel) -> Callable[..., Any]:
     """Jitted ``maps.reference.cell_margins`` of one cell: ``(layout, i, j, ϑ, φ)`` → its margins (m)."""
-    return kernels_for(mm).jitted("cell_margins", ref.cell_margins)
+    return kernels_for(mm).jitted("cell_margins", ref.cell_margins, quick=True)
 
 
 def cell_margins(

@@ -201,6 +201,7 @@ def situation_map(
                 lambda a, t, T_root, T_o, T_ob, h_ob: ref.situation_codes(m, T_root, T_o, T_ob, h_ob, a, t),
                 (0, 0, None, None, None, None),
             )(*args),
+            quick=True,  # a few thousand pairs, once per situation
         )
         n = bucket(len(i_flat))  # padded: a task with other classes or angles reuses the compiled kernel
         codes, branch = (
