@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 
 import jax
@@ -15,6 +16,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
+from regrasp_jax.geometry import grasps as grasps_mod
 from regrasp_jax.geometry.grasps import KINDS, T_object_flange, T_object_hand, grasp_classes
 from regrasp_jax.geometry.mesh import load_object, object_from_mesh
 from regrasp_jax.geometry.parts import _extrude_xz
@@ -327,3 +329,51 @@ def test_load_model_keeps_the_grasp_classes_and_recomputes_for_another_gripper(t
         dataclasses.replace(task, gripper_source=str(wider)), with_robot=False, cache_dir=tmp_path
     )
     assert len(calls) == 2
+
+
+def _fingers_free_brute_force(T_object_grasp, T_hand_flange, gripper, width, samples, thetas):
+    """The finger test read literally: every point, in the hand frame at every ϑ, inside no finger box."""
+    free = np.ones(len(thetas), dtype=bool)
+    for k, theta in enumerate(thetas):
+        c, s = np.cos(theta), np.sin(theta)
+        T_object_hand = T_object_grasp @ np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        points_hand = (samples - T_object_hand[:3, 3]) @ T_object_hand[:3, :3]
+        for b in gripper.boxes_at_opening(width):
+            if b.name in ("finger+", "finger-"):
+                T_hand_box = T_hand_flange @ b.T_flange_box
+                local = (points_hand - T_hand_box[:3, 3]) @ T_hand_box[:3, :3]
+                free[k] &= not np.any(np.all(np.abs(local) < b.half_extents - grasps_mod.CONTACT_TOL, axis=1))
+    return free
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from(["aligned", "rotated"]),
+    st.floats(0.0, 0.08),
+)
+def test_finger_clearance_skips_no_point_that_could_be_inside(seed, boxes, width):
+    """The finger test (which leaves out points a bound keeps outside every finger box at every ϑ)
+    equals the brute force over all points, for fingers along the hand axes and turned anyhow."""
+    rng = np.random.default_rng(seed)
+    gripper = load_gripper("builtin:parallel_jaw")
+    if boxes == "rotated":
+        turned = []
+        for b in gripper.boxes:
+            T = b.T_flange_box.copy()
+            T[:3, :3] = Rotation.from_rotvec(rng.normal(size=3) * 0.6).as_matrix() @ T[:3, :3]
+            turned.append(dataclasses.replace(b, T_flange_box=T))
+        gripper = dataclasses.replace(gripper, boxes=tuple(turned))
+    T_object_grasp = np.eye(4)
+    T_object_grasp[:3, :3] = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+    T_object_grasp[:3, 3] = rng.normal(size=3) * 0.02
+    # 60 points around the grasp (about 3 in 4 examples then block some ϑ and leave others free) and
+    # 200 far beyond the fingers' reach, which the bound leaves out
+    near = rng.uniform(-0.06, 0.06, size=(60, 3))
+    far = rng.normal(size=(200, 3)) * 0.3
+    samples = T_object_grasp[:3, 3] + np.concatenate([near, far])
+    thetas = np.sort(rng.uniform(0, 2 * np.pi, 24))
+    T_hand_flange = np.linalg.inv(gripper.T_flange_hand)
+    got = grasps_mod._fingers_free(T_object_grasp, T_hand_flange, gripper, width, samples, thetas)
+    expected = _fingers_free_brute_force(T_object_grasp, T_hand_flange, gripper, width, samples, thetas)
+    np.testing.assert_array_equal(got, expected)

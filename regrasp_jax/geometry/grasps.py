@@ -43,6 +43,9 @@ GRASP_POINT_INSET = 3e-3  # m: keep the closing axis this far inside the contact
 N_THETA_SURVEY = 36  # ϑ samples used to choose grasp points and to prune classes (10° steps; a multiple of 4)
 CENTRE_TOL = 1e-4  # m: points this close to the deepest depth of a region count as its centre
 N_SURFACE_SAMPLES = 3000  # object surface points for the finger clearance test
+# m: a surface point is left out of the finger test only when a bound keeps it this far outside the
+# finger box (far above float64 round-off on part-sized lengths, far below any contact tolerance).
+_CULL_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -776,24 +779,36 @@ def _fingers_free(
 ) -> np.ndarray:
     """(n_theta,) bool: neither finger, opened to ``width``, sinks into the object beyond CONTACT_TOL."""
     q = (samples - T_object_grasp[:3, 3]) @ T_object_grasp[:3, :3]  # (n_point, 3) in the grasp frame
+    radius = np.hypot(q[:, 0], q[:, 1])  # distance from w, which turning by ϑ keeps
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
-    # The hand frame is the grasp frame turned by ϑ about w: rotate the points by −ϑ instead.
-    hand = (
-        c * q[:, 0] + s * q[:, 1],
-        -s * q[:, 0] + c * q[:, 1],
-        np.broadcast_to(q[:, 2], (len(thetas), len(q))),
-    )
     free = np.ones(len(thetas), dtype=bool)
     for b in gripper.boxes_at_opening(width):
         if b.name not in ("finger+", "finger-"):
             continue
         T_hand_box = T_hand_flange @ b.T_flange_box
         R, t = T_hand_box[:3, :3], T_hand_box[:3, 3]
-        inside = np.ones((len(thetas), len(q)), dtype=bool)
+        shrunk = b.half_extents - CONTACT_TOL
+        if np.any(shrunk <= 0):
+            continue  # nothing is strictly inside a box thinner than the contact tolerance
+        # Turning by ϑ about w moves a point's (u, v) part on a circle of its radius, so its
+        # coordinate along box axis k stays within radius·|(R[0, k], R[1, k])| of the part that does
+        # not turn: a point that this bound keeps out of the box at every ϑ is never inside (most of
+        # the part, far from the fingers). CULL_SLACK covers the round-off of the bound itself.
+        fixed = (q[:, 2:3] - t[2]) * R[2] - (t[0] * R[0] + t[1] * R[1])  # (n_point, 3)
+        swing = radius[:, None] * np.hypot(R[0], R[1])
+        near = np.all(np.abs(fixed) - swing < shrunk + _CULL_SLACK, axis=1)
+        p = q[near]
+        # The hand frame is the grasp frame turned by ϑ about w: rotate the points by −ϑ instead.
+        hand = (
+            c * p[:, 0] + s * p[:, 1],
+            -s * p[:, 0] + c * p[:, 1],
+            np.broadcast_to(p[:, 2], (len(thetas), len(p))),
+        )
+        inside = np.ones((len(thetas), len(p)), dtype=bool)
         for axis in range(3):
             local = (
                 (hand[0] - t[0]) * R[0, axis] + (hand[1] - t[1]) * R[1, axis] + (hand[2] - t[2]) * R[2, axis]
             )
-            inside &= np.abs(local) < b.half_extents[axis] - CONTACT_TOL
+            inside &= np.abs(local) < shrunk[axis]
         free &= ~np.any(inside, axis=1)
     return free
