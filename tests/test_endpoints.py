@@ -13,6 +13,10 @@ from __future__ import annotations
 import importlib.resources
 import json
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -138,12 +142,13 @@ def test_endpoints_lie_within_tol_of_the_boundary_an_independent_bisection_finds
         assert not oracle(i, j, theta, b + outward * TOL)[0], (i, j, theta, b, "outside")
 
 
-def test_float32_endpoints_are_certified_on_the_reference(prep):
-    """The product's float32 map: each sampled end is feasible on the oracle, infeasible within tol outside.
+def float32_certificate(prep) -> int:
+    """Each sampled end of a float32 map is feasible on the oracle, infeasible within tol outside; how many.
 
     (Its margins' round-off, ~1e-7 m or rad, blurs a shallow boundary over ~1e-6 rad: the end is within
     tol of a flip of the float32 predicate, which the strict float64 test above pins to the geometry.)
     """
+    assert prep.layout.table_point.dtype == np.float32
     oracle = _oracle(prep.mm, prep.layout)
     refined = prep.phi_rows
     assert refined is not None and refined.method == "guided"
@@ -153,6 +158,36 @@ def test_float32_endpoints_are_certified_on_the_reference(prep):
         assert oracle(i, j, theta, b)[0], (i, j, theta, b)
         comb = b + outward * TOL * np.linspace(0.05, 1.0, 20)
         assert not all(oracle(i, j, theta, float(x))[0] for x in comb), (i, j, theta, b)
+    return len(sampled)
+
+
+def test_float32_endpoints_are_certified_on_the_reference(prep):
+    """`float32_certificate` in this process (float64 enabled, as every test has it)."""
+    float32_certificate(prep)
+
+
+def test_float32_endpoints_are_certified_with_float64_off(tmp_path):
+    """`float32_certificate` in a process without float64, as `regrasp plan` runs.
+
+    With float64 enabled (this suite) a float32 kernel's float64 constants promote its arithmetic;
+    without it (the command line) the same kernel is float32 throughout. The certificate must hold in
+    the arithmetic the product runs.
+    """
+    script = (
+        "import sys, jax\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n"
+        "import test_endpoints as te\n"
+        "assert not jax.config.jax_enable_x64\n"
+        f"task = te.load_task(te.example_task('l_bracket_fig1')).with_overrides(resolution=(te.N, te.N))\n"
+        f"prep = te.prepare(task, progress=False, object_dir={str(tmp_path)!r}, plan_ahead=True)\n"
+        "te.refined_phi_rows(prep)\n"
+        "print('checked', te.float32_certificate(prep))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    env["REGRASP_CACHE_DIR"] = str(tmp_path / "cache")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert int(run.stdout.split()[-1]) >= SAMPLED // 2
 
 
 # ------------------------------------------------------------------------------------------------ (b)
