@@ -82,8 +82,8 @@ _CPU_COMPILER_OPTIONS: dict[str, Any] = {
     "xla_cpu_experimental_ynn_fusion_type": "",
     "xla_cpu_use_fusion_emitters": False,
 }
-# A kernel that runs on a few cells or poses per call (a plan's margins and IK, a situation's few
-# thousand (class, ϑ) pairs) is waited for while it compiles, not while it runs. Without LLVM's
+# A kernel that runs on a few cells or poses per call (a plan's margins and IK, a situation's or the
+# hand-object test's few thousand (class, ϑ) pairs) is waited for while it compiles, not while it runs. Without LLVM's
 # optimisation passes it compiles 2-3x faster (one process: `cell_margins` 0.40 against 0.77 s, the
 # situation kernel 0.61 against 1.64 s), and runs up to 2.5x slower (the situation: 0.97 against
 # 0.39 s for 4096 pairs, once per situation), which a first plan gains back.
@@ -556,6 +556,7 @@ def hand_object_ok(mm: MapModel, i: np.ndarray, theta: np.ndarray, dtype, fast: 
     fn = kc.jitted(
         f"hand_object_fast_{name}",
         lambda m, a, c, s, tab: fused.hand_object_verdicts(m, tables, a, c, s, tab, dtype),
+        quick=True,  # once per model: 0.09 s to compile instead of 0.40, 0.15 s to run instead of 0.05
     )
     table = kc.device_array(f"hand_object_table_{name}", lambda: host(tables.hand_object_samples, dtype))
     i = np.asarray(i, dtype=np.int32)
