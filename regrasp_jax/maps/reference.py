@@ -244,8 +244,15 @@ def cell_verdict(mm: MapModel, layout: Layout, i, j, theta, phi) -> tuple[Array,
 def deciding_margin(m: dict[str, Array]) -> Array:
     """g = min(hand-table, max over branches of min(IK, arm-table, arm-part)) of `cell_margins`' output:
     > 0 exactly where `codes_of_margins` gives 0."""
-    per_branch = jnp.minimum(jnp.minimum(m["ik"], m["arm_table"]), m["arm_part"])
-    return jnp.minimum(m["hand_table"], jnp.max(per_branch))
+    return jnp.minimum(m["hand_table"], jnp.max(candidate_margins(m["ik"], m["arm_table"], m["arm_part"])))
+
+
+def candidate_margins(
+    ik: Float[ArrayLike, " K"], arm: Float[ArrayLike, " K"], arm_part: Float[ArrayLike, " K"]
+) -> Float[Array, " K"]:
+    """(K,) per IK candidate: min(IK slack (rad), arm clearance, arm-part clearance (m)); > 0 iff the
+    candidate passes all three (the candidate's share of `deciding_margin`)."""
+    return jnp.minimum(jnp.minimum(ik, arm), arm_part)
 
 
 def codes_of_margins(m: dict[str, Array]) -> tuple[Array, Array]:
@@ -283,26 +290,45 @@ def situation_codes(
     theta: Float[ArrayLike, ""],
 ) -> tuple[Array, Array]:
     """Verdict of ONE (class, ϑ) at a situation (hand-object/contact excluded): code, branch."""
+    m = situation_margins(mm, T_world_root, T_world_object, obstacle_T, obstacle_half, i, theta)
+    ik_ok = m["ik"] > 0
+    arm_ok = ik_ok & (m["arm_obstacle"] > 0)
+    part_ok = arm_ok & (m["arm_part"] > 0)
+    return first_failure(m["hand_obstacle"] > 0, ik_ok, arm_ok, part_ok, HAND_OBSTACLE, ARM_OBSTACLE)
+
+
+def situation_margins(
+    mm: MapModel,
+    T_world_root: Array,
+    T_world_object: Array,
+    obstacle_T: Array,
+    obstacle_half: Array,
+    i: Int[ArrayLike, ""],
+    theta: Float[ArrayLike, ""],
+) -> dict[str, Array]:
+    """Margins of ONE (class, ϑ) at a situation, as `cell_margins` at the regrasp place: hand-obstacle (),
+    per-candidate IK (K,) rad, arm-obstacle and arm-part (K,) m, ``q`` (K, n_joints); each > 0 iff
+    satisfied (inf with no obstacle)."""
     dtype = T_world_object.dtype
     T_world_flange = T_world_object @ T_object_flange_at(mm, i, theta, dtype)
     T_boxes, halves = hand_boxes(mm, jnp.asarray(mm.widths, dtype=dtype)[i], dtype)
     n_obs = obstacle_T.shape[0]
+    inf = jnp.asarray(jnp.inf, dtype=dtype)
     if n_obs:
         sep = jax.vmap(
             lambda T_o, h_o: jax.vmap(lambda T_fb, h: box_box_separation(T_world_flange @ T_fb, h, T_o, h_o))(
                 T_boxes, halves
             )
         )(obstacle_T, obstacle_half)
-        hand_ok = jnp.min(sep) - mm.clearance > 0
+        hand_obstacle = jnp.min(sep) - mm.clearance
     else:
-        hand_ok = jnp.array(True)
+        hand_obstacle = inf
     robot = mm.model.robot
     assert robot is not None
     R_wr, p_wr = T_world_root[:3, :3], T_world_root[:3, 3]
     q, _valid, ik_margin = ik_kernel(
         robot.ik_params, R_wr.T @ T_world_flange[:3, :3], R_wr.T @ (T_world_flange[:3, 3] - p_wr)
     )
-    ik_ok = ik_margin > 0
     if n_obs:
         a_root, b_root = robot.link_capsules(q)
         a_w, b_w = a_root @ R_wr.T + p_wr[None, None, :], b_root @ R_wr.T + p_wr[None, None, :]
@@ -314,12 +340,17 @@ def situation_codes(
             gaps = capsule_box_gaps(mm, a_l, b_l, jnp.zeros(3, dtype=dtype), h_o)
             return jnp.min(gaps, axis=1, initial=jnp.inf)
 
-        arm_gap = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (K,)
-        arm_ok = ik_ok & (arm_gap > 0)
+        arm_obstacle = jnp.min(jax.vmap(gap_to)(obstacle_T, obstacle_half), axis=0) - mm.clearance  # (K,)
     else:
-        arm_ok = ik_ok
-    part_ok = arm_ok & (arm_part_margin(mm, T_world_root, q, T_world_object) > 0)
-    return first_failure(hand_ok, ik_ok, arm_ok, part_ok, HAND_OBSTACLE, ARM_OBSTACLE)
+        arm_obstacle = jnp.full(ik_margin.shape, inf)
+    arm_part = arm_part_margin(mm, T_world_root, q, T_world_object)
+    return {
+        "hand_obstacle": hand_obstacle,
+        "ik": ik_margin,
+        "arm_obstacle": arm_obstacle,
+        "arm_part": arm_part,
+        "q": q,
+    }
 
 
 def obstacle_arrays(obstacles: tuple[Box, ...], dtype) -> tuple[Array, Array]:

@@ -18,11 +18,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from regrasp_jax.errors import RegraspInputError
+from regrasp_jax.kinematics.robot import Robot
 from regrasp_jax.maps.driver import Job, in_background
 from regrasp_jax.model import Model
 from regrasp_jax.motion.checker import FREE, SegmentContext, StateChecker, cell_scene, context
@@ -36,6 +38,7 @@ from regrasp_jax.motion.timing import (
     time_piecewise,
 )
 from regrasp_jax.planning.plan import Motion, Plan
+from regrasp_jax.resources import builtin_robot
 from regrasp_jax.tolerances import RETREAT
 
 # m: approach/retreat lengths, in the order they are tried, holding the part and with the hand open
@@ -80,14 +83,34 @@ class _Seg:
     rest_flange: np.ndarray | None = None  # lines: the grasp-end flange position (3,), world
 
 
+# A built-in URDF's documented neutral pose (rad), where its joint zero is not one (robots/README.md
+# gives the source): the Panda's zero has joint 4 outside its range, stretched straight up.
+DOCUMENTED_HOMES: dict[str, tuple[float, ...]] = {
+    "panda": (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
+}
+
+
+def documented_home(robot: Robot) -> np.ndarray | None:
+    """The documented neutral pose (n_joints,) rad of a built-in robot's URDF (`DOCUMENTED_HOMES`), else None."""
+    for name, q in DOCUMENTED_HOMES.items():
+        path = builtin_robot(name)
+        if path is not None and Path(robot.source).resolve() == path and len(q) == robot.n_joints:
+            return np.asarray(q, dtype=np.float64)
+    return None
+
+
 def home_configuration(model: Model) -> np.ndarray:
-    """The task's ``home`` (rad), else the URDF's joint zero clipped into the limits (the PUMA 560's and
-    the IRB 120's documented zero pose: Corke's ``qz``, ABB's calibration position)."""
+    """The task's ``home`` (rad), else the robot's documented neutral pose (`documented_home`: the
+    Panda's ready pose), else the URDF's joint zero clipped into the limits (the PUMA 560's and the
+    IRB 120's documented zero pose: Corke's ``qz``, ABB's calibration position); (n_joints,) rad."""
     robot = model.robot
     assert robot is not None
     label = str(model.task.file) if model.task.file is not None else "the task"
     home = getattr(model.task, "home", None)
     if home is None:
+        documented = documented_home(robot)
+        if documented is not None:
+            return documented
         return np.clip(np.zeros(len(robot.lower)), robot.lower, robot.upper)
     q = np.asarray(home, dtype=np.float64)
     if q.shape != robot.lower.shape:
@@ -110,11 +133,14 @@ def home_configuration(model: Model) -> np.ndarray:
 def task_limits(model: Model) -> Limits:
     """The plan's joint velocity and acceleration limits (`timing.joint_limits`)."""
     label = str(model.task.file) if model.task.file is not None else "the task"
+    robot = model.robot
+    assert robot is not None
     return joint_limits(
-        getattr(model.robot, "velocity", None),
+        robot.velocity,
         getattr(model.task, "velocity_limits", None),
         getattr(model.task, "acceleration_limits", None),
         label,
+        robot.n_joints,
     )
 
 
@@ -478,20 +504,25 @@ def solve_motions(
     if not ok:
         diagnosis = "motions: " + results[0].diagnosis
         return dataclasses.replace(plan, diagnosis=diagnosis), checks, diagnosis
-    best = min(ok, key=lambda k: float(times[k] or 0.0))
-    plan2 = with_motions(candidates[best][0], results[best])
-    plan2 = dataclasses.replace(
-        plan2,
-        info={
-            **plan2.info,
-            "cycle_times": [None if x is None else round(float(x), 3) for x in times],
-            "cycle_time_first": None if times[0] is None else round(float(times[0]), 3),
-        },
-    )
-    checks2 = verify_plan(plan2, solution.model)
-    failed = [c for c in checks2 if not c.ok]
-    if failed:
-        diagnosis = "motions failed verification: " + "; ".join(f"{c.name} ({c.detail})" for c in failed[:3])
+    failures = []
+    # the shortest cycle first; one the verifier rejects gives way to the next (its failures reported)
+    for best in sorted(ok, key=lambda k: float(times[k] or 0.0)):
+        plan2 = with_motions(candidates[best][0], results[best])
+        plan2 = dataclasses.replace(
+            plan2,
+            info={
+                **plan2.info,
+                "cycle_times": [None if x is None else round(float(x), 3) for x in times],
+                "cycle_time_first": None if times[0] is None else round(float(times[0]), 3),
+            },
+        )
+        checks2 = verify_plan(plan2, solution.model)
+        failed = [c for c in checks2 if not c.ok]
+        if not failed:
+            break
+        failures.append("; ".join(f"{c.name} ({c.detail})" for c in failed[:3]))
+    else:
+        diagnosis = "motions failed verification: " + " | ".join(failures)
         return dataclasses.replace(plan, diagnosis=diagnosis), checks, diagnosis
     first = times[0]
     msg = f"verified, cycle time {float(times[best] or 0):.2f} s"

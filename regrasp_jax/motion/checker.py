@@ -10,8 +10,9 @@ A state q of a segment is valid when (docs/outputs.md, "Plan JSON, version 2"):
 - a held part, posed rigidly from the flange (``T_world_object = T_world_flange · T_flange_object``),
   keeps ``clearance`` from the boxes (outside the centimetre next to where it rests) and from the arm.
 
-The part is its own triangles against boxes (separating axes, exact): the held part against the table
-and obstacles, the resting part against each hand box; against the arm's capsules the held part is its
+The part is its own triangles against boxes (separating axes, exact) grown by the clearance on every
+side, as the verifier measures it (`_grown_box_gap`): the held part against the table and obstacles,
+the resting part against each hand box; against the arm's capsules the held part is its
 bounding box in its own frame (conservative: the mesh lies inside it). (A box wholly inside the part is
 not looked for: along a motion it would have crossed the surface first.)
 Tolerances: `regrasp_jax.tolerances`.
@@ -76,6 +77,11 @@ class CellScene:
     part_center: np.ndarray
     part_half: np.ndarray
     clearance: float = CLEARANCE
+
+    @property
+    def n_joints(self) -> int:
+        """Number of the arm's joints (the length of a state)."""
+        return len(self.lower)
 
     @property
     def n_box(self) -> int:
@@ -168,6 +174,13 @@ def triangle_aabb_separation(tri: Float[Array, "3 3"], half: Float[Array, "3"]) 
     return jnp.max(jnp.where(ok, gap, -jnp.inf))
 
 
+def _grown_box_gap(tris: Float[Array, "n 3 3"], half: Float[Array, "3"], clear: float) -> Float[Array, ""]:
+    """Margin (m) of triangles (box frame) from the box ``|x| ≤ half``, read against ``clear``: < clear iff
+    a triangle meets the box grown by ``clear`` on each side (the verifier's test, `verify.checks`;
+    stricter than the distance by up to (√3 − 1)·clear beside the box's edges and corners)."""
+    return jnp.min(jax.vmap(triangle_aabb_separation, in_axes=(0, None))(tris, half + clear)) + clear
+
+
 def _seg_box_gap(a: Array, b: Array, T_box: Array, half: Array) -> Array:
     """Separating margin (m) of segment ab (world) and a posed box."""
     R, p = T_box[:3, :3], T_box[:3, 3]
@@ -175,7 +188,11 @@ def _seg_box_gap(a: Array, b: Array, T_box: Array, half: Array) -> Array:
 
 
 def state_verdict(
-    scene: CellScene, holding: bool, ctx: SegmentContext, q: Float[Array, "6"], near_rest: Bool[Array, ""]
+    scene: CellScene,
+    holding: bool,
+    ctx: SegmentContext,
+    q: Float[Array, " n_joints"],
+    near_rest: Bool[Array, ""],
 ) -> tuple[Int[Array, ""], Int[Array, ""], Float[Array, ""]]:
     """Verdict of ONE state: code (index into ``CODES``), the box it concerns (−1: none), margin (m).
 
@@ -225,8 +242,7 @@ def state_verdict(
         tris = tris + T_world_object[None, None, :3, 3]
 
         def part_to_box(T: Array, h: Array) -> Array:
-            local = (tris - T[None, None, :3, 3]) @ T[:3, :3]
-            return jnp.min(jax.vmap(triangle_aabb_separation, in_axes=(0, None))(local, h))
+            return _grown_box_gap((tris - T[None, None, :3, 3]) @ T[:3, :3], h, clear)
 
         part_gap = jax.vmap(part_to_box)(box_T, box_half)  # (n_box,): the part's own triangles, exact
         part_gap = jnp.where(near_rest, inf, part_gap)
@@ -242,8 +258,7 @@ def state_verdict(
         tris = tris + ctx.T_world_rest[None, None, :3, 3]  # (n_tri, 3, 3) world
 
         def box_to_part(T: Array, h: Array) -> Array:
-            local = (tris - T[None, None, :3, 3]) @ T[:3, :3]
-            return jnp.min(jax.vmap(triangle_aabb_separation, in_axes=(0, None))(local, h))
+            return _grown_box_gap((tris - T[None, None, :3, 3]) @ T[:3, :3], h, clear)
 
         hand_part = jnp.min(jax.vmap(box_to_part)(T_hand, hand_half))
         hand_part = jnp.where(near_rest, inf, hand_part)
@@ -293,13 +308,13 @@ class StateChecker:
 
     def verdicts(
         self,
-        q: Float[np.ndarray, "n 6"],
+        q: Float[np.ndarray, "n n_joints"],
         ctx: SegmentContext,
         holding: bool,
         near_rest: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Codes (n,) int and boxes (n,) int of states q (n, 6) rad, in calls of ``CHUNK`` states."""
-        q = np.asarray(q, dtype=np.float64).reshape(-1, 6)
+        """Codes (n,) int and boxes (n,) int of states q (n, n_joints) rad, in calls of ``CHUNK`` states."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.scene.n_joints)
         n = len(q)
         near = np.zeros(n, dtype=bool) if near_rest is None else np.asarray(near_rest, dtype=bool)
         codes = np.zeros(n, dtype=np.int32)
@@ -319,14 +334,14 @@ class StateChecker:
     def compile(self) -> StateChecker:
         """Compile both hold kinds' kernels now (one call each on a placeholder state); returns self."""
         for holding in (False, True):
-            self.verdicts(np.zeros((1, 6)), context(0.0), holding)
+            self.verdicts(np.zeros((1, self.scene.n_joints)), context(0.0), holding)
         self.calls = 0
         return self
 
     def valid(
         self, q: np.ndarray, ctx: SegmentContext, holding: bool, near_rest: np.ndarray | None = None
     ) -> bool:
-        """Whether every state of q (n, 6) is valid."""
+        """Whether every state of q (n, n_joints) is valid."""
         return bool(np.all(self.verdicts(q, ctx, holding, near_rest)[0] == FREE))
 
     def reason(self, code: int, box: int) -> str:

@@ -32,7 +32,7 @@ SEED = 20240  # OMPL's random seed (any fixed number: the same plan on every run
 
 @dataclass(frozen=True)
 class JointPath:
-    """Waypoints (m, 6) rad of a collision-free piecewise-linear joint path, or the reason there is none."""
+    """Waypoints (m, n_joints) rad of a collision-free piecewise-linear joint path, or the reason there is none."""
 
     waypoints: np.ndarray | None
     reason: str = ""
@@ -40,14 +40,14 @@ class JointPath:
 
 
 def interpolate(a: np.ndarray, b: np.ndarray, resolution: float = RESOLUTION) -> np.ndarray:
-    """States (n, 6) from a to b inclusive, consecutive ones at most ``resolution`` rad apart per joint."""
+    """States (n, n_joints) from a to b inclusive, consecutive ones at most ``resolution`` rad apart per joint."""
     n = max(1, math.ceil(float(np.max(np.abs(b - a))) / resolution))
     s = np.linspace(0.0, 1.0, n + 1)[:, None]
     return a[None] + s * (b - a)[None]
 
 
 def densify(waypoints: np.ndarray, resolution: float = RESOLUTION) -> np.ndarray:
-    """Every edge of a waypoint path (m, 6) interpolated (`interpolate`), shared points once."""
+    """Every edge of a waypoint path (m, n_joints) interpolated (`interpolate`), shared points once."""
     parts = [waypoints[:1]]
     for a, b in itertools.pairwise(waypoints):
         parts.append(interpolate(a, b, resolution)[1:])
@@ -58,13 +58,13 @@ def plan_joint_path(
     checker: StateChecker,
     ctx: SegmentContext,
     holding: bool,
-    q_a: Float[np.ndarray, "6"],
-    q_b: Float[np.ndarray, "6"],
+    q_a: Float[np.ndarray, " n_joints"],
+    q_b: Float[np.ndarray, " n_joints"],
     *,
     iterations: int = PLAN_ITERATIONS,
     seed: int = SEED,
 ) -> JointPath:
-    """A collision-free joint path from q_a to q_b (6,) rad: the straight line if clear, else RRT-Connect."""
+    """A collision-free joint path from q_a to q_b (n_joints,) rad: the straight line if clear, else RRT-Connect."""
     line = interpolate(q_a, q_b)
     codes, boxes = checker.verdicts(line, ctx, holding)
     if np.all(codes == FREE):
@@ -117,7 +117,7 @@ def _rrt_connect(
     iterations: int,
     seed: int,
 ) -> np.ndarray | None:
-    """RRT-Connect + simplification in OMPL; waypoints (m, 6) or None. All OMPL objects stay local."""
+    """RRT-Connect + simplification in OMPL; waypoints (m, n_joints) or None. All OMPL objects stay local."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou

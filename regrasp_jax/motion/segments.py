@@ -28,14 +28,14 @@ BRANCH_MATCH = 1e-6  # rad: the IK branch that reproduces q_end to this is the l
 
 @dataclass(frozen=True)
 class Line:
-    """A solved line: joint vectors (n, 6) rad from ``q_end`` outwards, or the reason it failed."""
+    """A solved line: joint vectors (n, n_joints) rad from ``q_end`` outwards, or the reason it failed."""
 
     q: np.ndarray | None
     reason: str = ""
 
 
 def _wrap_near(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """q (6,) with each joint moved by a multiple of 2π to the value nearest ``ref`` within the limits."""
+    """q (n_joints,) with each joint moved by a multiple of 2π to the value nearest ``ref`` within the limits."""
     out = q.copy()
     for j in range(len(q)):
         k = np.round((ref[j] - q[j]) / (2 * math.pi))
@@ -49,13 +49,13 @@ def cartesian_line(
     robot: Robot,
     T_world_root: Float[np.ndarray, "4 4"],
     T_world_flange_end: Float[np.ndarray, "4 4"],
-    q_end: Float[np.ndarray, "6"],
+    q_end: Float[np.ndarray, " n_joints"],
     direction_world: Float[np.ndarray, "3"],
     distance: float,
 ) -> Line:
     """The flange moved from ``T_world_flange_end`` by ``distance`` m along ``direction_world`` (unit).
 
-    Returns the joint vectors (n, 6) of the samples every `STEP`, the first one ``q_end`` itself.
+    Returns the joint vectors (n, n_joints) of the samples every `STEP`, the first one ``q_end`` itself.
     """
     n = max(2, math.ceil(distance / STEP) + 1)
     d = np.linspace(0.0, distance, n)

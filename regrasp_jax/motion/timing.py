@@ -36,16 +36,21 @@ _GRID_PER_RAD = 40  # toppra grid points per rad of path (at least 20 per segmen
 
 @dataclass(frozen=True)
 class Limits:
-    """Joint velocity (rad/s) and acceleration (rad/s²) limits, (6,) each, and where they come from."""
+    """Joint velocity (rad/s) and acceleration (rad/s²) limits, (n_joints,) each, and where they come from."""
 
     velocity: np.ndarray
     acceleration: np.ndarray
     source: str
 
 
-def joint_limits(velocity_urdf: np.ndarray | None, task_velocity, task_acceleration, label: str) -> Limits:
-    """The limits of a plan: the task's overrides, else the URDF's velocity and the documented acceleration."""
-    n = 6
+def joint_limits(
+    velocity_urdf: np.ndarray | None, task_velocity, task_acceleration, label: str, n_joints: int = 6
+) -> Limits:
+    """The limits of a plan: the task's overrides, else the URDF's velocity and the documented acceleration.
+
+    ``velocity_urdf`` (n_joints,) rad/s, nan where the URDF gives none; the overrides (n_joints,) too.
+    """
+    n = n_joints
     source = []
     if task_velocity is not None:
         v, s = np.asarray(task_velocity, dtype=np.float64), "task limits.velocity"
@@ -69,14 +74,14 @@ def joint_limits(velocity_urdf: np.ndarray | None, task_velocity, task_accelerat
         raise RegraspInputError(
             f"joint acceleration limits {np.round(a, 4).tolist()} are not {n} positive numbers",
             file=label,
-            fix="write limits: {acceleration: [six numbers > 0]} (rad/s²)",
+            fix=f"write limits: {{acceleration: [{n} numbers > 0]}} (rad/s²)",
         )
     source.append(f"acceleration: {s}")
     return Limits(v, a, "; ".join(source))
 
 
 def finite_differences(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Velocities (n−1, 6) between samples and accelerations (n, 6) at them, at rest before and after.
+    """Velocities (n−1, n_joints) between samples and accelerations (n, n_joints) at them, at rest before and after.
 
     With the arm at rest outside [t_0, t_end], each value is a weighted mean of the true derivative, so
     limits that hold along the trajectory hold for them too.
@@ -90,7 +95,7 @@ def finite_differences(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _choose_samples(q: np.ndarray, max_step: float) -> np.ndarray:
-    """Indices of a dense sequence q (m, 6) such that kept neighbours differ by ≤ max_step per joint."""
+    """Indices of a dense sequence q (m, n_joints) such that kept neighbours differ by ≤ max_step per joint."""
     keep = [0]
     last = q[0]
     for k in range(1, len(q)):
@@ -105,8 +110,10 @@ def _choose_samples(q: np.ndarray, max_step: float) -> np.ndarray:
     return np.asarray(keep)
 
 
-def time_parameterise(waypoints: Float[np.ndarray, "m 6"], limits: Limits) -> tuple[np.ndarray, np.ndarray]:
-    """Times (n,) s from 0 and samples (n, 6) rad of a rest-to-rest trajectory along the waypoints."""
+def time_parameterise(
+    waypoints: Float[np.ndarray, "m n_joints"], limits: Limits
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times (n,) s from 0 and samples (n, n_joints) rad of a rest-to-rest trajectory along the waypoints."""
     import toppra
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -150,7 +157,9 @@ def time_parameterise(waypoints: Float[np.ndarray, "m 6"], limits: Limits) -> tu
     return t * ratio, q
 
 
-def time_piecewise(waypoints: Float[np.ndarray, "m 6"], limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+def time_piecewise(
+    waypoints: Float[np.ndarray, "m n_joints"], limits: Limits
+) -> tuple[np.ndarray, np.ndarray]:
     """`time_parameterise` of each straight piece alone, rest to rest: samples exactly on the joint path.
 
     For when the spline through all waypoints cuts a corner that the checked path went around.
