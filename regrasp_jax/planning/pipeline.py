@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from regrasp_jax.frames import grid_angles
-from regrasp_jax.kinematics.robot import require_six_joint_arm
+from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import (
     Rows,
@@ -21,7 +21,9 @@ from regrasp_jax.maps.driver import (
     close_call_kernel,
     compute_rows,
     flange_ik,
+    host,
     in_background,
+    kernels_for,
     warm_plan_kernels,
 )
 from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
@@ -291,15 +293,37 @@ def map_diagnosis(prep: Prepared) -> str:
     return "; ".join(parts)
 
 
-def _pick_branches(ok_a: np.ndarray, ok_b: np.ndarray, q_a: np.ndarray, q_b: np.ndarray) -> tuple[int, int]:
-    """Branches for q_place and q_pick: the same one when both allow it, else the closest pair."""
+def _pick_candidates(
+    margin_a: np.ndarray, margin_b: np.ndarray, q_a: np.ndarray, q_b: np.ndarray, by_margin: bool
+) -> tuple[int, int] | None:
+    """IK candidates for q_place and q_pick of a put-down, or None when either grasp has none clear.
+
+    margin_a, margin_b (K,): each candidate's margin (`maps.reference.candidate_margins`, > 0 iff it
+    clears everything) with grasp s and s + 1; q_a, q_b (K, n_joints) rad. The same candidate when both
+    grasps allow one: with ``by_margin`` (`_by_margin`) the one whose smaller margin is the largest, else
+    the first in the IK family's order; failing that, the closest pair in joint space.
+    """
+    ok_a, ok_b = margin_a > 0, margin_b > 0
+    if not ok_a.any() or not ok_b.any():
+        return None
     both = np.flatnonzero(ok_a & ok_b)
     if both.size:
-        return int(both[0]), int(both[0])
+        k = int(both[np.argmax(np.minimum(margin_a, margin_b)[both])]) if by_margin else int(both[0])
+        return k, k
     ia, ib = np.flatnonzero(ok_a), np.flatnonzero(ok_b)
     d = np.abs(q_a[ia][:, None, :] - q_b[ib][None, :, :]).sum(axis=-1)
-    k = np.unravel_index(int(np.argmin(d)), d.shape)
-    return int(ia[k[0]]), int(ib[k[1]])
+    k2 = np.unravel_index(int(np.argmin(d)), d.shape)
+    return int(ia[k2[0]]), int(ib[k2[1]])
+
+
+def _by_margin(mm: MapModel) -> bool:
+    """Whether a plan picks its IK candidates by the largest margin: for an arm whose K candidates hold
+    samples of a redundancy (K > 8: a 7R arm's 8 branches at each q7 sample), where the first in order
+    would sit at the lowest sample, next to a joint limit. A 6R arm's K = 8 branches keep the IK family's
+    order (the first that clears), as its plans (``regrasp-plan/1``, ``/2``) always have."""
+    robot = mm.model.robot
+    assert robot is not None
+    return robot.ik_candidates > 8
 
 
 def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
@@ -308,11 +332,11 @@ def build_plan(prep: Prepared, rows: Any, result: Any) -> tuple[Any, list]:
     from regrasp_jax.verify.checks import VerificationError
 
     model = prep.model
-    base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
+    base = _plan_base(model)
     info = _info(prep, result)
     if result.status != "solved":
         diagnosis = "; ".join(p for p in (map_diagnosis(prep), result.diagnosis) if p)
-        plan = Plan("infeasible", None, base["task"], base["gripper"], diagnosis=diagnosis, info=info)
+        plan = Plan("infeasible", None, **base, diagnosis=diagnosis, info=info)
         return plan, verify_plan(plan, model)
     fmap = prep.fmap
     failures = []
@@ -345,7 +369,7 @@ def candidate_plans(prep: Prepared, rows: Any, result: Any, limit: int = 2) -> l
     if result.status != "solved":
         return []
     model = prep.model
-    base = {"task": model.resolved_task(), "gripper": model.gripper.to_dict()}
+    base = _plan_base(model)
     info = _info(prep, result)
     out: list[tuple[Any, list]] = []
     with jax.enable_x64(True):
@@ -361,6 +385,17 @@ def candidate_plans(prep: Prepared, rows: Any, result: Any, limit: int = 2) -> l
             if all(c.ok for c in checks):
                 out.append((plan, checks))
     return out
+
+
+def _plan_base(model: Model) -> dict[str, Any]:
+    """The fields every plan of a model has: the resolved task, the gripper, the arm's joint names."""
+    robot = model.robot
+    assert robot is not None
+    return {
+        "task": model.resolved_task(),
+        "gripper": model.gripper.to_dict(),
+        "joint_names": robot.joint_names,
+    }
 
 
 class _NoBranch(RuntimeError):
@@ -383,11 +418,11 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
         phi = float(choice.phi)
         m_a = cell_margins(mm, layout, cands[s].cls, j, cands[s].theta, phi)
         m_b = cell_margins(mm, layout, cands[s + 1].cls, j, cands[s + 1].theta, phi)
-        ok_a, ok_b = _clear_branches(m_a), _clear_branches(m_b)
-        if not ok_a.any() or not ok_b.any():
-            raise _NoBranch(f"placement {s}: no IK branch clears the table in float64")
         qa, qb = m_a["q"], m_b["q"]
-        ka, kb = _pick_branches(ok_a, ok_b, qa, qb)
+        picked = _pick_candidates(_clear_margins(m_a), _clear_margins(m_b), qa, qb, _by_margin(mm))
+        if picked is None:
+            raise _NoBranch(f"placement {s}: no IK candidate clears the table in float64")
+        ka, kb = picked
         T_wo = object_poses(mm, np.asarray(layout.table_point), np.array([phi]))[j, 0]
         placements.append(PlacementStep(j, phi, T_wo, qa[ka], qb[kb], phi_range=choice.range))
     task = model.task
@@ -408,16 +443,18 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     )
 
 
-def _clear_branches(m: dict[str, np.ndarray]) -> np.ndarray:
-    """(8,) bool: the branches of a cell's `cell_margins` that pass every test (the hand's included)."""
-    return (m["ik"] > 0) & (m["arm_table"] > 0) & (m["arm_part"] > 0) & (float(m["hand_table"]) > 0)
+def _clear_margins(m: dict[str, np.ndarray]) -> np.ndarray:
+    """(K,) per IK candidate of a cell's `cell_margins`: its margin, −inf where the hand fails the table."""
+    margin = np.asarray(ref.candidate_margins(m["ik"], m["arm_table"], m["arm_part"]), dtype=np.float64)
+    return margin if float(m["hand_table"]) > 0 else np.full(margin.shape, -np.inf)
 
 
 def _situation_q(
     prep: Prepared, layout: Layout, situation: Any, sit_map: SituationMap | None, cand: Any
 ) -> np.ndarray:
-    """The joint vector of the chosen grasp at a situation: its branch from the situation's float64 map
-    (`situation_maps`), or, for an angle off the map's grid, from the same kernel at that angle."""
+    """The joint vector (n_joints,) rad of the chosen grasp at a situation, which the situation's float64
+    map (`situation_maps`) or, for an angle off the map's grid, the same kernel at that angle, found
+    feasible: the map's branch, or with `_by_margin` the candidate of the largest margin."""
     mm = prep.mm
     if sit_map is not None and cand.grid_index is not None:
         code, branch = (
@@ -433,13 +470,46 @@ def _situation_q(
         raise _NoBranch(
             f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° fails ({mtypes.REJECTED_BY_NAMES[code]})"
         )
-    T_world_flange = (
-        np.asarray(situation.T_world_object, dtype=np.float64)
-        @ flange_poses(mm, np.array([cand.theta]))[cand.cls, 0]
+    if not _by_margin(mm):
+        T_world_flange = (
+            np.asarray(situation.T_world_object, dtype=np.float64)
+            @ flange_poses(mm, np.array([cand.theta]))[cand.cls, 0]
+        )
+        T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
+        q, _ = flange_ik(mm, T_root_flange, layout.table_point.dtype)
+        return q[branch]
+    # the map's branch is the first candidate that passes; this takes the one with the largest margin
+    m = situation_margins(mm, layout, situation, cand.cls, cand.theta)
+    margin = np.asarray(ref.candidate_margins(m["ik"], m["arm_obstacle"], m["arm_part"]), dtype=np.float64)
+    margin = margin if float(m["hand_obstacle"]) > 0 else np.full(margin.shape, -np.inf)
+    if not margin.max() > 0:
+        raise _NoBranch(
+            f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° has no clear IK candidate in float64"
+        )
+    return np.asarray(m["q"], dtype=np.float64)[int(np.argmax(margin))]
+
+
+def situation_margins(
+    mm: MapModel, layout: Layout, situation: Any, i: int, theta: float
+) -> dict[str, np.ndarray]:
+    """`maps.reference.situation_margins` of ONE (class i, ϑ rad) at a situation, in ``layout``'s dtype:
+    hand-obstacle (), per-candidate IK, arm-obstacle, arm-part (K,), q (K, n_joints)."""
+    dtype = layout.table_point.dtype
+    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, dtype)
+    fn = kernels_for(mm).jitted(
+        f"situation_margins_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
+        lambda m, *args: ref.situation_margins(m, *args),
     )
-    T_root_flange = np.linalg.inv(np.asarray(layout.T_world_root)) @ T_world_flange
-    q, _ = flange_ik(mm, T_root_flange, layout.table_point.dtype)
-    return q[branch]
+    real = jnp.dtype(dtype).type
+    out = fn(
+        layout.T_world_root,
+        host(situation.T_world_object, dtype),
+        T_obs,
+        half_obs,
+        np.int32(i),
+        real(theta),
+    )
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 @dataclass(frozen=True)
@@ -465,21 +535,13 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
     """
     from regrasp_jax.planning.search import search
 
-    # a plan's joint vectors are 6R (regrasp-plan/1): a 7-joint arm stops here, before its map
-    if isinstance(task, Prepared):
-        assert task.model.robot is not None
-        task.model.robot.require_six_joints("plans")
-    else:
-        require_six_joint_arm(task.robot_source, "plans")
     prep = task if isinstance(task, Prepared) else prepare(task, **{"plan_ahead": True, **options})
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
 
         diagnosis = prep.model.grasps.diagnosis or "the part has no stable placement on a table"
-        plan = Plan(
-            "infeasible", None, prep.model.resolved_task(), prep.model.gripper.to_dict(), diagnosis=diagnosis
-        )
+        plan = Plan("infeasible", None, **_plan_base(prep.model), diagnosis=diagnosis)
         return Solution(prep, None, plan, verify_plan(plan, prep.model))
     if prep.refine_phi:
         refined_phi_rows(prep)  # timed on its own, as seconds["endpoints"]

@@ -1,6 +1,8 @@
 """``Plan``: the concrete regrasp sequence — angles, poses, joint vectors — its JSON and ``verify``.
 
-The JSON is the ``regrasp-plan/1`` format (docs/outputs.md, schema in the package data). ``verify`` re-checks every step from scratch
+The JSON is the ``regrasp-plan/1`` format (``/2`` with motions) for a 6-joint arm, ``regrasp-plan/3``
+(``/4``) for an arm of any other joint count: the same fields, joint vectors of ``n_joints`` items, and
+the arm's ``n_joints`` and ``joint_names`` (docs/outputs.md, schemas in the package data). ``verify`` re-checks every step from scratch
 from the JSON and the files it names (``verify.plan_checks``: pytorch-kinematics FK, the part's own
 triangles through trimesh), independent of the grasp classes, the map and the kinematics that produced
 the plan; nothing is written that does not verify.
@@ -21,6 +23,11 @@ from regrasp_jax.verify.checks import Check, VerificationError
 
 PLAN_SCHEMA = "regrasp-plan/1"
 PLAN_SCHEMA_MOTIONS = "regrasp-plan/2"  # plan/1 plus the motions (``regrasp plan --motions``)
+# plan/1 and plan/2 of an arm of n ≠ 6 joints: joint vectors of n items, "n_joints" and "joint_names"
+PLAN_SCHEMA_N = "regrasp-plan/3"
+PLAN_SCHEMA_N_MOTIONS = "regrasp-plan/4"
+PLAN_SCHEMAS = (PLAN_SCHEMA, PLAN_SCHEMA_MOTIONS, PLAN_SCHEMA_N, PLAN_SCHEMA_N_MOTIONS)
+SIX_JOINTS = 6  # the joint count of plan/1 and plan/2
 
 
 @dataclass(frozen=True)
@@ -36,7 +43,7 @@ class GraspStep:
 
 @dataclass(frozen=True)
 class PlacementStep:
-    """One put-down: class, φ (rad), ``T_world_object`` (4, 4), arm with grasp s and with grasp s+1 (6,).
+    """One put-down: class, φ (rad), ``T_world_object`` (4, 4), arm with grasp s and with grasp s+1 (n_joints,).
 
     phi_range: (lo, hi) rad, the stretch of φ around ``phi`` (phi or phi + 2π lies in it; 0 ≤ lo < 2π,
     lo < hi ≤ lo + 2π) where the map holds both grasps in this placement, its ends located to 1e-6 rad
@@ -81,11 +88,24 @@ class Plan:
     motions: tuple[Motion, ...] | None = None  # plan/2: the executable trajectory (None: a plan/1)
     q_home: np.ndarray | None = None  # plan/2: where the motions start and end (rad)
     limits: dict[str, list[float]] | None = None  # plan/2: {"velocity": rad/s, "acceleration": rad/s²}
+    # the URDF's joints, root to flange; () or 6 names: a plan/1 (plan/2), else a plan/3 (plan/4)
+    joint_names: tuple[str, ...] = ()
+
+    @property
+    def schema(self) -> str:
+        """The plan's schema name: ``regrasp-plan/1`` or ``/2`` (motions) for 6 joints, ``/3`` or ``/4`` else."""
+        six = len(self.joint_names) in (0, SIX_JOINTS)
+        if self.motions is None:
+            return PLAN_SCHEMA if six else PLAN_SCHEMA_N
+        return PLAN_SCHEMA_MOTIONS if six else PLAN_SCHEMA_N_MOTIONS
 
     def to_json(self) -> dict[str, Any]:
-        """The ``regrasp-plan/1`` object (lists, floats; 4x4 matrices row-major)."""
-        out: dict[str, Any] = {
-            "schema": PLAN_SCHEMA,
+        """The plan's JSON object (`schema`; lists, floats; 4x4 matrices row-major)."""
+        out: dict[str, Any] = {"schema": self.schema}
+        if out["schema"] in (PLAN_SCHEMA_N, PLAN_SCHEMA_N_MOTIONS):
+            out["n_joints"] = len(self.joint_names)
+            out["joint_names"] = list(self.joint_names)
+        out |= {
             "status": self.status,
             "regrasps": self.regrasps,
             "task": self.task,
@@ -110,7 +130,6 @@ class Plan:
         if self.info:
             out["info"] = self.info
         if self.motions is not None:
-            out["schema"] = PLAN_SCHEMA_MOTIONS
             out["q_home"] = None if self.q_home is None else _vec(self.q_home)
             out["limits"] = self.limits
             out["motions"] = [
@@ -129,16 +148,17 @@ class Plan:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Plan:
-        """Read a ``regrasp-plan/1`` or ``regrasp-plan/2`` object back."""
-        if data.get("schema") not in (PLAN_SCHEMA, PLAN_SCHEMA_MOTIONS):
+        """Read a ``regrasp-plan/1``, ``/2``, ``/3`` or ``/4`` object back (`RegraspInputError` for another)."""
+        schema = data.get("schema")
+        if schema not in PLAN_SCHEMAS:
             from regrasp_jax.errors import RegraspInputError
 
             raise RegraspInputError(
-                f"not a {PLAN_SCHEMA} or {PLAN_SCHEMA_MOTIONS} plan (schema {data.get('schema')!r})",
-                fix="pass a file written by `regrasp plan`",
+                f"unknown plan schema {schema!r}: this version of regrasp_jax reads {', '.join(PLAN_SCHEMAS)}",
+                fix="pass a file written by `regrasp plan`, or update regrasp_jax to read a newer one",
             )
         motions = None
-        if data.get("schema") == PLAN_SCHEMA_MOTIONS:
+        if schema in (PLAN_SCHEMA_MOTIONS, PLAN_SCHEMA_N_MOTIONS):
             motions = tuple(
                 Motion(
                     str(m["kind"]),
@@ -179,6 +199,7 @@ class Plan:
             motions=motions,
             q_home=None if data.get("q_home") is None else np.asarray(data["q_home"]),
             limits=data.get("limits"),
+            joint_names=tuple(str(n) for n in data.get("joint_names", ())),
         )
 
     def dumps(self) -> str:

@@ -1,4 +1,4 @@
-"""Every check of a ``regrasp-plan/2`` plan's motions, from the plan's JSON and the files it names alone.
+"""Every check of a ``regrasp-plan/2`` (or ``/4``) plan's motions, from the plan's JSON and the files it names alone.
 
 Nothing of the planner or of ``regrasp_jax.motion`` is used. Per motion and per sample (docs/outputs.md,
 "Plan JSON, version 2"): the schema of the fields; times strictly increasing; consecutive samples at
@@ -39,10 +39,11 @@ NEAR_REST = 0.01  # m: contacts allowed within this of a grasp end (the contract
 CONTINUITY = 1e-9  # rad: a motion starts where the one before ended (the same sample, written twice)
 KINDS = ("transit", "approach", "retreat", "transfer")
 EVENTS = (None, "grasp", "release")
+MOTION_SCHEMAS = ("regrasp-plan/2", "regrasp-plan/4")  # with motions: a 6-joint arm's, any other's
 
 
 def _fd(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Finite-difference velocities (n−1, 6) and accelerations (n, 6), the arm at rest before and after."""
+    """Finite-difference velocities (n−1, n_joints) and accelerations (n, n_joints), the arm at rest before and after."""
     h = np.diff(t)
     v = np.diff(q, axis=0) / h[:, None]
     z = np.zeros((1, q.shape[1]))
@@ -58,15 +59,15 @@ def _aabb(T: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def check_motions(data: dict[str, Any], *, part_bytes: bytes | None = None) -> list[Check]:
-    """The motion checks of a ``regrasp-plan/2`` object (see the module doc)."""
+    """The motion checks of a ``regrasp-plan/2`` (or ``/4``: an arm of n ≠ 6 joints) object (see the module doc)."""
     checks: list[Check] = []
 
     def add(name: str, ok: bool, detail: str) -> None:
         checks.append(Check(name, bool(ok), detail))
 
     motions = data.get("motions")
-    if data.get("schema") != "regrasp-plan/2" or not isinstance(motions, list):
-        return [Check("motions", False, "not a regrasp-plan/2 object with a list of motions")]
+    if data.get("schema") not in MOTION_SCHEMAS or not isinstance(motions, list):
+        return [Check("motions", False, f"not a {' or '.join(MOTION_SCHEMAS)} object with a list of motions")]
     task = data["task"]
     try:
         part, _ = load_part(task, part_bytes)

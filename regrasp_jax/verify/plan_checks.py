@@ -1,4 +1,5 @@
-"""Every check of a ``regrasp-plan/1`` plan, from the plan's JSON and the files it names alone.
+"""Every check of a ``regrasp-plan/1`` plan (or ``/3``: an arm of n ≠ 6 joints), from the plan's JSON and
+the files it names alone.
 
 Nothing of the planner is used: not its grasp classes, placements, maps, kinematics nor its plan code.
 The part comes from ``task.object_file`` (trimesh, SHA-256 checked), the hand from the plan's
@@ -46,6 +47,13 @@ from regrasp_jax.verify.scene import (
 )
 
 KINDS = ("face-face", "face-edge", "face-vertex")  # docs/outputs.md, grasp classes
+# docs/outputs.md: the plan schemas and their arms' joint count (None: n ≠ 6, the plan's own "n_joints")
+PLAN_SCHEMAS: dict[str, int | None] = {
+    "regrasp-plan/1": 6,
+    "regrasp-plan/2": 6,
+    "regrasp-plan/3": None,
+    "regrasp-plan/4": None,
+}
 MIN_STABILITY_MARGIN = 1e-3  # m: placement classes keep the centre of mass this far inside (docs/outputs.md)
 _TOUCHING_Z = (
     1e-6  # m: a vertex this close to the table top rests on it (float32 STL coordinates round to ~1e-8)
@@ -346,6 +354,9 @@ def check_plan(data: dict[str, Any], *, part_bytes: bytes | None = None) -> list
     ``part_bytes``: the bytes of ``task.object_file`` when they are not written yet (a built-in part's
     STL, which the caller writes beside its outputs once the plan verified).
     """
+    schema = data.get("schema")
+    if schema not in PLAN_SCHEMAS:
+        return [Check("schema", False, f"unknown plan schema {schema!r}; known: {', '.join(PLAN_SCHEMAS)}")]
     if data.get("status") != "solved":
         ok = data.get("status") == "infeasible" and bool(data.get("diagnosis"))
         return [Check("status", ok, "infeasible, with a diagnosis")]
@@ -384,6 +395,7 @@ def check_plan(data: dict[str, Any], *, part_bytes: bytes | None = None) -> list
         arm = load_arm(task)
     except SceneError as error:
         return [*checks, Check("robot file", False, str(error))]
+    add("joints", joint_count(data, arm))
     pc = PlanChecker(
         part,
         hand,
@@ -413,6 +425,19 @@ def check_plan(data: dict[str, Any], *, part_bytes: bytes | None = None) -> list
         checks.extend(_start(pc, task["start"], grasps[0], data.get("q_start")))
         checks.extend(_goal(pc, task["goal"], grasps[-1], data.get("q_goal")))
     return checks
+
+
+def joint_count(data: dict[str, Any], arm: Arm) -> tuple[bool, str]:
+    """The plan's schema fits the URDF's chain: 6 joints for ``regrasp-plan/1`` and ``/2``; for ``/3`` and
+    ``/4``, ``n_joints`` (≠ 6) and ``joint_names`` are the chain's moving joints, root to flange."""
+    names = [j.name for j in arm.joints if j.kind != "fixed"]
+    schema = data.get("schema")
+    want = PLAN_SCHEMAS.get(str(schema))
+    if want is not None:
+        return len(names) == want, f"{schema} for a chain of {len(names)} joints ({want} expected)"
+    n, recorded = data.get("n_joints"), data.get("joint_names")
+    ok = n == len(names) and n != 6 and recorded == names
+    return ok, f"{schema}: n_joints {n}, joint_names {recorded}; the URDF's chain: {names}"
 
 
 def _start(pc: PlanChecker, start: dict[str, Any], first: dict[str, Any], q: Any) -> list[Check]:
