@@ -8,21 +8,20 @@ boxes built from the gripper's file as docs/gripper-file.md defines the three ha
 sampled cell the map decides past the part-only tests (hand-object, contact area), the oracle's code
 (hand-table, IK, arm-table, arm-part, feasible) and first passing candidate equal the map's; every
 feasible cell's ``branch`` is a valid candidate whose FK is the cell's flange target (1e-9 m). Through
-the command line, ``regrasp map`` writes the map and its picture, and ``regrasp plan`` stops at once
-with one line (exit 2): 7-joint plans are not supported yet.
+the command line, ``regrasp map`` writes the map and its picture, and ``regrasp layout`` and ``regrasp
+explore`` stop at once with one line (exit 2); plans are tests/test_panda_plan.py's.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from franka import FLANGE_D, FRANKA_DH
+from franka import dh_frames
 
 from regrasp_jax.apps.cli import main
 from regrasp_jax.kinematics.panda import panda_candidates
@@ -43,32 +42,6 @@ FK_TOL = 1e-9  # m and rotation entries: float64 closed form, exact for this URD
 # the flange's capsule exactly the clearance above the table for every q7): such cells are not compared
 ZERO_MARGIN_TOL = 1e-12
 PARALLEL = 1e-9  # a cross-product axis shorter than this is two parallel edges: its face axes decide
-
-
-def _rx(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
-
-
-def _rz(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-
-
-def _trans(x, y, z):
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
-def dh_frames(q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Root-frame poses of the frames after joints 1..7 and of tool0, from Franka's DH table."""
-    T = np.eye(4)
-    frames = []
-    for (a, d, alpha), qk in zip(FRANKA_DH, q, strict=True):
-        T = T @ _rx(alpha) @ _trans(a, 0, 0) @ _trans(0, 0, d) @ _rz(qk)
-        frames.append(T)
-    return frames, T @ _trans(0, 0, FLANGE_D) @ _rz(-math.pi / 4)
 
 
 def segment_box_gap(a, b, center, half) -> float:
@@ -258,25 +231,23 @@ def test_the_command_line_maps_the_panda_task(tmp_path, monkeypatch, capsys):
     assert "map.npz" in capsys.readouterr().out
 
 
-def test_the_command_line_refuses_a_7_joint_plan(tmp_path, monkeypatch, capsys):
-    """``plan`` (with ``--motions`` too), ``layout`` and ``explore`` need a plan's 6-joint vectors: each
-    stops before any map, with one line and exit 2."""
+def test_the_command_line_refuses_a_7_joint_layout_and_explorer(tmp_path, monkeypatch, capsys):
+    """``layout`` and ``explore`` take 6-joint arms only: each stops before any map, with one line and
+    exit 2 (``plan`` takes the Panda: tests/test_panda_plan.py)."""
     monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
-    plan = tmp_path / "plan.json"
     commands = {
-        "7-joint plans are not supported yet; `regrasp map` works": [
-            ["plan", str(TASK), "--out", str(plan)],
-            ["plan", str(TASK), "--out", str(plan), "--motions"],
+        "7-joint layouts are not supported yet; `regrasp map` and `regrasp plan` work": [
+            ["layout", str(TASK)]
         ],
-        "7-joint layouts are not supported yet; `regrasp map` works": [["layout", str(TASK)]],
-        "are not supported yet; `regrasp map` works": [["explore", str(TASK), "--port", "0"]],
+        "are not supported yet; `regrasp map` and `regrasp plan` work": [
+            ["explore", str(TASK), "--port", "0"]
+        ],
     }
     for line, runs in commands.items():
         for argv in runs:
             assert main(argv) == 2, argv
             err = capsys.readouterr().err.strip()
             assert len(err.splitlines()) == 1 and line in err, (argv, err)
-    assert not plan.exists()
 
 
 def test_the_q7_samples_are_part_of_the_maps_cache_key(mapped):

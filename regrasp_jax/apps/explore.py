@@ -37,6 +37,7 @@ from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import cell_margins, compute_rows
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.planning.pipeline import Prepared, Solution, exact_rows_wanted, prepare, solve
+from regrasp_jax.planning.plan import PLAN_SCHEMAS, SIX_JOINTS
 from regrasp_jax.task import Task, load_task
 
 ARM_RGB = (242, 142, 43)
@@ -407,7 +408,7 @@ def plan_timeline(
     T_world_pick: np.ndarray | None = None,
     T_world_destination: np.ndarray | None = None,
 ) -> Timeline | None:
-    """The timeline of a solved plan JSON (``regrasp-plan/1`` or ``/2``); None for an unsolved one.
+    """The timeline of a solved plan JSON (``regrasp-plan/1`` to ``/4``); None for an unsolved one.
 
     ``world_flange(q)``: T_world_flange (4, 4) of q (6,), where a released part comes to rest.
     """
@@ -498,7 +499,7 @@ def _restyle(handle: Any, rgb: tuple[int, int, int], opacity: float | None = Non
 
 
 def _load(task: Task | Prepared | str | Path, resolution: Any, **options: Any) -> Prepared:
-    what = "plans (regrasp explore plans as H moves)"
+    what = "explorer sessions (its plans follow H live)"
     if isinstance(task, Prepared):
         assert task.model.robot is not None
         task.model.robot.require_six_joints(what)
@@ -1137,7 +1138,24 @@ class Explorer:
         _set_value(self._time_sl, 0.0)
 
     def load_plan(self, plan: Mapping[str, Any]) -> Timeline | None:
-        """Play back another plan JSON of this task (e.g. one written by ``regrasp plan --motions``)."""
+        """Play back another plan JSON of this task (e.g. one written by ``regrasp plan --motions``).
+
+        `RegraspInputError` for a schema this version does not read or a plan of another joint count.
+        """
+        schema = plan.get("schema")
+        if schema not in PLAN_SCHEMAS:
+            raise RegraspInputError(
+                f"the plan file's schema {schema!r} is not one this version reads ({', '.join(PLAN_SCHEMAS)})",
+                fix="pass a plan written by `regrasp plan` for this task",
+            )
+        robot = self.prep.model.robot
+        assert robot is not None
+        n = int(plan.get("n_joints", SIX_JOINTS))
+        if n != robot.n_joints:
+            raise RegraspInputError(
+                f"the plan file is a {schema} of a {n}-joint arm; this task's arm has {robot.n_joints} joints",
+                fix="pass a plan written by `regrasp plan` for this task",
+            )
         task = self.prep.model.task
         pick = (
             None if task.start.pick is None else np.asarray(task.start.pick.T_world_object, dtype=np.float64)

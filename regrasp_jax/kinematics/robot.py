@@ -4,8 +4,8 @@ The URDF's numbers become Python-float constants (`kinematics.chain`), so that `
 rotation/translation arithmetic with zeros and ones folded away at trace time; IK comes from the arm's
 family (`kinematics.ik`): K candidates per pose, 8 for a 6R arm, 8·n_r for a Panda-like 7R arm (n_r
 samples of q7, the task's ``ik_samples``). Collision primitives on the chain's links are capsules
-(segment + radius). Maps take both; plans (and what needs a plan's 6-joint vectors: motions, layout,
-explore) take 6R arms only (`Robot.require_six_joints`).
+(segment + radius). Maps, plans and motions take both (a 7R arm's plans are ``regrasp-plan/3`` and
+``/4``); layouts and the explorer take 6R arms only (`Robot.require_six_joints`).
 """
 
 from __future__ import annotations
@@ -70,8 +70,8 @@ class Robot(ArmDescription):
         """K, the IK candidates per pose: 8 for the 6R families, 8·n_r for the Panda family."""
         return n_candidates(self.ik_params)
 
-    def require_six_joints(self, what: str = "plans") -> None:
-        """Refuse, with `RegraspInputError`, what needs a plan's 6-joint vectors on a 7-joint arm."""
+    def require_six_joints(self, what: str = "layouts") -> None:
+        """Refuse, with `RegraspInputError`, ``what`` (layouts, the explorer) on an arm of other than 6 joints."""
         if self.n_joints != 6:
             raise _plans_refused(self.n_joints, what, self.source)
 
@@ -156,25 +156,25 @@ def _resolve(path_or_builtin: str | Path) -> Path:
 
 def chain_joint_count(path_or_builtin: str | Path) -> int:
     """The revolute joints on the root-to-flange chain of ``builtin:NAME`` or a URDF (a cheap parse: no
-    meshes, no torch), for refusing early what a 7-joint arm cannot do (`Robot.require_six_joints`)."""
+    meshes, no torch), for refusing early what a 7-joint arm cannot do (`require_six_joint_arm`)."""
     return len(read_chain(_resolve(path_or_builtin)).joint_names)
 
 
-def require_six_joint_arm(path_or_builtin: str | Path, what: str = "plans") -> None:
-    """Refuse early, with `RegraspInputError`, ``what`` needs a plan's 6-joint vectors on a 7-joint arm
-    (from the URDF's chain alone: before any model is loaded or map computed); other joint counts are
-    `load_robot`'s to refuse."""
+def require_six_joint_arm(path_or_builtin: str | Path, what: str = "layouts") -> None:
+    """Refuse early, with `RegraspInputError`, ``what`` (layouts, the explorer: 6-joint arms only) on a
+    7-joint arm (from the URDF's chain alone: before any model is loaded or map computed); other joint
+    counts are `load_robot`'s to refuse."""
     n = chain_joint_count(path_or_builtin)
     if n == 7:
         raise _plans_refused(n, what, str(path_or_builtin))
 
 
 def _plans_refused(n_joints: int, what: str, file: Any) -> RegraspInputError:
-    """The one refusal of what needs a plan's 6-joint vectors on an arm of ``n_joints``."""
+    """The one refusal of what takes 6-joint arms only (layouts, the explorer) on an arm of ``n_joints``."""
     return RegraspInputError(
-        f"{n_joints}-joint {what} are not supported yet; `regrasp map` works",
+        f"{n_joints}-joint {what} are not supported yet; `regrasp map` and `regrasp plan` work",
         file=file,
-        fix="map this arm with `regrasp map TASK`, or plan with a 6-joint arm",
+        fix=f"map or plan this arm with `regrasp map TASK` or `regrasp plan TASK`; for {what}, use a 6-joint arm",
     )
 
 

@@ -299,17 +299,22 @@ def _pick_candidates(
     """IK candidates for q_place and q_pick of a put-down, or None when either grasp has none clear.
 
     margin_a, margin_b (K,): each candidate's margin (`maps.reference.candidate_margins`, > 0 iff it
-    clears everything) with grasp s and s + 1; q_a, q_b (K, n_joints) rad. The same candidate when both
-    grasps allow one: with ``by_margin`` (`_by_margin`) the one whose smaller margin is the largest, else
-    the first in the IK family's order; failing that, the closest pair in joint space.
+    clears everything) with grasp s and s + 1; q_a, q_b (K, n_joints) rad. With ``by_margin``
+    (`_by_margin`): the same candidate when both grasps allow one, the one whose smaller margin is the
+    largest; else each grasp's of the largest margin. Otherwise the first that both allow in the IK
+    family's order, else the closest pair in joint space.
     """
     ok_a, ok_b = margin_a > 0, margin_b > 0
     if not ok_a.any() or not ok_b.any():
         return None
     both = np.flatnonzero(ok_a & ok_b)
+    if by_margin:
+        if both.size:
+            k = int(both[np.argmax(np.minimum(margin_a, margin_b)[both])])
+            return k, k
+        return int(np.argmax(margin_a)), int(np.argmax(margin_b))
     if both.size:
-        k = int(both[np.argmax(np.minimum(margin_a, margin_b)[both])]) if by_margin else int(both[0])
-        return k, k
+        return int(both[0]), int(both[0])
     ia, ib = np.flatnonzero(ok_a), np.flatnonzero(ok_b)
     d = np.abs(q_a[ia][:, None, :] - q_b[ib][None, :, :]).sum(axis=-1)
     k2 = np.unravel_index(int(np.argmin(d)), d.shape)
