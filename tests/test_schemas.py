@@ -215,3 +215,34 @@ def test_map_npz_holds_the_contract_arrays(map_json):
     assert a["T_world_object"].shape == (n_p, n_f, 4, 4)
     assert a["width"].shape == (n_g,)
     assert a["grid"].mean() == pytest.approx(map_json["feasible_fraction"])
+
+
+@pytest.mark.parametrize(("name", "base"), [("plan3", "plan"), ("plan4", "plan2")])
+def test_the_n_joint_plan_schemas_are_their_6_joint_ones_with_n_items(name, base):
+    """``regrasp-plan/3`` (``/4``) is ``regrasp-plan/1`` (``/2``) but for its name, ``n_joints`` and
+    ``joint_names``, and joint vectors of any length (the verifier holds them to ``n_joints``)."""
+    schema, six = _schema(name), _schema(base)
+    version = name[-1]
+    jsonschema.Draft202012Validator.check_schema(schema)
+    assert schema["$id"] == schema["properties"]["schema"]["const"] == f"regrasp-plan/{version}"
+    props = schema["properties"]
+    assert props["n_joints"]["type"] == "integer" and props["n_joints"]["not"] == {"const": 6}
+    assert props["joint_names"]["items"] == {"type": "string"}
+    assert schema["$defs"]["joints"]["minItems"] == 1 and "maxItems" not in schema["$defs"]["joints"]
+    assert six["$defs"]["joints"]["minItems"] == six["$defs"]["joints"]["maxItems"] == 6
+    # undo the differences: what is left is the 6-joint schema itself
+    back = copy.deepcopy(schema)
+    back["$id"], back["title"] = six["$id"], six["title"]
+    back["required"] = [k for k in back["required"] if k not in ("n_joints", "joint_names")]
+    back["properties"] = {k: v for k, v in props.items() if k not in ("n_joints", "joint_names")}
+    back["properties"]["schema"] = six["properties"]["schema"]
+    back["$defs"]["joints"] = six["$defs"]["joints"]
+    if version == "4":
+        p = back["properties"]
+        p["q_home"] = six["properties"]["q_home"]
+        for k in ("velocity", "acceleration"):
+            del p["limits"]["properties"][k]["description"]
+        p["motions"]["items"]["properties"]["q"]["items"] = six["properties"]["motions"]["items"][
+            "properties"
+        ]["q"]["items"]
+    assert back == six

@@ -1,8 +1,8 @@
 # The paper's Figure 1 scene (scripts/tasks/l_bracket_fig1.yaml) for a Franka Emika Panda
 # (builtin:panda: 7 joints, the Panda family's IK, kinematics.panda after He & Liu 2021: q7 sampled at
 # ik_samples values per pose, the other six joints in closed form), its base on the floor at the world
-# origin. A map only: `regrasp map` works for a 7-joint arm, `regrasp plan` refuses it (7-joint plans
-# are not supported yet).
+# origin. `regrasp map` maps it; `regrasp plan` (and `--motions`) plans it as a regrasp-plan/3 (/4):
+# joint vectors of 7 items (`--resolution 24,24` gives a one-regrasp plan in seconds).
 #
 # The same part, situations and table point as the UR5e's (scripts/tasks/ur5e_demo.yaml): the Panda's
 # shoulder is 0.333 m up and it reaches ~0.855 m from there; H (0.45, 0, 0.15) puts the flange about
