@@ -25,6 +25,7 @@ import pytest
 from franka import FRANKA_LIMITS, dh_frames
 
 from regrasp_jax.apps.cli import main
+from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import cell_margins
@@ -150,3 +151,21 @@ def test_the_panda_motions_are_7_d_from_its_ready_pose(plans):
         assert np.all(q >= lo - LIMIT_TOL) and np.all(q <= hi + LIMIT_TOL)
         assert np.abs(np.diff(q, axis=0)).max(initial=0.0) <= MAX_STEP + 1e-12
     assert np.allclose(data["motions"][0]["q"][0], READY) and np.allclose(data["motions"][-1]["q"][-1], READY)
+
+
+def test_readers_refuse_an_unknown_version_and_a_wrong_joint_count(plans, tmp_path, capsys):
+    data = plans["plan3"]
+    newer = {**data, "schema": "regrasp-plan/9"}
+    with pytest.raises(RegraspInputError, match="unknown plan schema 'regrasp-plan/9'"):
+        Plan.from_json(newer)
+    assert [c.name for c in check_plan(newer) if not c.ok] == ["schema"]
+    path = tmp_path / "newer.json"
+    path.write_text(json.dumps(newer))
+    assert main(["show", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and "regrasp-plan/9" in err
+    # a 7-joint plan written as a 6-joint version fails the verifier's joint count, and the reverse
+    as_six = {k: v for k, v in data.items() if k not in ("n_joints", "joint_names")}
+    assert "joints" in [c.name for c in check_plan({**as_six, "schema": "regrasp-plan/1"}) if not c.ok]
+    renamed = {**data, "joint_names": [*NAMES[:6], "elbow"]}
+    assert "joints" in [c.name for c in check_plan(renamed) if not c.ok]
