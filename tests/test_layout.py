@@ -16,6 +16,7 @@ import pytest
 from regrasp_jax.layout import optimise as L
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.driver import compiler_options
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
@@ -27,6 +28,9 @@ FD_STEP = 1e-5  # m for x, y, z and rad for yaw: central differences in float64 
 FD_RTOL = 1e-4  # relative to the gradient's norm: central-difference truncation and round-off
 FD_ATOL = 1e-8  # absolute floor: components that are ~0 (the metric is flat there)
 AD_TOL = 1e-10  # jacfwd vs jacrev: the same arithmetic in another order, float64 round-off only
+# A one-off derivative program compiled without LLVM's optimisation passes (the same float64
+# arithmetic): the reverse-mode program took 65 s to compile with them, 23 s without.
+QUICK = compiler_options(quick=True)
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +103,7 @@ def test_jacfwd_equals_jacrev(obj4, grad_fwd) -> None:
     x = jnp.asarray(obj4.params.initial() + np.array([-0.05, 0.03, 0.02, 0.2]))
     tau = jnp.asarray(TAU)
     g_fwd = np.asarray(grad_fwd(x, tau))
-    g_rev = np.asarray(jax.jit(jax.jacrev(obj4.soft_metric))(x, tau))
+    g_rev = np.asarray(jax.jit(jax.jacrev(obj4.soft_metric), compiler_options=QUICK)(x, tau))
     assert np.all(np.isfinite(g_fwd)) and np.linalg.norm(g_fwd) > 0
     np.testing.assert_allclose(g_fwd, g_rev, rtol=0, atol=AD_TOL * max(1.0, float(np.linalg.norm(g_fwd))))
 

@@ -19,6 +19,7 @@ from regrasp_jax.apps.cli import main
 from regrasp_jax.layout import family as F
 from regrasp_jax.layout import optimise as L
 from regrasp_jax.maps import types as mtypes
+from regrasp_jax.maps.driver import compiler_options
 from regrasp_jax.model import load_model
 from regrasp_jax.planning.pipeline import solve
 from regrasp_jax.task import load_task
@@ -35,6 +36,9 @@ FD_STEP = 1e-5  # m or rad: central differences in float64 (error ~ h² f''' + e
 FD_RTOL = 1e-4  # relative to the gradient's norm: truncation and round-off of the differences
 FD_ATOL = 1e-8  # absolute floor: components where the score is flat
 AD_TOL = 1e-10  # jacfwd vs jacrev: the same arithmetic in another order, float64 round-off only
+# A one-off derivative program compiled without LLVM's optimisation passes (the same float64
+# arithmetic): the reverse-mode program took 65 s to compile with them, 23 s without.
+QUICK = compiler_options(quick=True)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +66,7 @@ def test_gradients_of_each_new_parameter_match_central_differences(situated) -> 
     p = sur.obj.params
     tau = jnp.asarray(TAU)
     f_jit = jax.jit(sur.soft_score)
-    grad = jax.jit(jax.jacfwd(sur.soft_score))
+    grad = jax.jit(jax.jacfwd(sur.soft_score), compiler_options=QUICK)  # the program of the test below
     f = lambda v: f_jit(v, tau)  # noqa: E731
     rng = np.random.default_rng(3)
     moved = np.zeros(p.n, dtype=bool)
@@ -88,8 +92,8 @@ def test_jacfwd_equals_jacrev_for_the_new_parameters(situated) -> None:
     _, _, sur = situated
     x = jnp.asarray(sur.obj.params.initial() + np.array([-0.15, -0.2, 0.3, 0.02, -0.03, 0.1]))
     tau = jnp.asarray(TAU)
-    g_fwd = np.asarray(jax.jit(jax.jacfwd(sur.soft_score))(x, tau))
-    g_rev = np.asarray(jax.jit(jax.jacrev(sur.soft_score))(x, tau))
+    g_fwd = np.asarray(jax.jit(jax.jacfwd(sur.soft_score), compiler_options=QUICK)(x, tau))
+    g_rev = np.asarray(jax.jit(jax.jacrev(sur.soft_score), compiler_options=QUICK)(x, tau))
     np.testing.assert_allclose(g_fwd, g_rev, rtol=0, atol=AD_TOL * max(1.0, float(np.linalg.norm(g_fwd))))
 
 
