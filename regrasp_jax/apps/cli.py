@@ -500,7 +500,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     except RegraspInputError as e:
         raise RegraspInputError(e.problem, file=path, fix=e.fix) from None
     except (KeyError, TypeError, ValueError) as e:
-        raise RegraspInputError(f"not a complete regrasp-plan/1, /2, /3 or /4 object ({e})", file=path) from None
+        raise RegraspInputError(
+            f"not a complete regrasp-plan/1, /2, /3 or /4 object ({e})", file=path
+        ) from None
     if plan.status != "solved":
         print(f"infeasible plan: {plan.diagnosis}")
         return EXIT_OK
