@@ -504,6 +504,7 @@ def situation_margins(
     fn = kernels_for(mm).jitted(
         f"situation_margins_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
         lambda m, *args: ref.situation_margins(m, *args),
+        quick=True,  # one pair per call
     )
     real = jnp.dtype(dtype).type
     out = fn(
