@@ -61,3 +61,15 @@ def layout(model):
     import jax.numpy as jnp
 
     return mtypes.layout_of(model, jnp.float64)
+
+
+@pytest.fixture(scope="session")
+def fmap36(model, mm):
+    """Its float32 map at 36 × 36 (the pictures' tests draw it)."""
+    import jax.numpy as jnp
+
+    from regrasp_jax.maps import grid
+
+    # The map kernels broadcast implicitly (see tests/test_feasibility.py); the pictures do not.
+    with jax.numpy_rank_promotion("allow"):
+        return grid.compute_map(mm, mtypes.layout_of(model, jnp.float32), 36, 36, progress=False)

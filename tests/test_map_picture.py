@@ -8,8 +8,6 @@ import re
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import PIL.Image
 import pytest
@@ -17,24 +15,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.apps import map_picture as mp
-from regrasp_jax.maps import grid
 from regrasp_jax.maps import types as mtypes
-from regrasp_jax.model import load_model
-from regrasp_jax.task import load_task
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
 
 
 @pytest.fixture(scope="module")
-def model():
-    return load_model(load_task(TASKS / "l_bracket_grasp.yaml"))
-
-
-@pytest.fixture(scope="module")
-def fmap(model):
-    mm = mtypes.map_model(model)
-    with jax.numpy_rank_promotion("allow"):  # the map kernels broadcast implicitly
-        return grid.compute_map(mm, mtypes.layout_of(model, jnp.float32), 36, 36, progress=False)
+def fmap(fmap36):
+    return fmap36
 
 
 def _rgb(hex_colour: str) -> np.ndarray:

@@ -6,8 +6,6 @@ import dataclasses
 import io
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import matplotlib.colors as mcolors
 import matplotlib.pyplot as plt
 import numpy as np
@@ -15,7 +13,6 @@ import pytest
 from matplotlib.patches import Rectangle
 
 from regrasp_jax.apps import map_picture, viz
-from regrasp_jax.maps import grid
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
@@ -25,16 +22,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def model():
-    return load_model(load_task(TASKS / "l_bracket_grasp.yaml"))
-
-
-@pytest.fixture(scope="module")
-def fmap(model):
-    mm = mtypes.map_model(model)
-    # The map kernels broadcast implicitly (see tests/test_feasibility.py); the pictures do not.
-    with jax.numpy_rank_promotion("allow"):
-        return grid.compute_map(mm, mtypes.layout_of(model, jnp.float32), 36, 36, progress=False)
+def fmap(fmap36):
+    return fmap36
 
 
 def _q(model, T_world_flange: np.ndarray) -> list[float] | None:
