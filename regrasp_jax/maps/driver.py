@@ -82,11 +82,13 @@ _CPU_COMPILER_OPTIONS: dict[str, Any] = {
     "xla_cpu_experimental_ynn_fusion_type": "",
     "xla_cpu_use_fusion_emitters": False,
 }
-# A kernel that runs on a few cells or poses per call (a plan's margins and IK, a situation's or the
-# hand-object test's few thousand (class, ϑ) pairs) is waited for while it compiles, not while it runs. Without LLVM's
-# optimisation passes it compiles 2-3x faster (one process: `cell_margins` 0.40 against 0.77 s, the
-# situation kernel 0.61 against 1.64 s), and runs up to 2.5x slower (the situation: 0.97 against
-# 0.39 s for 4096 pairs, once per situation), which a first plan gains back.
+# A kernel that runs on a few inputs per call (a plan's one-cell margins and IK, a situation's or the
+# hand-object test's few thousand (class, ϑ) pairs, once per model) is waited for while it compiles,
+# not while it runs. Without LLVM's optimisation passes it compiles 2-4x faster (one process:
+# `cell_margins` 0.40 against 0.77 s, the situation kernel 0.61 against 1.64 s, the hand-object
+# kernel 0.09 against 0.40 s) and runs up to 3x slower (the situation: 0.97 against 0.39 s for 4096
+# pairs), which a first plan gains back. The map's kernels, the close-call kernel (4.4x slower to
+# run) and the layout's derivatives (evaluated many times) keep them.
 _QUICK_COMPILE_OPTIONS: dict[str, Any] = {"xla_backend_optimization_level": 0}
 
 
