@@ -73,7 +73,7 @@ class Robot(ArmDescription):
     def require_six_joints(self, what: str = "layouts") -> None:
         """Refuse, with `RegraspInputError`, ``what`` (layouts, the explorer) on an arm of other than 6 joints."""
         if self.n_joints != 6:
-            raise _plans_refused(self.n_joints, what, self.source)
+            raise _six_joints_only(self.n_joints, what, self.source)
 
     @property
     def n_capsule(self) -> int:
@@ -166,10 +166,10 @@ def require_six_joint_arm(path_or_builtin: str | Path, what: str = "layouts") ->
     counts are `load_robot`'s to refuse."""
     n = chain_joint_count(path_or_builtin)
     if n == 7:
-        raise _plans_refused(n, what, str(path_or_builtin))
+        raise _six_joints_only(n, what, str(path_or_builtin))
 
 
-def _plans_refused(n_joints: int, what: str, file: Any) -> RegraspInputError:
+def _six_joints_only(n_joints: int, what: str, file: Any) -> RegraspInputError:
     """The one refusal of what takes 6-joint arms only (layouts, the explorer) on an arm of ``n_joints``."""
     return RegraspInputError(
         f"{n_joints}-joint {what} are not supported yet; `regrasp map` and `regrasp plan` work",

@@ -232,3 +232,27 @@ def situation_map(
     found = kernels_for(mm).result("situation", key, compute)
     codes, branch = found["codes"], found["branch"]
     return SituationMap(codes.reshape(ii.shape), branch.reshape(ii.shape))
+
+
+def situation_margins(
+    mm: MapModel, layout: Layout, situation: Any, i: int, theta: float
+) -> dict[str, np.ndarray]:
+    """`maps.reference.situation_margins` of ONE (class i, ϑ rad) at a situation, in ``layout``'s dtype:
+    hand-obstacle (), per-candidate IK, arm-obstacle, arm-part (K,), q (K, n_joints)."""
+    dtype = layout.table_point.dtype
+    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, dtype)
+    fn = kernels_for(mm).jitted(
+        f"situation_margins_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
+        lambda m, *args: ref.situation_margins(m, *args),
+        quick=True,  # one pair per call
+    )
+    real = jnp.dtype(dtype).type
+    out = fn(
+        layout.T_world_root,
+        host(situation.T_world_object, dtype),
+        T_obs,
+        half_obs,
+        np.int32(i),
+        real(theta),
+    )
+    return {k: np.asarray(v) for k, v in out.items()}

@@ -21,12 +21,17 @@ from regrasp_jax.maps.driver import (
     close_call_kernel,
     compute_rows,
     flange_ik,
-    host,
     in_background,
-    kernels_for,
     warm_plan_kernels,
 )
-from regrasp_jax.maps.grid import FeasibilityMap, SituationMap, flange_poses, object_poses, situation_map
+from regrasp_jax.maps.grid import (
+    FeasibilityMap,
+    SituationMap,
+    flange_poses,
+    object_poses,
+    situation_map,
+    situation_margins,
+)
 from regrasp_jax.maps.store import cached_map, map_entry
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.model import Model, load_model, model_for
@@ -448,10 +453,12 @@ def _concrete_plan(prep, layout, path, cands, phis, base, info):
     )
 
 
-def _clear_margins(m: dict[str, np.ndarray]) -> np.ndarray:
-    """(K,) per IK candidate of a cell's `cell_margins`: its margin, −inf where the hand fails the table."""
-    margin = np.asarray(ref.candidate_margins(m["ik"], m["arm_table"], m["arm_part"]), dtype=np.float64)
-    return margin if float(m["hand_table"]) > 0 else np.full(margin.shape, -np.inf)
+def _clear_margins(m: dict[str, np.ndarray], arm: str = "arm_table", hand: str = "hand_table") -> np.ndarray:
+    """(K,) per IK candidate of margins ``m`` (a cell's `cell_margins`, or a situation's
+    `maps.grid.situation_margins` with ``arm``/``hand`` "arm_obstacle"/"hand_obstacle"): its margin
+    (`maps.reference.candidate_margins`), −inf for every candidate where the hand's test fails."""
+    margin = np.asarray(ref.candidate_margins(m["ik"], m[arm], m["arm_part"]), dtype=np.float64)
+    return margin if float(m[hand]) > 0 else np.full(margin.shape, -np.inf)
 
 
 def _situation_q(
@@ -485,37 +492,12 @@ def _situation_q(
         return q[branch]
     # the map's branch is the first candidate that passes; this takes the one with the largest margin
     m = situation_margins(mm, layout, situation, cand.cls, cand.theta)
-    margin = np.asarray(ref.candidate_margins(m["ik"], m["arm_obstacle"], m["arm_part"]), dtype=np.float64)
-    margin = margin if float(m["hand_obstacle"]) > 0 else np.full(margin.shape, -np.inf)
+    margin = _clear_margins(m, arm="arm_obstacle", hand="hand_obstacle")
     if not margin.max() > 0:
         raise _NoBranch(
             f"situation: class {cand.cls} at {np.degrees(cand.theta):.2f}° has no clear IK candidate in float64"
         )
     return np.asarray(m["q"], dtype=np.float64)[int(np.argmax(margin))]
-
-
-def situation_margins(
-    mm: MapModel, layout: Layout, situation: Any, i: int, theta: float
-) -> dict[str, np.ndarray]:
-    """`maps.reference.situation_margins` of ONE (class i, ϑ rad) at a situation, in ``layout``'s dtype:
-    hand-obstacle (), per-candidate IK, arm-obstacle, arm-part (K,), q (K, n_joints)."""
-    dtype = layout.table_point.dtype
-    T_obs, half_obs = ref.obstacle_arrays(situation.obstacles, dtype)
-    fn = kernels_for(mm).jitted(
-        f"situation_margins_{len(situation.obstacles)}_{jnp.dtype(dtype).name}",
-        lambda m, *args: ref.situation_margins(m, *args),
-        quick=True,  # one pair per call
-    )
-    real = jnp.dtype(dtype).type
-    out = fn(
-        layout.T_world_root,
-        host(situation.T_world_object, dtype),
-        T_obs,
-        half_obs,
-        np.int32(i),
-        real(theta),
-    )
-    return {k: np.asarray(v) for k, v in out.items()}
 
 
 @dataclass(frozen=True)
