@@ -45,6 +45,8 @@ min(reach slack / c2, joint-limit slack) in rad.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import jax.numpy as jnp
@@ -64,7 +66,8 @@ from regrasp_jax.kinematics.family import (
     safe_sqrt,
     wrap_to_limits,
 )
-from regrasp_jax.kinematics.opw import chain_reach, fit_closed_form, line_meet, ry, rz
+from regrasp_jax.kinematics.opw import CloseCalls, and_, chain_reach, fit_closed_form, line_meet, ry, rz
+from regrasp_jax.kinematics.terms import add, axis_rot, dot3, mul, snap
 from regrasp_jax.tolerances import FAMILY_DETECT_REL, ik_tolerances
 
 
@@ -308,3 +311,288 @@ def ur_kernel(
 
 
 FAMILY = IKFamily("ur", 8, build_ur, ur_kernel, ur_branch_terms)
+
+
+# --------------------------------------------------------------------------------------------------
+# Fast UR verdicts: every joint as a (cos, sin) pair, only arithmetic, square roots and divisions per
+# pose (the map's fused kernel, `maps.fused.cells_ur`).
+
+
+@dataclass(frozen=True)
+class URConstants:
+    """Python-float UR constants of one arm (`IKParams`' fields, this family's meaning), folded into the
+    fast kernel at trace time; constants within `terms.SNAP` of 0 or ±1 are snapped so that they fold.
+
+    ``alpha[k] = sign_k·centre_k``: joint k is at the centre of its range exactly when θ_k = alpha[k],
+    so its limit test reads cos(θ_k − alpha[k]) > cos(half range) (``limit_cos``); a joint whose range
+    exceeds 2π has no test (``limited[k]`` False): `family.wrap_to_limits` puts every angle within π of
+    the centre, where such a range leaves slack > 0. A range of exactly 2π fails only at centre ± π,
+    where the cosine test fails too.
+    """
+
+    a1: float
+    a2: float
+    b: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    k: float  # |forearm|, joint 3 to where axes 4 and 5 meet (m)
+    off2: float  # offsets[1]: the upper arm's direction at q = 0 (rad)
+    ang3: float  # atan2(a2, c3): the forearm's direction at q = 0 (rad)
+    beta: float
+    gamma: float
+    signs: tuple[float, ...]
+    alpha: tuple[float, ...]
+    limit_cos: tuple[float, ...]
+    limited: tuple[bool, ...]
+    centre0: float  # joint 1's range centre: θ1 where the shoulder is singular (b = 0, W on axis 1)
+    model_error: float
+    R_root_base: np.ndarray
+    p_root_base: np.ndarray
+    R_tool_flange: np.ndarray
+    p_tool_flange: np.ndarray
+
+    @staticmethod
+    def of(P: IKParams) -> URConstants:
+        """Fold a UR ``IKParams`` (concrete arrays) into Python floats."""
+        f = lambda x: float(np.asarray(x))  # noqa: E731
+        signs = np.asarray(P.signs, dtype=np.float64)
+        offsets = np.asarray(P.offsets, dtype=np.float64)
+        lo = np.asarray(P.lower, dtype=np.float64)
+        hi = np.asarray(P.upper, dtype=np.float64)
+        half = 0.5 * (hi - lo)
+        alpha = signs * 0.5 * (lo + hi)
+        return URConstants(
+            a1=f(P.a1), a2=f(P.a2), b=f(P.b), c1=f(P.c1), c2=f(P.c2), c3=f(P.c3), c4=f(P.c4),
+            k=math.hypot(f(P.a2), f(P.c3)), off2=float(offsets[1]), ang3=math.atan2(f(P.a2), f(P.c3)),
+            beta=float(offsets[4]), gamma=float(offsets[5]),
+            signs=tuple(float(v) for v in signs),
+            alpha=tuple(float(v) for v in alpha),
+            limit_cos=tuple(float(np.cos(min(h, np.pi))) for h in half),
+            limited=tuple(bool(h <= np.pi) for h in half),
+            centre0=float(0.5 * (lo[0] + hi[0])),
+            model_error=float(P.model_error),
+            R_root_base=np.asarray(P.R_root_base, dtype=np.float64),
+            p_root_base=np.asarray(P.p_root_base, dtype=np.float64),
+            R_tool_flange=np.asarray(P.R_tool_flange, dtype=np.float64),
+            p_tool_flange=np.asarray(P.p_tool_flange, dtype=np.float64),
+        )  # fmt: skip
+
+
+def _cs(t: float) -> tuple[float, float]:
+    """(cos t, sin t) of a constant, snapped so that products by 0 and ±1 fold away."""
+    return snap(math.cos(t)), snap(math.sin(t))
+
+
+def _lin(*pairs):
+    """Σ c·x over (constant c, term x) pairs, folding products by 0 and ±1 at trace time."""
+    out: Any = 0.0
+    for c, x in pairs:
+        out = add(out, mul(snap(c), x))
+    return out
+
+
+class Slacks(CloseCalls):
+    """`CloseCalls` that also records a sure failure: some trusted test's slack below −band.
+
+    A branch that fails one test surely fails whatever its close calls say, so only ``undecided``
+    (a close call and no sure failure) needs the reference. A test whose inputs are not resolved
+    (the wrist near its singularity) records its close calls but no sure failure (``trusted``).
+    """
+
+    def __init__(self, band: float | None):
+        super().__init__(band)
+        self.sure: Any = False
+
+    def copy(self) -> Slacks:
+        out = Slacks(self.band)
+        out.flag, out.sure = self.flag, self.sure
+        return out
+
+    def slack(self, x, trusted: Any = True):
+        """Record slack x (> 0 passes) and return the test's verdict."""
+        if self.band is not None:
+            near = jnp.abs(x) < self.band
+            self.flag = near if self.flag is False else self.flag | near
+            if trusted is not False:
+                fail = x < -self.band if trusted is True else (x < -self.band) & trusted
+                self.sure = fail if self.sure is False else self.sure | fail
+        return x > 0
+
+    @property
+    def undecided(self) -> Any:
+        """Close call and no sure failure (bool terms, or False)."""
+        if self.flag is False or self.sure is False:
+            return self.flag
+        return self.flag & ~self.sure
+
+
+def _unless(x, sure):
+    return x if sure is False else x & ~sure
+
+
+def ur_limit_ok(K: URConstants, k: int, c, s, close: Slacks | None = None, trusted: Any = True):
+    """Joint k (model angle θ_k with cosine c, sine s) strictly inside its limits; True for > 2π ranges."""
+    if not K.limited[k]:
+        return True
+    ca, sa = _cs(K.alpha[k])
+    slack = add(_lin((ca, c), (sa, s)), -K.limit_cos[k])
+    return slack > 0 if close is None else close.slack(slack, trusted)
+
+
+def ur_trig_shoulder(K: URConstants, R_bt, p_bt, sigma, close: Slacks) -> dict[str, Any]:
+    """θ1 of one shoulder branch (σ = +1 front, −1 back; a traced scalar or a float) as (cos, sin).
+
+    ``R_bt`` 3x3 and ``p_bt`` 3 nested lists of equally shaped arrays: T_base_tool (the tool at W).
+    θ1 = atan2(w_y, w_x) − atan2(b, σ r), r = √(ρ² − b²): cos θ1 = (σ r w_x + b w_y)/ρ², sin θ1 =
+    (σ r w_y − b w_x)/ρ². Returns ``c1``, ``s1``, ``ok`` (reachable: ρ² > b², joint 1 inside its
+    limits; ``close`` records the slacks) and ``Q`` = Rz(−θ1) R_bt (rows).
+    """
+    wx, wy, _ = p_bt
+    dtype = wx.dtype
+    tiny = jnp.asarray(TINY, dtype=dtype)
+    rho2 = wx * wx + wy * wy
+    h = rho2 - K.b * K.b
+    r = jnp.sqrt(jnp.maximum(h, tiny))
+    degenerate = rho2 <= tiny
+    inv = 1.0 / jnp.where(degenerate, 1.0, rho2)
+    c1 = (sigma * r * wx + K.b * wy) * inv
+    s1 = (sigma * r * wy - K.b * wx) * inv
+    if K.b != 0.0:
+        ok: Any = close.slack(h)  # the sign of the reference's √ρ² − |b| (m²)
+    else:  # W on joint 1's axis: the reference puts joint 1 at its range's centre (`safe_atan2`)
+        cc, sc = _cs(K.centre0)
+        c1 = jnp.where(degenerate, sigma * cc, c1)
+        s1 = jnp.where(degenerate, sigma * sc, s1)
+        ok = True
+        if close.band is not None:  # the convention's verdicts are left to the reference
+            close.flag = close.flag | (rho2 < close.band * close.band)
+    ok = and_(ok, ur_limit_ok(K, 0, c1, s1, close))
+    R = R_bt
+    Q = [
+        [c1 * R[0][j] + s1 * R[1][j] for j in range(3)],
+        [c1 * R[1][j] - s1 * R[0][j] for j in range(3)],
+        [R[2][j] for j in range(3)],
+    ]
+    return {"c1": c1, "s1": s1, "ok": ok, "Q": Q}
+
+
+def ur_trig_variant(
+    K: URConstants,
+    p_bt,
+    shoulder: dict[str, Any],
+    w,
+    close: Slacks,
+    resolve: float = 0.0,
+    elbow_resolve: float = 0.0,
+) -> dict[str, Any]:
+    """The UR closed form for one shoulder (``shoulder``: `ur_trig_shoulder`, ``close`` its slacks) and
+    wrist (w = +1, −1): both elbow branches, every joint as a normalised (cos, sin) pair, no atan2.
+
+    Returns ``valid``: 2 bools (elbow 0, 1: branch 4·wrist + 2·shoulder + elbow, as `ur_branch_terms`):
+    reachable and strictly inside every joint limit, the sign of `ur_kernel`'s margin, FK check
+    excluded (the closed form is exact; see `maps.fused.cells_ur`); ``trig``: per elbow six (cos, sin)
+    pairs of the model angles θ; ``undecided``: per elbow, some IK test within ``close.band`` of its
+    threshold and none surely failed, or the wrist within ``resolve`` of its singularity (|sin(θ5 −
+    γ)|: θ6 and θ234 divide by it, and the reference takes its singular convention below `WRIST_SING`)
+    or the elbow within ``elbow_resolve`` of stretched or folded (|sin| of the elbow angle, which the
+    reference reads through an acos) with the shoulder not surely failed.
+    """
+    wx, wy, wz = p_bt
+    dtype = wx.dtype
+    tiny = jnp.asarray(TINY, dtype=dtype)
+    c1, s1, Q = shoulder["c1"], shoulder["s1"], shoulder["Q"]
+    cb, sb = _cs(K.beta)
+    cg, sg = _cs(K.gamma)
+    u6 = (snap(sg * cb), cg, snap(-sg * sb))
+    # θ5: axis 6's component along y is kept by joints 2-4; a = Qᵀ y in the basis (u6, u5, u6 × u5)
+    av = Q[1]
+    vy = _lin((u6[0], av[0]), (u6[1], av[1]), (u6[2], av[2]))
+    a1_ = _lin((sb, av[0]), (cb, av[2]))
+    a2_ = _lin((-sg, av[1]), (cg * cb, av[0]), (-cg * sb, av[2]))
+    s_wrist = jnp.sqrt(jnp.maximum(a1_ * a1_ + a2_ * a2_, tiny))
+    n5 = 1.0 / jnp.sqrt(s_wrist * s_wrist + vy * vy)
+    cd, sd = vy * n5, w * s_wrist * n5  # θ5 − γ
+    c5, s5 = _lin((cg, cd), (-sg, sd)), _lin((cg, sd), (sg, cd))
+    # θ6 = w·π/2 − atan2(a2, a1)
+    inv_s = 1.0 / s_wrist
+    c6, s6 = w * a2_ * inv_s, w * a1_ * inv_s
+    # θ234: Ry(θ234) = Q (R5 R6)ᵀ, whose first column (cos θ234, 0, −sin θ234) is Q R6ᵀ (R5ᵀ x)
+    R5 = axis_rot((sb, 0.0, cb), c5, s5)
+    R6 = axis_rot(u6, c6, s6)
+    v6 = [dot3((R6[0][n], R6[1][n], R6[2][n]), R5[0]) for n in range(3)]  # R6ᵀ R5ᵀ x
+    c234, s234 = dot3(Q[0], v6), -dot3(Q[2], v6)
+    # below ``resolve`` θ6 and θ234 (and what follows from them) are not this precision's to decide
+    resolved: Any = True if resolve <= 0.0 else s_wrist >= resolve
+    cl = close.copy()
+    ok = and_(shoulder["ok"], ur_limit_ok(K, 4, c5, s5, cl))
+    ok = and_(ok, ur_limit_ok(K, 5, c6, s6, cl, resolved))
+    # θ2, θ3: planar 2R from joint 2's axis to where axes 4 and 5 meet
+    sp, cp = _lin((cb, s234), (sb, c234)), _lin((cb, c234), (-sb, s234))  # sin, cos(θ234 + β)
+    dx = c1 * wx + s1 * wy - K.a1 - K.c4 * sp
+    dz = wz - K.c1 - K.c4 * cp
+    D2 = dx * dx + dz * dz
+    D = jnp.sqrt(jnp.maximum(D2, tiny))
+    reach_ok = cl.slack(K.c2 + K.k - D, resolved) & cl.slack(D - abs(K.c2 - K.k), resolved)
+    ok = and_(ok, reach_ok)
+    g = jnp.clip((D2 - K.c2 * K.c2 - K.k * K.k) * (1.0 / (2.0 * K.c2 * K.k)), -1.0, 1.0)
+    se = jnp.sqrt(jnp.maximum(1.0 - g * g, tiny))
+    cA, sA = _cs(K.off2 - K.ang3)
+    co, so = _cs(K.off2)
+    valid: list[Any] = []
+    trig: list[Any] = []
+    undecided: list[Any] = []
+    for e in (1.0, -1.0):  # elbow 0, 1: θ3 = off2 − ang3 ± the elbow angle
+        cle = cl.copy()
+        ese = e * se
+        c3, s3 = _lin((cA, g), (-sA, ese)), _lin((sA, g), (cA, ese))
+        ux = K.c2 * so + K.k * _lin((so, g), (co, ese))
+        uz = K.c2 * co + K.k * _lin((co, g), (-so, ese))
+        x2, y2 = dz * uz + dx * ux, dx * uz - dz * ux  # θ2 = atan2(dx, dz) − atan2(ux, uz)
+        n2 = 1.0 / jnp.sqrt(jnp.maximum(x2 * x2 + y2 * y2, tiny))
+        c2_, s2_ = x2 * n2, y2 * n2
+        c23, s23 = c2_ * c3 - s2_ * s3, s2_ * c3 + c2_ * s3
+        c4_, s4_ = c234 * c23 + s234 * s23, s234 * c23 - c234 * s23
+        v = and_(ok, ur_limit_ok(K, 1, c2_, s2_, cle, resolved))
+        v = and_(v, ur_limit_ok(K, 2, c3, s3, cle, resolved))
+        v = and_(v, ur_limit_ok(K, 3, c4_, s4_, cle, resolved))
+        valid.append(v)
+        trig.append(((c1, s1), (c2_, s2_), (c3, s3), (c4_, s4_), (c5, s5), (c6, s6)))
+        flag = cle.undecided
+        if cle.band is not None:
+            # an unresolved wrist may still fail surely at the shoulder (θ1 alone), an unresolved elbow
+            # at any trusted test (the reach among them: the elbow's angle is clipped beyond it)
+            if resolve > 0.0:
+                flag = flag | _unless(~resolved, close.sure)
+            if elbow_resolve > 0.0:
+                flag = flag | _unless(se < elbow_resolve, cle.sure)
+        undecided.append(flag)
+    return {"valid": valid, "trig": trig, "undecided": undecided, "sin_wrist": s_wrist}
+
+
+def ur_trig(
+    K: URConstants, R_bt, p_bt, band: float | None = None, resolve: float = 0.0, elbow_resolve: float = 0.0
+) -> dict[str, Any]:
+    """All 8 UR branches of `ur_trig_variant` for a batch of poses T_base_tool (terms as there).
+
+    Returns ``valid`` (8 bools) and ``trig`` (8 × six (cos, sin) pairs of θ) in `ur_branch_terms`'
+    branch order, and ``close`` (8 bools, or False without a ``band``: `ur_trig_variant`'s ``undecided``).
+    """
+    valid: list[Any] = [None] * 8
+    trig: list[Any] = [None] * 8
+    close: list[Any] = [None] * 8
+    for sh, sigma in ((0, 1.0), (1, -1.0)):
+        cl = Slacks(band)
+        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
+        for wr, w in ((0, 1.0), (1, -1.0)):
+            res = ur_trig_variant(K, p_bt, S, w, cl, resolve, elbow_resolve)
+            for el in range(2):
+                b = 4 * wr + 2 * sh + el
+                valid[b], trig[b], close[b] = res["valid"][el], res["trig"][el], res["undecided"][el]
+    return {"valid": valid, "trig": trig, "close": close}
+
+
+def ur_joint_trig(K: URConstants, k: int, c, s):
+    """(cos, sin) of URDF joint q_k = sign_k θ_k from those of the model angle θ_k."""
+    return c, (s if K.signs[k] > 0 else -s)

@@ -761,6 +761,10 @@ def compute_rows(
         bar.update(1)
 
     kc = kernels_for(mm)
+    # a UR arm's cell kernel solves IK in the map's own precision and runs only its capsule tests in
+    # the fast one (`fused.cells_ur`): it takes the rows, φ and the layout as the map has them
+    wide = rechecked and cells_kind(mm) == "ur"
+    c_phi_w, s_phi_w = (host(np.cos(phi), decide), host(np.sin(phi), decide)) if wide else (c_phi, s_phi)
     hand_fn = kc.jitted(
         "hand_table_cells",
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
@@ -769,13 +773,15 @@ def compute_rows(
     for idx, hand in todo:  # the IK codes of the rows first: the hand-table cells amend them
         fn = hand_fn if hand else cell_fn
 
-        def run(sel, fn=fn):
+        def run(sel, fn=fn, wide=wide and not hand):
             padded = np.concatenate([sel, np.repeat(sel[:1], chunk - len(sel))])  # fixed shape: one compile
             args = [
                 jax.device_put(host(i[padded], np.int32), rows_sharding),
                 jax.device_put(host(j[padded], np.int32), rows_sharding),
-                jax.device_put(host(theta[padded], dtype), rows_sharding),
+                jax.device_put(host(theta[padded], decide if wide else dtype), rows_sharding),
             ]
+            if wide:
+                return fn(*args, layout, c_phi_w, s_phi_w)
             return fn(*args, fast_layout, c_phi, s_phi)
 
         chunks = [idx[start : start + chunk] for start in range(0, len(idx), chunk)]
@@ -808,11 +814,14 @@ def reference_bytes_per_cell(mm: MapModel) -> int:
 
 
 def cells_kind(mm: MapModel) -> str:
-    """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
-    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the Panda's
-    K = 8·n_r candidates, exact)."""
-    if kernels_for(mm).tables.opw is not None:
+    """Which per-cell stage `cells_kernel` gives: "opw", "ur" (the UR family's (cos, sin) closed form),
+    "by_branch" (another closed form with an elementwise solver) or "reference" (the reference predicate
+    per cell: the numeric fallback, and the Panda's K = 8·n_r candidates, exact)."""
+    tables = kernels_for(mm).tables
+    if tables.opw is not None:
         return "opw"
+    if tables.ur is not None:
+        return "ur"
     robot = mm.model.robot
     if robot is not None and family_of(robot.ik_params).branch_terms is not None:
         return "by_branch"
@@ -835,6 +844,14 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
         name = "cells" if decide is None else f"cells_for_{jnp.dtype(decide).name}"
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
+        )
+    if kind == "ur":
+        # ``decide`` given: the rows come in that precision, the capsules are tested in float32
+        compute = None if decide is None else np.float32
+        name = "cells_ur" if decide is None else f"cells_ur_for_{jnp.dtype(decide).name}"
+        return kc.jitted(
+            name,
+            lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s, compute=compute),
         )
     if kind == "by_branch":
         return kc.jitted(
@@ -860,7 +877,8 @@ def fast_precision(mm: MapModel, dtype: Any) -> Any:
     re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
     the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
     """
-    if jnp.dtype(dtype) == jnp.float64 and kernels_for(mm).tables.opw is not None:
+    tables = kernels_for(mm).tables
+    if jnp.dtype(dtype) == jnp.float64 and (tables.opw is not None or tables.ur is not None):
         return np.dtype(np.float32)
     return jnp.dtype(dtype)
 

@@ -22,8 +22,9 @@ import numpy as np
 from regrasp_jax.kinematics.chain import chain_frames_of
 from regrasp_jax.kinematics.family import wrap_to_limits
 from regrasp_jax.kinematics.ik import family_of
-from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, joint_trig, opw_trig_variant
+from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, and_, joint_trig, opw_trig_variant
 from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
+from regrasp_jax.kinematics.ur import Slacks, URConstants, ur_joint_trig, ur_trig_shoulder, ur_trig_variant
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
@@ -691,7 +692,7 @@ class FusedTables:
 
     ``opw``: the arm's OPW constants (None for another IK family: its maps use the reference kernel);
     ``capsules``: how each link capsule moves (`capsule_plan`); ``hand_object``: `hand_object_tables`;
-    ``hand_corners``: `hand_corner_table`.
+    ``hand_corners``: `hand_corner_table`; ``ur``: a UR arm's constants (`cells_ur`).
     """
 
     opw: OPWConstants | None
@@ -700,6 +701,7 @@ class FusedTables:
     hand_object_samples: np.ndarray  # (n_box, n_grasp, P, 5)
     box_half: np.ndarray  # (n_box, 3)
     hand_corners: np.ndarray  # (n_grasp, 3, 3, K): `hand_corner_table`
+    ur: URConstants | None = None  # a UR arm's constants (`cells_ur`); None for another family
 
 
 def fused_tables(mm: MapModel) -> FusedTables:
@@ -708,4 +710,130 @@ def fused_tables(mm: MapModel) -> FusedTables:
     assert robot is not None
     rot, samples, half = hand_object_tables(mm)
     opw = OPWConstants.of(robot.ik_params) if robot.is_opw else None
-    return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half, hand_corner_table(mm))
+    ur = URConstants.of(robot.ik_params) if robot.ik_params.family == "ur" else None
+    return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half, hand_corner_table(mm), ur)
+
+
+# The UR kernel's IK resolutions by the precision it decides in: a branch whose wrist (|sin(θ5 − γ)|) or
+# elbow (|sin| of the elbow angle) is nearer its singularity than this is the reference's to decide.
+# float64: the reference's angles there come through a division by that sine (θ6, θ234) or an acos
+# (the elbow), whose round-off (1e-16 / sine) would move the links by more than the close-call band of
+# the float64 tests; float32 (a float32 map against the float32 reference): 1e-7 / sine, below the
+# float32 band (m and cosine units) from 1e-2 on.
+UR_RESOLVE = {8: (WRIST_RESOLVE_F64, 1e-3), 4: (1e-2, 1e-2)}
+
+
+def cells_ur(
+    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, compute: Any = None
+):
+    """`cells` for a UR arm: the closed form in (cos, sin) pairs (``kinematics.ur.ur_trig_variant``).
+
+    Over the whole block of cells, a loop over the 2 shoulder branches (θ1, the capsules on joint 1's
+    link) and, inside it, over the 2 wrist branches (θ5, θ6, θ234), each with both elbows (θ2, θ3, θ4)
+    and their links' capsules. The IK tests run in the layout's precision (``decide``), the capsules in
+    ``compute`` (default the same): a float64 map's capsules in float32 (`maps.driver.fast_precision`).
+
+    Why the close calls make the map equal the reference's (tests/test_fast_kernel.py):
+
+    - IK: the same closed form as `kinematics.ur.ur_branch_terms` (θ1, θ5 exactly as there; θ6, θ234,
+      θ2, θ3 the same angles as (cos, sin) pairs), its tests in the reference's precision, their close
+      calls within ``decide``'s band (m for the reach, cosine units for the limits); away from the
+      wrist and elbow singularities (`UR_RESOLVE`) both compute the angles to ~10 ulp, far inside it.
+      The FK check of `family.finish` is not repeated: the closed form is exact for its model, which
+      the loader accepts as the URDF's arm only within `FAMILY_VERIFY_TOL` (≪ `IK_POS_TOL`); an arm
+      whose URDF misses it by rounded numbers (``model_error``, polished by the reference) widens
+      every band to 10·model_error.
+    - Capsules in float32: the joints' (cos, sin) pairs rounded to float32 (6e-8), the frames of the
+      chain and the scene built in float32 from the float64 row (~20 roundings of terms below 1 m in
+      each coordinate: < 2e-6 m); the float32 band (`CLOSE_CALL_F32`, 2e-5 m) is ten times that.
+      IK computed in float32 instead would not do: its angles there are off by 1e-7 over the sine of
+      the nearest singularity, 1e-4 rad and more on a tenth of the cells.
+    - a branch whose IK fails surely (some trusted test below −band) has no close calls: its capsules'
+      verdicts are not read.
+    """
+    decide = jnp.dtype(layout.table_point.dtype)
+    compute = decide if compute is None else jnp.dtype(compute)
+    K = tables.ur
+    assert K is not None, "cells_ur is for the UR family's arms"
+    sc_ik = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    if compute == decide:
+        sc = sc_ik
+    else:
+        cast = lambda x: jnp.asarray(x).astype(compute)  # noqa: E731
+        sc = RowScene(mm, jax.tree.map(cast, layout), i, j, cast(theta), cast(phi_cos), cast(phi_sin))
+    chain, plan = sc.robot.chain, tables.capsules
+    R_bt, p_bt = sc_ik.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
+    band_ik = max(close_call_band(decide), 10.0 * K.model_error)
+    band = max(close_call_band(compute), 10.0 * K.model_error)
+    resolve, elbow_resolve = UR_RESOLVE[decide.itemsize]
+    caps = list(sc.moving_capsules(plan))
+    last = max((c[1] for c in caps), default=0)
+    shape = R_bt[0][0].shape
+
+    def step(prev, kk: int, c, s):
+        """The frame after joint kk (world terms in ``compute``) from the one after joint kk − 1."""
+        R, p = prev
+        Rc, pc = const_frame(np.asarray(chain.T_prev_joint[kk]))
+        p = vadd(rot_apply(R, pc), p)
+        R = rot_mul(R, Rc)
+        cq, sq_ = ur_joint_trig(K, kk, c.astype(compute), s.astype(compute))
+        return rot_mul(R, axis_rot(chain.axes[kk], cq, sq_)), p
+
+    def clear(fr, k_frame: int, close: CloseCalls):
+        """The capsules on the frame after joint k_frame: clear of the table, clear of the part."""
+        arm: Any = True
+        part: Any = True
+        for _, kf, a_l, b_l, t, point in caps:
+            if kf == k_frame:
+                a_w, b_w = place(fr, a_l), place(fr, b_l)
+                arm = and_(arm, sc.table_clear(a_w, b_w, t, point, close))
+                part = and_(part, sc.part_clear(a_w, b_w, t, point, close, "world"))
+        return arm, part
+
+    def shoulder(sh):
+        sigma = 1.0 - 2.0 * sh.astype(decide)
+        cl = Slacks(band_ik)
+        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
+        close0 = CloseCalls(band)
+        f0 = step(sc.world, 0, S["c1"], S["s1"])
+        arm0, part0 = clear(f0, 0, close0)
+
+        def wrist(wr):
+            w = 1.0 - 2.0 * wr.astype(decide)
+            res = ur_trig_variant(K, p_bt, S, w, cl, resolve, elbow_resolve)
+            bits = jnp.zeros(shape, dtype=jnp.uint8)
+            for el in range(2):
+                trig = res["trig"][el]
+                close = CloseCalls(band)
+                close.flag = close0.flag
+                fr, arm, part = f0, arm0, part0
+                for kk in range(1, last + 1):
+                    fr = step(fr, kk, *trig[kk])
+                    a, p_ = clear(fr, kk, close)
+                    arm, part = and_(arm, a), and_(part, p_)
+                ok = jnp.broadcast_to(res["valid"][el], shape)
+                arm_ok = and_(ok, arm)
+                flag = res["undecided"][el]
+                if close.flag is not False:
+                    flag = close.flag & ok if flag is False else flag | (close.flag & ok)
+                # bit el: elbow el feasible; bit 2: some IK branch; bit 3: a close call; bit 4 + el:
+                # elbow el clear of the table (the part aside)
+                bits = (
+                    bits
+                    | (jnp.broadcast_to(and_(arm_ok, part), shape).astype(jnp.uint8) << el)
+                    | (ok.astype(jnp.uint8) << 2)
+                    | (jnp.broadcast_to(arm_ok, shape).astype(jnp.uint8) << (4 + el))
+                )
+                if flag is not False:
+                    bits = bits | (jnp.broadcast_to(flag, shape).astype(jnp.uint8) << 3)
+            return bits
+
+        return jax.lax.map(wrist, jnp.arange(2, dtype=jnp.int32))  # (2, R, Φ) by wrist
+
+    per_variant = jax.lax.map(shoulder, jnp.arange(2, dtype=jnp.int32))  # (2, 2, R, Φ)
+    per_variant = per_variant.reshape((4, *shape))  # 2·shoulder + wrist
+    fixed, fixed_part, flag = sc.fixed_capsules(plan, band)
+    # branch 4·wrist + 2·shoulder + elbow: variant 2·shoulder + wrist, bit of its elbow
+    return cell_codes_of(
+        lambda b: (2 * ((b >> 1) & 1) + (b >> 2), 1 << (b & 1)), 8, 48, per_variant, fixed, fixed_part, flag
+    )
