@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from regrasp_jax import frames
 from regrasp_jax.kinematics import opw as OPW
-from regrasp_jax.maps import driver, grid
+from regrasp_jax.maps import driver, fused, grid
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
@@ -208,3 +208,94 @@ def test_float64_by_recheck_equals_the_float64_map(task, seed):
     np.testing.assert_array_equal(rechecked.rejected_by, full.rejected_by)
     np.testing.assert_array_equal(rechecked.branch, full.branch)
     assert (full.rejected_by == 0).any() and (full.rejected_by != 0).any()
+
+
+def _ur10e_robot(tmp_path):
+    """The UR10e-sized arm of tests/test_ik_ur.py (the UR5e file with UR10e DH numbers)."""
+    import test_ik_ur
+
+    from regrasp_jax.kinematics.robot import load_robot
+
+    path = tmp_path / "ur10e.urdf"
+    path.write_text(test_ik_ur._dh_urdf(test_ik_ur.UR10E))
+    return load_robot(path)
+
+
+def _ur_targets(robot, rng) -> np.ndarray:
+    """(n, 4, 4) flange targets: random q, and q on or near the wrist singularity (θ5 = γ), the elbow
+    stretched and folded (the reach limits), the elbow's joint limit (±π) and out of reach."""
+    P = robot.ik_params
+    q = rng.uniform(robot.lower, robot.upper, size=(3000, 6))
+    gamma = float(P.offsets[5])
+    q[:500, 4] = gamma + rng.choice([0.0, np.pi], 500) + rng.normal(0, 1e-4, 500) * rng.choice([0, 1], 500)
+    ang3 = float(np.arctan2(P.a2, P.c3))
+    stretched = float(P.signs[2]) * (float(P.offsets[1]) - ang3)
+    q[500:1000, 2] = stretched + rng.normal(0, 1e-3, 500) * rng.choice([0, 1e-3, 1], 500)
+    q[1000:1500, 2] = np.pi * rng.choice([-1.0, 1.0], 500) + rng.normal(0, 1e-3, 500)  # folded, its limit
+    q[:, 2] = np.clip(q[:, 2], robot.lower[2], robot.upper[2])
+    T = np.array(robot.fk(jnp.asarray(q)))
+    T[2500:, :3, 3] *= rng.uniform(0.9, 1.4, size=(500, 1))  # some beyond reach
+    return T
+
+
+@pytest.mark.parametrize("arm", ["ur5e", "ur10e"])
+def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, tmp_path):
+    """`ur.ur_trig` (no atan2, no FK check) decides every branch as `ur_kernel`'s valid, except its own
+    close calls; few of those, and each at a margin or a singularity the reference itself resolves
+    only to its round-off (the justification of dropping the FK check)."""
+    from regrasp_jax.kinematics import ur as UR
+    from regrasp_jax.kinematics.robot import load_robot
+
+    robot = load_robot("builtin:ur5e") if arm == "ur5e" else _ur10e_robot(tmp_path)
+    P = robot.ik_params
+    assert P.family == "ur" and P.polish == 0
+    T = _ur_targets(robot, np.random.default_rng(11))
+    K = UR.URConstants.of(P)
+    Rb, pb = np.asarray(P.R_root_base), np.asarray(P.p_root_base)
+    Rt, pt = np.asarray(P.R_tool_flange), np.asarray(P.p_tool_flange)
+    R_bt = np.einsum("ji,njk,lk->nil", Rb, T[:, :3, :3], Rt)
+    p_bt = np.einsum("ji,nj->ni", Rb, T[:, :3, 3] - pb) - np.einsum("nij,j->ni", R_bt, pt)
+    R_terms = [[jnp.asarray(R_bt[:, r, c]) for c in range(3)] for r in range(3)]
+    p_terms = [jnp.asarray(p_bt[:, r]) for r in range(3)]
+    resolve, elbow_resolve = fused.UR_RESOLVE[8]
+    out = jax.jit(lambda R, p: UR.ur_trig(K, R, p, 1e-9, resolve, elbow_resolve))(R_terms, p_terms)
+    n = len(T)
+    valid = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["valid"]], axis=1)
+    close = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["close"]], axis=1)
+    _, ref_valid, _ = (np.asarray(x) for x in jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T))
+    assert ref_valid.any() and (~ref_valid).any()
+    np.testing.assert_array_equal(valid[~close], ref_valid[~close])
+    # the targeted singular targets make close calls; random ones hardly any
+    assert close[:1500].any() and close[1500:].mean() < 1e-3, close[1500:].mean()
+    # the (cos, sin) pairs are the reference's angles on every valid branch away from singularities
+    q_ref = np.asarray(jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T)[0])
+    theta = np.stack(
+        [
+            np.stack([np.arctan2(*np.broadcast_arrays(np.asarray(s), np.asarray(c))) for c, s in br], -1)
+            for br in out["trig"]
+        ],
+        axis=1,
+    )
+    q = np.asarray(P.signs) * theta
+    d = np.abs((q - q_ref + np.pi) % (2 * np.pi) - np.pi).max(-1)
+    assert d[ref_valid & ~close].max() < 1e-6
+
+
+@pytest.mark.parametrize(("task", "seed"), UR_TASKS, ids=["ur5e-demo", "ur5e-conveyor-random"])
+def test_fused_ur_equals_reference_in_float32(task, seed):
+    """A float32 map of a UR arm (the planner's precision) runs `fused.cells_ur` and equals the float32
+    reference cell for cell, code and branch, at the demo's table point and a random low one."""
+    model = load_model(load_task(TASKS / task))
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, jnp.float32)
+    if seed is not None:
+        H = _random_table_point(model, seed)
+        H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
+        layout = mtypes.Layout(jnp.asarray(H, dtype=jnp.float32), layout.table_center, layout.T_world_root)
+    fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False)
+    assert "cells_ur" in driver.kernels_for(mm).names()
+    codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
+    np.testing.assert_array_equal(fmap.rejected_by, codes)
+    np.testing.assert_array_equal(fmap.branch, branch)
+    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
+    assert len(np.unique(branch[codes == 0])) >= 2

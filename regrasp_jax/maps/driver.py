@@ -761,27 +761,21 @@ def compute_rows(
         bar.update(1)
 
     kc = kernels_for(mm)
-    # a UR arm's cell kernel solves IK in the map's own precision and runs only its capsule tests in
-    # the fast one (`fused.cells_ur`): it takes the rows, φ and the layout as the map has them
-    wide = rechecked and cells_kind(mm) == "ur"
-    c_phi_w, s_phi_w = (host(np.cos(phi), decide), host(np.sin(phi), decide)) if wide else (c_phi, s_phi)
     hand_fn = kc.jitted(
         "hand_table_cells",
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
     )
-    cell_fn = cells_kernel(mm, decide if rechecked else None)
+    cell_fn = cells_kernel(mm, decide if rechecked else None, dtype)
     for idx, hand in todo:  # the IK codes of the rows first: the hand-table cells amend them
         fn = hand_fn if hand else cell_fn
 
-        def run(sel, fn=fn, wide=wide and not hand):
+        def run(sel, fn=fn):
             padded = np.concatenate([sel, np.repeat(sel[:1], chunk - len(sel))])  # fixed shape: one compile
             args = [
                 jax.device_put(host(i[padded], np.int32), rows_sharding),
                 jax.device_put(host(j[padded], np.int32), rows_sharding),
-                jax.device_put(host(theta[padded], decide if wide else dtype), rows_sharding),
+                jax.device_put(host(theta[padded], dtype), rows_sharding),
             ]
-            if wide:
-                return fn(*args, layout, c_phi_w, s_phi_w)
             return fn(*args, fast_layout, c_phi, s_phi)
 
         chunks = [idx[start : start + chunk] for start in range(0, len(idx), chunk)]
@@ -828,14 +822,17 @@ def cells_kind(mm: MapModel) -> str:
     return "reference"
 
 
-def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
+def cells_kernel(mm: MapModel, decide: Any = None, dtype: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
     The fused kernel for an OPW arm; for another closed form with an elementwise solver (UR), the fused
     kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
     exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
-    layout's own).
+    layout's own). A UR arm (`cells_kind` "ur"): the (cos, sin) kernel (`fused.cells_ur`) for a float32
+    layout (``dtype``, the precision of the layouts it will be called with), the fused kernel by branch
+    for a float64 one (the (cos, sin) kernel in float64 runs at about its speed on XLA:CPU, and in
+    float32 with its IK in float64 at half of it: measured in scripts/bench_kinematics.py).
     """
     kc = kernels_for(mm)
     tables = kc.tables
@@ -845,15 +842,11 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
         )
-    if kind == "ur":
-        # ``decide`` given: the rows come in that precision, the capsules are tested in float32
-        compute = None if decide is None else np.float32
-        name = "cells_ur" if decide is None else f"cells_ur_for_{jnp.dtype(decide).name}"
+    if kind == "ur" and dtype is not None and jnp.dtype(dtype) == jnp.float32:
         return kc.jitted(
-            name,
-            lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s, compute=compute),
+            "cells_ur", lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s)
         )
-    if kind == "by_branch":
+    if kind in ("ur", "by_branch"):
         return kc.jitted(
             "cells_by_branch",
             lambda m, a, b, t, lay, c, s: fused.cells_by_branch(m, tables, lay, a, b, t, c, s),
@@ -877,8 +870,7 @@ def fast_precision(mm: MapModel, dtype: Any) -> Any:
     re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
     the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
     """
-    tables = kernels_for(mm).tables
-    if jnp.dtype(dtype) == jnp.float64 and (tables.opw is not None or tables.ur is not None):
+    if jnp.dtype(dtype) == jnp.float64 and kernels_for(mm).tables.opw is not None:
         return np.dtype(np.float32)
     return jnp.dtype(dtype)
 

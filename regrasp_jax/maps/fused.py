@@ -723,10 +723,49 @@ def fused_tables(mm: MapModel) -> FusedTables:
 UR_RESOLVE = {8: (WRIST_RESOLVE_F64, 1e-3), 4: (1e-2, 1e-2)}
 
 
+def _barrier(tree):
+    """``tree``'s array leaves through one `lax.optimization_barrier` (its float constants as they are)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    arrays = [i for i, x in enumerate(leaves) if not isinstance(x, float)]
+    out = jax.lax.optimization_barrier([leaves[i] for i in arrays])
+    for i, x in zip(arrays, out, strict=True):
+        leaves[i] = x
+    return jax.tree.unflatten(treedef, leaves)
+
+
+# Cells per block of `cells_ur`'s loop: a block's temporaries (a few hundred arrays of it) stay in the
+# core's cache. Measured on the demo map's kernel (256 rows x 360, float32): 0.73 µs per cell at 1024,
+# 1.9 at 4096, 2.3 without blocks.
+UR_BLOCK_CELLS = 1024
+
+
 def cells_ur(
     mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, compute: Any = None
 ):
-    """`cells` for a UR arm: the closed form in (cos, sin) pairs (``kinematics.ur.ur_trig_variant``).
+    """`cells` for a UR arm: `ur_cells_block` over blocks of ``UR_BLOCK_CELLS`` cells (whole rows).
+
+    Codes (n_row, n_phi) uint8, first feasible branch int8 and close calls (bool), as `cells`.
+    """
+    n_row, n_phi = i.shape[0], phi_cos.shape[0]
+    B = max(1, min(n_row, UR_BLOCK_CELLS // max(n_phi, 1)))
+    nb = -(-n_row // B)
+    pad = nb * B - n_row
+    ext = lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]) if pad else x  # noqa: E731
+    ib, jb, tb = (ext(x).reshape((nb, B)) for x in (i, j, theta))
+
+    def block(args):
+        a, b, t = args
+        return ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin, compute)
+
+    code, branch, flag = jax.lax.map(block, (ib, jb, tb))
+    out = (x.reshape((nb * B, n_phi))[:n_row] for x in (code, branch, flag))
+    return tuple(out)
+
+
+def ur_cells_block(
+    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, compute: Any = None
+):
+    """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs (``kinematics.ur.ur_trig_variant``).
 
     Over the whole block of cells, a loop over the 2 shoulder branches (θ1, the capsules on joint 1's
     link) and, inside it, over the 2 wrist branches (θ5, θ6, θ234), each with both elbows (θ2, θ3, θ4)
@@ -796,19 +835,27 @@ def cells_ur(
         S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
         close0 = CloseCalls(band)
         f0 = step(sc.world, 0, S["c1"], S["s1"])
+        f0 = _barrier(f0)
         arm0, part0 = clear(f0, 0, close0)
 
         def wrist(wr):
             w = 1.0 - 2.0 * wr.astype(decide)
             res = ur_trig_variant(K, p_bt, S, w, cl, resolve, elbow_resolve)
+            # the angles once, in the capsules' precision: without the barrier XLA copies the IK into
+            # every fusion of the capsule tests that reads an angle
+            ang = [
+                [(c.astype(compute), s.astype(compute)) for c, s in res["trig"][el][1:]] for el in range(2)
+            ]
+            ang = _barrier(ang)
             bits = jnp.zeros(shape, dtype=jnp.uint8)
             for el in range(2):
-                trig = res["trig"][el]
+                trig = [None, *ang[el]]
                 close = CloseCalls(band)
                 close.flag = close0.flag
                 fr, arm, part = f0, arm0, part0
                 for kk in range(1, last + 1):
                     fr = step(fr, kk, *trig[kk])
+                    fr = _barrier(fr)  # each frame once: its terms feed the next frame and the capsules
                     a, p_ = clear(fr, kk, close)
                     arm, part = and_(arm, a), and_(part, p_)
                 ok = jnp.broadcast_to(res["valid"][el], shape)
