@@ -117,9 +117,10 @@ MAP_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("ur5e (UR)", "ur5e_demo.
 def bench_maps(res: int, n_reference: int) -> None:
     """Whole-map cells/s of the demo scene (the same part, table and goal) on the PUMA 560 and the UR5e.
 
-    The map as ``regrasp map`` computes it (float64 verdicts; the OPW arm's fused tests run in float32
-    and re-decide their close calls in float64, the UR arm's run in float64), warm, best of 3; the
-    PUMA also in float64 throughout; and, as the baseline, the UR arm through the reference predicate
+    The map in float64 verdicts (the OPW arm's fused tests run in float32 and re-decide their close
+    calls in float64, the UR arm's kernel by branch runs in float64), warm, best of 3; both also in
+    float64 throughout and as a float32 map (the planner's precision: the UR arm's (cos, sin) kernel,
+    `maps.fused.cells_ur`); and, as the baseline, the UR arm through the reference predicate
     cell by cell (``maps.reference.reference_map``, what its maps used before the fused kernel by
     branch) at ``n_reference``², warm.
     """
@@ -137,9 +138,10 @@ def bench_maps(res: int, n_reference: int) -> None:
     for label, file in MAP_TASKS:
         model = load_model(load_task(tasks / file))
         mm = mtypes.map_model(model)
-        layout = mtypes.layout_of(model, jnp.float64)
-        variants = [("", True), (" float64 throughout", False)] if model.robot.is_opw else [("", True)]
-        for suffix, recheck in variants:
+        variants = [("", True, jnp.float64), (" float64 throughout", False, jnp.float64)]
+        variants.append((" float32 map", True, jnp.float32))
+        for suffix, recheck, dtype in variants:
+            layout = mtypes.layout_of(model, dtype)
 
             def run(mm=mm, layout=layout, recheck=recheck):
                 return grid.compute_map(mm, layout, res, res, progress=False, recheck=recheck)
@@ -149,6 +151,7 @@ def bench_maps(res: int, n_reference: int) -> None:
             rates[label + suffix] = fmap.rejected_by.size / t
             print(f"  {label + suffix:<36}{t:>8.3f} s {rates[label + suffix]:>12.3g} cells/s")
         if not model.robot.is_opw:
+            layout = mtypes.layout_of(model, jnp.float64)
             ref.reference_map(mm, layout, n_reference, n_reference)
             t0 = time.perf_counter()
             codes, _ = ref.reference_map(mm, layout, n_reference, n_reference)
@@ -159,8 +162,9 @@ def bench_maps(res: int, n_reference: int) -> None:
             )
     opw, ur_ = rates["puma560 (OPW)"], rates["ur5e (UR)"]
     print(
-        f"  UR map / OPW map time per cell: {opw / ur_:.2f}x (goal <= 1.5x); against the OPW map in "
-        f"float64 throughout {rates['puma560 (OPW) float64 throughout'] / ur_:.2f}x; "
+        f"  UR map / OPW map time per cell: {opw / ur_:.2f}x (goal <= 1.5x); float64 throughout "
+        f"{rates['puma560 (OPW) float64 throughout'] / rates['ur5e (UR) float64 throughout']:.2f}x; "
+        f"float32 maps {rates['puma560 (OPW) float32 map'] / rates['ur5e (UR) float32 map']:.2f}x; "
         f"UR fused / UR reference: {ur_ / rates['ur5e (UR) reference']:.0f}x"
     )
 

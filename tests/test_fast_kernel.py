@@ -23,6 +23,7 @@ from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.model import load_model
 from regrasp_jax.task import load_task
+from regrasp_jax.tolerances import close_call_band
 
 TASKS = Path(__file__).resolve().parent.parent / "scripts" / "tasks"
 DEMO = TASKS / "l_bracket_fig1.yaml"
@@ -160,23 +161,30 @@ UR_TASKS = [("ur5e_demo.yaml", None), ("families/ur5e_conveyor/t_part.yaml", 31)
 N_UR = 18  # the reference map of a UR arm runs ~1e3 cells/s on CI's CPU: 18² keeps each case under a minute
 
 
+UR_KERNELS = {"float64-by-recheck": "cells_ur_for_float64", "float64": "cells_ur", "float32": "cells_ur"}
+
+
+@pytest.mark.parametrize("precision", list(UR_KERNELS))
 @pytest.mark.parametrize(("task", "seed"), UR_TASKS, ids=["ur5e-demo", "ur5e-conveyor-random"])
-def test_fused_by_branch_equals_reference_on_a_ur_arm(task, seed):
-    """The UR map's fused kernel (`fused.cells_by_branch`) equals the reference cell for cell.
+def test_fused_ur_equals_reference_on_a_ur_arm(task, seed, precision):
+    """The UR map's fused kernel (`fused.cells_ur`) equals the reference cell for cell.
 
     On the UR5e demo at its table point and a conveyor task at a random one (table low enough that the
-    arm's links meet it): code and branch in every cell, and the map did use the fused kernel.
+    arm's links meet it), in each precision (float64 by float32 tests re-decided, float64 throughout,
+    a float32 map against the float32 reference): code and branch in every cell, and the map did use
+    the fused kernel.
     """
+    dtype, recheck = PRECISIONS[precision]
     model = load_model(load_task(TASKS / task))
     assert model.robot is not None and model.robot.ik_params.family == "ur"
     mm = mtypes.map_model(model)
-    layout = mtypes.layout_of(model, jnp.float64)
+    layout = mtypes.layout_of(model, dtype)
     if seed is not None:
         H = _random_table_point(model, seed)
         H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
-        layout = mtypes.Layout(jnp.asarray(H), layout.table_center, layout.T_world_root)
-    fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False)
-    assert "cells_by_branch" in driver.kernels_for(mm).names()
+        layout = mtypes.Layout(jnp.asarray(H, dtype=dtype), layout.table_center, layout.T_world_root)
+    fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False, recheck=recheck)
+    assert UR_KERNELS[precision] in driver.kernels_for(mm).names()
     codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
     np.testing.assert_array_equal(fmap.rejected_by, codes)
     np.testing.assert_array_equal(fmap.branch, branch)
@@ -238,11 +246,13 @@ def _ur_targets(robot, rng) -> np.ndarray:
     return T
 
 
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
 @pytest.mark.parametrize("arm", ["ur5e", "ur10e"])
-def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, tmp_path):
-    """`ur.ur_trig` (no atan2, no FK check) decides every branch as `ur_kernel`'s valid, except its own
-    close calls; few of those, and each at a margin or a singularity the reference itself resolves
-    only to its round-off (the justification of dropping the FK check)."""
+def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dtype, tmp_path):
+    """`ur.ur_trig` (no atan2, no FK check), in float64 and in float32 with the bands and resolutions
+    of `fused.cells_ur`, decides every branch as the float64 `ur_kernel`'s valid, except its own close
+    calls: few of those away from the targeted singular poses. Its (cos, sin) pairs on the other valid
+    branches are the reference's angles within a fifth of the band (the float32 band's argument)."""
     from regrasp_jax.kinematics import ur as UR
     from regrasp_jax.kinematics.robot import load_robot
 
@@ -255,47 +265,29 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, tm
     Rt, pt = np.asarray(P.R_tool_flange), np.asarray(P.p_tool_flange)
     R_bt = np.einsum("ji,njk,lk->nil", Rb, T[:, :3, :3], Rt)
     p_bt = np.einsum("ji,nj->ni", Rb, T[:, :3, 3] - pb) - np.einsum("nij,j->ni", R_bt, pt)
-    R_terms = [[jnp.asarray(R_bt[:, r, c]) for c in range(3)] for r in range(3)]
-    p_terms = [jnp.asarray(p_bt[:, r]) for r in range(3)]
-    resolve, elbow_resolve = fused.UR_RESOLVE[8]
-    out = jax.jit(lambda R, p: UR.ur_trig(K, R, p, 1e-9, resolve, elbow_resolve))(R_terms, p_terms)
+    R_terms = [[jnp.asarray(R_bt[:, r, c], dtype=dtype) for c in range(3)] for r in range(3)]
+    p_terms = [jnp.asarray(p_bt[:, r], dtype=dtype) for r in range(3)]
+    band = close_call_band(dtype)
+    roundoff = fused.UR_ROUNDOFF[jnp.dtype(dtype).itemsize] * K.lever
+    out = jax.jit(lambda R, p: UR.ur_trig(K, R, p, band, roundoff))(R_terms, p_terms)
     n = len(T)
     valid = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["valid"]], axis=1)
     close = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["close"]], axis=1)
     _, ref_valid, _ = (np.asarray(x) for x in jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T))
     assert ref_valid.any() and (~ref_valid).any()
     np.testing.assert_array_equal(valid[~close], ref_valid[~close])
-    # the targeted singular targets make close calls; random ones hardly any
-    assert close[:1500].any() and close[1500:].mean() < 1e-3, close[1500:].mean()
+    # the targeted singular targets make close calls; random ones a few (float64) or, the bound being
+    # conservative, about an eighth of their branches (float32, measured 0.13 and 0.18)
+    assert close[:1500].any() and close[1500:].mean() < (1e-3 if dtype == jnp.float64 else 0.25)
     # the (cos, sin) pairs are the reference's angles on every valid branch away from singularities
     q_ref = np.asarray(jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T)[0])
-    theta = np.stack(
-        [
-            np.stack([np.arctan2(*np.broadcast_arrays(np.asarray(s), np.asarray(c))) for c, s in br], -1)
-            for br in out["trig"]
-        ],
-        axis=1,
-    )
-    q = np.asarray(P.signs) * theta
-    d = np.abs((q - q_ref + np.pi) % (2 * np.pi) - np.pi).max(-1)
-    assert d[ref_valid & ~close].max() < 1e-6
-
-
-@pytest.mark.parametrize(("task", "seed"), UR_TASKS, ids=["ur5e-demo", "ur5e-conveyor-random"])
-def test_fused_ur_equals_reference_in_float32(task, seed):
-    """A float32 map of a UR arm (the planner's precision) runs `fused.cells_ur` and equals the float32
-    reference cell for cell, code and branch, at the demo's table point and a random low one."""
-    model = load_model(load_task(TASKS / task))
-    mm = mtypes.map_model(model)
-    layout = mtypes.layout_of(model, jnp.float32)
-    if seed is not None:
-        H = _random_table_point(model, seed)
-        H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
-        layout = mtypes.Layout(jnp.asarray(H, dtype=jnp.float32), layout.table_center, layout.T_world_root)
-    fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False)
-    assert "cells_ur" in driver.kernels_for(mm).names()
-    codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
-    np.testing.assert_array_equal(fmap.rejected_by, codes)
-    np.testing.assert_array_equal(fmap.branch, branch)
-    assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
-    assert len(np.unique(branch[codes == 0])) >= 2
+    pairs = [
+        [np.broadcast_arrays(np.asarray(c, np.float64), np.asarray(s, np.float64)) for c, s in br]
+        for br in out["trig"]
+    ]
+    cos = np.stack([np.stack([c for c, _ in br], -1) for br in pairs], axis=1)  # (n, 8, 6)
+    sin = np.stack([np.stack([s for _, s in br], -1) for br in pairs], axis=1)
+    theta_ref = np.asarray(P.signs) * q_ref
+    err = np.maximum(np.abs(cos - np.cos(theta_ref)), np.abs(sin - np.sin(theta_ref))).max(-1)
+    # the bound of `fused.UR_ROUNDOFF`: what is not a close call is within half the band
+    assert err[ref_valid & ~close].max() < 0.5 * band

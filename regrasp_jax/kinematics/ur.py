@@ -347,6 +347,7 @@ class URConstants:
     limit_cos: tuple[float, ...]
     limited: tuple[bool, ...]
     centre0: float  # joint 1's range centre: θ1 where the shoulder is singular (b = 0, W on axis 1)
+    lever: float  # m: the arm's length from joint 2's axis to the tool frame, the lever of every link
     model_error: float
     R_root_base: np.ndarray
     p_root_base: np.ndarray
@@ -372,6 +373,8 @@ class URConstants:
             limit_cos=tuple(float(np.cos(min(h, np.pi))) for h in half),
             limited=tuple(bool(h <= np.pi) for h in half),
             centre0=float(0.5 * (lo[0] + hi[0])),
+            lever=f(P.c2) + math.hypot(f(P.a2), f(P.c3)) + abs(f(P.c4)) + abs(f(P.b)) + abs(f(P.a1))
+            + float(np.linalg.norm(np.asarray(P.p_tool_flange))),
             model_error=float(P.model_error),
             R_root_base=np.asarray(P.R_root_base, dtype=np.float64),
             p_root_base=np.asarray(P.p_root_base, dtype=np.float64),
@@ -447,7 +450,8 @@ def ur_trig_shoulder(K: URConstants, R_bt, p_bt, sigma, close: Slacks) -> dict[s
     ``R_bt`` 3x3 and ``p_bt`` 3 nested lists of equally shaped arrays: T_base_tool (the tool at W).
     θ1 = atan2(w_y, w_x) − atan2(b, σ r), r = √(ρ² − b²): cos θ1 = (σ r w_x + b w_y)/ρ², sin θ1 =
     (σ r w_y − b w_x)/ρ². Returns ``c1``, ``s1``, ``ok`` (reachable: ρ² > b², joint 1 inside its
-    limits; ``close`` records the slacks) and ``Q`` = Rz(−θ1) R_bt (rows).
+    limits; ``close`` records the slacks), ``Q`` = Rz(−θ1) R_bt (rows) and ``gain`` = 1 + |b|/r, the
+    factor by which θ1 multiplies the pose's round-off.
     """
     wx, wy, _ = p_bt
     dtype = wx.dtype
@@ -475,7 +479,7 @@ def ur_trig_shoulder(K: URConstants, R_bt, p_bt, sigma, close: Slacks) -> dict[s
         [c1 * R[1][j] - s1 * R[0][j] for j in range(3)],
         [R[2][j] for j in range(3)],
     ]
-    return {"c1": c1, "s1": s1, "ok": ok, "Q": Q}
+    return {"c1": c1, "s1": s1, "ok": ok, "Q": Q, "gain": 1.0 + abs(K.b) / r}
 
 
 def ur_trig_variant(
@@ -484,8 +488,7 @@ def ur_trig_variant(
     shoulder: dict[str, Any],
     w,
     close: Slacks,
-    resolve: float = 0.0,
-    elbow_resolve: float = 0.0,
+    roundoff: float = 0.0,
 ) -> dict[str, Any]:
     """The UR closed form for one shoulder (``shoulder``: `ur_trig_shoulder`, ``close`` its slacks) and
     wrist (w = +1, −1): both elbow branches, every joint as a normalised (cos, sin) pair, no atan2.
@@ -494,10 +497,12 @@ def ur_trig_variant(
     reachable and strictly inside every joint limit, the sign of `ur_kernel`'s margin, FK check
     excluded (the closed form is exact; see `maps.fused.cells_ur`); ``trig``: per elbow six (cos, sin)
     pairs of the model angles θ; ``undecided``: per elbow, some IK test within ``close.band`` of its
-    threshold and none surely failed, or the wrist within ``resolve`` of its singularity (|sin(θ5 −
-    γ)|: θ6 and θ234 divide by it, and the reference takes its singular convention below `WRIST_SING`)
-    or the elbow within ``elbow_resolve`` of stretched or folded (|sin| of the elbow angle, which the
-    reference reads through an acos) with the shoulder not surely failed.
+    threshold and none surely failed, or the closed form's round-off bound above half the band:
+    ``roundoff`` (m: the pose's round-off times the arm's lever) × (1 + 1/|sin(θ5 − γ)|) (θ6, θ234
+    divide by it) × (1 + 1/|sin e|) (the elbow angle e, through an acos; θ2 moves by the 4-5 point's
+    error over c2 sin e, stretched or folded) × (1 + |b|/r) (θ1), the error of every link's position
+    (m) and of every (cos, sin) pair (over the lever), unless a test it does not touch fails surely.
+    ``sin_wrist``: |sin(θ5 − γ)|.
     """
     wx, wy, wz = p_bt
     dtype = wx.dtype
@@ -518,13 +523,20 @@ def ur_trig_variant(
     # θ6 = w·π/2 − atan2(a2, a1)
     inv_s = 1.0 / s_wrist
     c6, s6 = w * a2_ * inv_s, w * a1_ * inv_s
-    # θ234: Ry(θ234) = Q (R5 R6)ᵀ, whose first column (cos θ234, 0, −sin θ234) is Q R6ᵀ (R5ᵀ x)
+    # θ234: Ry(θ234) = M = Q (R5 R6)ᵀ, read as the reference does, (M00 + M22, M02 − M20): a target off
+    # the model by round-off (an URDF's FK within `FAMILY_VERIFY_TOL` of it) makes M no exact Ry, and
+    # another reading of it would differ by that, amplified near the elbow's singularity
     R5 = axis_rot((sb, 0.0, cb), c5, s5)
     R6 = axis_rot(u6, c6, s6)
-    v6 = [dot3((R6[0][n], R6[1][n], R6[2][n]), R5[0]) for n in range(3)]  # R6ᵀ R5ᵀ x
-    c234, s234 = dot3(Q[0], v6), -dot3(Q[2], v6)
-    # below ``resolve`` θ6 and θ234 (and what follows from them) are not this precision's to decide
-    resolved: Any = True if resolve <= 0.0 else s_wrist >= resolve
+    col6 = [(R6[0][n], R6[1][n], R6[2][n]) for n in range(3)]
+    N0, N2 = ([dot3(R5[r], col6[n]) for n in range(3)] for r in (0, 2))  # rows 0, 2 of R5 R6
+    x234 = add(dot3(Q[0], N0), dot3(Q[2], N2))
+    y234 = add(dot3(Q[0], N2), -dot3(Q[2], N0))
+    n234 = 1.0 / jnp.sqrt(jnp.maximum(x234 * x234 + y234 * y234, tiny))
+    c234, s234 = x234 * n234, y234 * n234
+    # beyond half the band, θ6 and θ234 (and what follows from them) are not this precision's to decide
+    gain = shoulder["gain"] * (1.0 + 1.0 / s_wrist)
+    resolved: Any = True if close.band is None or roundoff <= 0.0 else roundoff * gain <= 0.5 * close.band
     cl = close.copy()
     ok = and_(shoulder["ok"], ur_limit_ok(K, 4, c5, s5, cl))
     ok = and_(ok, ur_limit_ok(K, 5, c6, s6, cl, resolved))
@@ -560,19 +572,21 @@ def ur_trig_variant(
         valid.append(v)
         trig.append(((c1, s1), (c2_, s2_), (c3, s3), (c4_, s4_), (c5, s5), (c6, s6)))
         flag = cle.undecided
-        if cle.band is not None:
+        if cle.band is not None and roundoff > 0.0:
             # an unresolved wrist may still fail surely at the shoulder (θ1 alone), an unresolved elbow
             # at any trusted test (the reach among them: the elbow's angle is clipped beyond it)
-            if resolve > 0.0:
-                flag = flag | _unless(~resolved, close.sure)
-            if elbow_resolve > 0.0:
-                flag = flag | _unless(se < elbow_resolve, cle.sure)
+            flag = flag | _unless(~resolved, close.sure)
+            flag = flag | _unless(roundoff * gain * (1.0 + 1.0 / se) > 0.5 * cle.band, cle.sure)
         undecided.append(flag)
     return {"valid": valid, "trig": trig, "undecided": undecided, "sin_wrist": s_wrist}
 
 
 def ur_trig(
-    K: URConstants, R_bt, p_bt, band: float | None = None, resolve: float = 0.0, elbow_resolve: float = 0.0
+    K: URConstants,
+    R_bt,
+    p_bt,
+    band: float | None = None,
+    roundoff: float = 0.0,
 ) -> dict[str, Any]:
     """All 8 UR branches of `ur_trig_variant` for a batch of poses T_base_tool (terms as there).
 
@@ -586,7 +600,7 @@ def ur_trig(
         cl = Slacks(band)
         S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
         for wr, w in ((0, 1.0), (1, -1.0)):
-            res = ur_trig_variant(K, p_bt, S, w, cl, resolve, elbow_resolve)
+            res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
             for el in range(2):
                 b = 4 * wr + 2 * sh + el
                 valid[b], trig[b], close[b] = res["valid"][el], res["trig"][el], res["undecided"][el]

@@ -765,7 +765,7 @@ def compute_rows(
         "hand_table_cells",
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
     )
-    cell_fn = cells_kernel(mm, decide if rechecked else None, dtype)
+    cell_fn = cells_kernel(mm, decide if rechecked else None)
     for idx, hand in todo:  # the IK codes of the rows first: the hand-table cells amend them
         fn = hand_fn if hand else cell_fn
 
@@ -822,17 +822,14 @@ def cells_kind(mm: MapModel) -> str:
     return "reference"
 
 
-def cells_kernel(mm: MapModel, decide: Any = None, dtype: Any = None) -> Callable[..., Any]:
+def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
-    The fused kernel for an OPW arm; for another closed form with an elementwise solver (UR), the fused
-    kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
+    The fused kernel for an OPW arm, its (cos, sin) counterpart for a UR arm (`fused.cells_ur`); for
+    another closed form with an elementwise solver, the fused kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
     exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
-    layout's own). A UR arm (`cells_kind` "ur"): the (cos, sin) kernel (`fused.cells_ur`) for a float32
-    layout (``dtype``, the precision of the layouts it will be called with), the fused kernel by branch
-    for a float64 one (the (cos, sin) kernel in float64 runs at about its speed on XLA:CPU, and in
-    float32 with its IK in float64 at half of it: measured in scripts/bench_kinematics.py).
+    layout's own).
     """
     kc = kernels_for(mm)
     tables = kc.tables
@@ -842,11 +839,10 @@ def cells_kernel(mm: MapModel, decide: Any = None, dtype: Any = None) -> Callabl
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
         )
-    if kind == "ur" and dtype is not None and jnp.dtype(dtype) == jnp.float32:
-        return kc.jitted(
-            "cells_ur", lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s)
-        )
-    if kind in ("ur", "by_branch"):
+    if kind == "ur":  # its close calls protect a float64 map's verdicts as well as its own precision's
+        name = "cells_ur" if decide is None else f"cells_ur_for_{jnp.dtype(decide).name}"
+        return kc.jitted(name, lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s))
+    if kind == "by_branch":
         return kc.jitted(
             "cells_by_branch",
             lambda m, a, b, t, lay, c, s: fused.cells_by_branch(m, tables, lay, a, b, t, c, s),
@@ -863,14 +859,16 @@ def cells_kernel(mm: MapModel, decide: Any = None, dtype: Any = None) -> Callabl
 
 
 def fast_precision(mm: MapModel, dtype: Any) -> Any:
-    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW arm.
+    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW or a
+    UR arm (`fused.cells`, `fused.cells_ur`).
 
     Every fast float32 test reports the cells it decides within ``CLOSE_CALL_F32`` of a float64
     threshold (and the wrist within float32's resolution of its singularity), and those cells are
     re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
     the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
     """
-    if jnp.dtype(dtype) == jnp.float64 and kernels_for(mm).tables.opw is not None:
+    tables = kernels_for(mm).tables
+    if jnp.dtype(dtype) == jnp.float64 and (tables.opw is not None or tables.ur is not None):
         return np.dtype(np.float32)
     return jnp.dtype(dtype)
 

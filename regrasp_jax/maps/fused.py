@@ -714,13 +714,12 @@ def fused_tables(mm: MapModel) -> FusedTables:
     return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half, hand_corner_table(mm), ur)
 
 
-# The UR kernel's IK resolutions by the precision it decides in: a branch whose wrist (|sin(θ5 − γ)|) or
-# elbow (|sin| of the elbow angle) is nearer its singularity than this is the reference's to decide.
-# float64: the reference's angles there come through a division by that sine (θ6, θ234) or an acos
-# (the elbow), whose round-off (1e-16 / sine) would move the links by more than the close-call band of
-# the float64 tests; float32 (a float32 map against the float32 reference): 1e-7 / sine, below the
-# float32 band (m and cosine units) from 1e-2 on.
-UR_RESOLVE = {8: (WRIST_RESOLVE_F64, 1e-3), 4: (1e-2, 1e-2)}
+# The round-off of the UR kernel's pose terms per m of the arm's lever, by the precision it computes in
+# (`ur.ur_trig_variant`'s ``roundoff``): float32 (2^-24 = 6e-8) after the few roundings of the row's and
+# the cell's transforms, measured 3e-7 (tests/test_fast_kernel.py); float64 the same in its ulps (the
+# float64 reference and the kernel differ by 4e-15 where their angles divide it by a sine). A branch
+# whose bound on the round-off of its links (m) and (cos, sin) pairs exceeds half the band is a close call.
+UR_ROUNDOFF = {8: 4e-15, 4: 3e-7}
 
 
 def _barrier(tree):
@@ -739,9 +738,7 @@ def _barrier(tree):
 UR_BLOCK_CELLS = 1024
 
 
-def cells_ur(
-    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, compute: Any = None
-):
+def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
     """`cells` for a UR arm: `ur_cells_block` over blocks of ``UR_BLOCK_CELLS`` cells (whole rows).
 
     Codes (n_row, n_phi) uint8, first feasible branch int8 and close calls (bool), as `cells`.
@@ -755,67 +752,56 @@ def cells_ur(
 
     def block(args):
         a, b, t = args
-        return ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin, compute)
+        return ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
 
     code, branch, flag = jax.lax.map(block, (ib, jb, tb))
-    out = (x.reshape((nb * B, n_phi))[:n_row] for x in (code, branch, flag))
-    return tuple(out)
+    return tuple(x.reshape((nb * B, n_phi))[:n_row] for x in (code, branch, flag))
 
 
-def ur_cells_block(
-    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, compute: Any = None
-):
-    """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs (``kinematics.ur.ur_trig_variant``).
+def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
+    """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs
+    (``kinematics.ur.ur_trig_variant``), in the layout's precision.
 
-    Over the whole block of cells, a loop over the 2 shoulder branches (θ1, the capsules on joint 1's
-    link) and, inside it, over the 2 wrist branches (θ5, θ6, θ234), each with both elbows (θ2, θ3, θ4)
-    and their links' capsules. The IK tests run in the layout's precision (``decide``), the capsules in
-    ``compute`` (default the same): a float64 map's capsules in float32 (`maps.driver.fast_precision`).
+    Over the block, a loop over the 2 shoulder branches (θ1, the capsules on joint 1's link) and,
+    inside it, over the 2 wrist branches (θ5, θ6, θ234), each with both elbows (θ2, θ3, θ4) and their
+    links' capsules. Its close calls are those of a float64 reference as well as of one in the layout's
+    own precision: in float32 the driver re-decides them in float64 (`maps.driver.fast_precision`).
 
     Why the close calls make the map equal the reference's (tests/test_fast_kernel.py):
 
-    - IK: the same closed form as `kinematics.ur.ur_branch_terms` (θ1, θ5 exactly as there; θ6, θ234,
-      θ2, θ3 the same angles as (cos, sin) pairs), its tests in the reference's precision, their close
-      calls within ``decide``'s band (m for the reach, cosine units for the limits); away from the
-      wrist and elbow singularities (`UR_RESOLVE`) both compute the angles to ~10 ulp, far inside it.
-      The FK check of `family.finish` is not repeated: the closed form is exact for its model, which
+    - IK: the same closed form as `kinematics.ur.ur_branch_terms` (θ1, θ5 as there; θ6, θ234, θ2,
+      θ3 the same angles as (cos, sin) pairs), every slack tested with close calls within the band of
+      the precision (`close_call_band`: m for the shoulder and reach, cosine units for the limits).
+      The angles are the exact ones within the pose's round-off (`UR_ROUNDOFF`) over the sines of
+      the singularities they divide by, the links within that times their lever: where that bound
+      exceeds half the band, the branch is a close call (unless some trusted test fails it surely).
+    - The FK check of `family.finish` is not repeated: the closed form is exact for its model, which
       the loader accepts as the URDF's arm only within `FAMILY_VERIFY_TOL` (≪ `IK_POS_TOL`); an arm
       whose URDF misses it by rounded numbers (``model_error``, polished by the reference) widens
       every band to 10·model_error.
-    - Capsules in float32: the joints' (cos, sin) pairs rounded to float32 (6e-8), the frames of the
-      chain and the scene built in float32 from the float64 row (~20 roundings of terms below 1 m in
-      each coordinate: < 2e-6 m); the float32 band (`CLOSE_CALL_F32`, 2e-5 m) is ten times that.
-      IK computed in float32 instead would not do: its angles there are off by 1e-7 over the sine of
-      the nearest singularity, 1e-4 rad and more on a tenth of the cells.
-    - a branch whose IK fails surely (some trusted test below −band) has no close calls: its capsules'
-      verdicts are not read.
+    - Capsules: the frames of the chain from those (cos, sin) pairs and the scene's terms, the tests of
+      `cells` (`segment_clear`) with their close calls; a branch whose IK fails surely has none (its
+      capsules' verdicts are not read).
     """
-    decide = jnp.dtype(layout.table_point.dtype)
-    compute = decide if compute is None else jnp.dtype(compute)
+    dtype = jnp.dtype(layout.table_point.dtype)
     K = tables.ur
     assert K is not None, "cells_ur is for the UR family's arms"
-    sc_ik = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
-    if compute == decide:
-        sc = sc_ik
-    else:
-        cast = lambda x: jnp.asarray(x).astype(compute)  # noqa: E731
-        sc = RowScene(mm, jax.tree.map(cast, layout), i, j, cast(theta), cast(phi_cos), cast(phi_sin))
+    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
     chain, plan = sc.robot.chain, tables.capsules
-    R_bt, p_bt = sc_ik.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
-    band_ik = max(close_call_band(decide), 10.0 * K.model_error)
-    band = max(close_call_band(compute), 10.0 * K.model_error)
-    resolve, elbow_resolve = UR_RESOLVE[decide.itemsize]
+    R_bt, p_bt = sc.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
+    band = max(close_call_band(dtype), 10.0 * K.model_error)
+    roundoff = UR_ROUNDOFF[dtype.itemsize] * K.lever
     caps = list(sc.moving_capsules(plan))
     last = max((c[1] for c in caps), default=0)
     shape = R_bt[0][0].shape
 
     def step(prev, kk: int, c, s):
-        """The frame after joint kk (world terms in ``compute``) from the one after joint kk − 1."""
+        """The frame after joint kk (world terms) from the one after joint kk − 1."""
         R, p = prev
         Rc, pc = const_frame(np.asarray(chain.T_prev_joint[kk]))
         p = vadd(rot_apply(R, pc), p)
         R = rot_mul(R, Rc)
-        cq, sq_ = ur_joint_trig(K, kk, c.astype(compute), s.astype(compute))
+        cq, sq_ = ur_joint_trig(K, kk, c, s)
         return rot_mul(R, axis_rot(chain.axes[kk], cq, sq_)), p
 
     def clear(fr, k_frame: int, close: CloseCalls):
@@ -830,8 +816,8 @@ def ur_cells_block(
         return arm, part
 
     def shoulder(sh):
-        sigma = 1.0 - 2.0 * sh.astype(decide)
-        cl = Slacks(band_ik)
+        sigma = 1.0 - 2.0 * sh.astype(dtype)
+        cl = Slacks(band)
         S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
         close0 = CloseCalls(band)
         f0 = step(sc.world, 0, S["c1"], S["s1"])
@@ -839,14 +825,11 @@ def ur_cells_block(
         arm0, part0 = clear(f0, 0, close0)
 
         def wrist(wr):
-            w = 1.0 - 2.0 * wr.astype(decide)
-            res = ur_trig_variant(K, p_bt, S, w, cl, resolve, elbow_resolve)
-            # the angles once, in the capsules' precision: without the barrier XLA copies the IK into
-            # every fusion of the capsule tests that reads an angle
-            ang = [
-                [(c.astype(compute), s.astype(compute)) for c, s in res["trig"][el][1:]] for el in range(2)
-            ]
-            ang = _barrier(ang)
+            w = 1.0 - 2.0 * wr.astype(dtype)
+            res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
+            # the angles once: without the barrier XLA copies the IK into every fusion of the capsule
+            # tests that reads an angle
+            ang = _barrier([list(res["trig"][el][1:]) for el in range(2)])
             bits = jnp.zeros(shape, dtype=jnp.uint8)
             for el in range(2):
                 trig = [None, *ang[el]]
