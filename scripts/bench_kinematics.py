@@ -117,10 +117,9 @@ MAP_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("ur5e (UR)", "ur5e_demo.
 def bench_maps(res: int, n_reference: int) -> None:
     """Whole-map cells/s of the demo scene (the same part, table and goal) on the PUMA 560 and the UR5e.
 
-    The map in float64 verdicts (the OPW arm's fused tests run in float32 and re-decide their close
-    calls in float64, the UR arm's kernel by branch runs in float64), warm, best of 3; both also in
-    float64 throughout and as a float32 map (the planner's precision: the UR arm's (cos, sin) kernel,
-    `maps.fused.cells_ur`); and, as the baseline, the UR arm through the reference predicate
+    The map in float64 verdicts (both arms' fused tests run in float32 and re-decide their close calls
+    in float64: `maps.fused.cells`, `maps.fused.cells_ur`), warm, best of 3; both also in float64
+    throughout and as a float32 map (the planner's precision); and, as the baseline, the UR arm through the reference predicate
     cell by cell (``maps.reference.reference_map``, what its maps used before the fused kernel by
     branch) at ``n_reference``², warm.
     """

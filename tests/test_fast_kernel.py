@@ -225,7 +225,7 @@ def _ur10e_robot(tmp_path):
     from regrasp_jax.kinematics.robot import load_robot
 
     path = tmp_path / "ur10e.urdf"
-    path.write_text(test_ik_ur._dh_urdf(test_ik_ur.UR10E))
+    path.write_text(test_ik_ur.dh_urdf(test_ik_ur.UR10E))
     return load_robot(path)
 
 

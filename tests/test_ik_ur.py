@@ -48,7 +48,7 @@ AGREE_TOL = 1e-4
 NUMERIC_COMPLETENESS = 0.99
 
 
-def _dh_urdf(dh: dict[str, float], rpy_half_pi: str | None = None) -> str:
+def dh_urdf(dh: dict[str, float], rpy_half_pi: str | None = None) -> str:
     """The UR5e file with other DH numbers (and optionally its π/2 roll angles rounded)."""
     text = UR5E.read_text()
     for old, new in (
@@ -69,8 +69,8 @@ def _dh_urdf(dh: dict[str, float], rpy_half_pi: str | None = None) -> str:
 @pytest.fixture(scope="module")
 def arms(tmp_path_factory):
     folder = tmp_path_factory.mktemp("ur")
-    (folder / "ur10e.urdf").write_text(_dh_urdf(UR10E))
-    (folder / "ur5e_rounded.urdf").write_text(_dh_urdf(UR5E_DH, rpy_half_pi="1.5708"))
+    (folder / "ur10e.urdf").write_text(dh_urdf(UR10E))
+    (folder / "ur5e_rounded.urdf").write_text(dh_urdf(UR5E_DH, rpy_half_pi="1.5708"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a closed form: no fallback warning
         return {
