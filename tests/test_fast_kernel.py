@@ -291,3 +291,25 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dt
     err = np.maximum(np.abs(cos - np.cos(theta_ref)), np.abs(sin - np.sin(theta_ref))).max(-1)
     # the bound of `fused.UR_ROUNDOFF`: what is not a close call is within half the band
     assert err[ref_valid & ~close].max() < 0.5 * band
+
+
+def test_fused_ur_equals_reference_on_a_rounded_urdf(tmp_path):
+    """A UR5e whose URDF rounds π/2 to 1.5708 (the closed form polished on its chain by the reference,
+    the kernel's bands widened to 10·model_error): the float64 map equals the reference's."""
+    import test_ik_ur
+
+    urdf = tmp_path / "ur5e_rounded.urdf"
+    urdf.write_text(test_ik_ur.dh_urdf(test_ik_ur.UR5E_DH, rpy_half_pi="1.5708"))
+    task = tmp_path / "task.yaml"
+    text = (TASKS / "ur5e_demo.yaml").read_text().replace("robot: builtin:ur5e", f"robot: {urdf}")
+    task.write_text(text)
+    model = load_model(load_task(task))
+    assert model.robot is not None and model.robot.ik_params.polish > 0
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, jnp.float64)
+    fmap = grid.compute_map(mm, layout, 12, 12, progress=False)
+    assert "cells_ur_for_float64" in driver.kernels_for(mm).names()
+    codes, branch = ref.reference_map(mm, layout, 12, 12)
+    np.testing.assert_array_equal(fmap.rejected_by, codes)
+    np.testing.assert_array_equal(fmap.branch, branch)
+    assert (codes == 0).any()
