@@ -36,6 +36,8 @@ BUILTIN_ROBOTS = {
     # the same arms as vendors ship them: ROS packages, package:// collision meshes, rounded numbers
     "puma560_mesh": "puma560_description/urdf/puma560.urdf",
     "irb120_mesh": "irb120_description/urdf/irb120.urdf",
+    "ur5e_mesh": "ur5e_description/urdf/ur5e.urdf",
+    "panda_mesh": "panda_description/urdf/panda.urdf",
 }
 
 

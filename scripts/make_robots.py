@@ -1,14 +1,17 @@
 """Write the built-in robots as ROS-style description packages, meshes exported from their primitives.
 
-From ``regrasp_jax/data/robots/{puma560,irb120}.urdf`` (cylinders, spheres and boxes) this writes
-``regrasp_jax/data/robots/<name>_description/`` as a robot vendor ships it: ``package.xml``,
+From ``regrasp_jax/data/robots/{puma560,irb120,ur5e,panda}.urdf`` (cylinders, spheres and boxes) this
+writes ``regrasp_jax/data/robots/<name>_description/`` as a robot vendor ships it: ``package.xml``,
 ``urdf/<name>.urdf`` (an encoding declaration, numbers rounded to 5 decimals, every collision element a
-``package://`` mesh, visuals on the same meshes, velocity and effort on every joint) and
-``meshes/collision/*.stl`` (binary STL). Each mesh is the union of a link's primitives, a cylinder read
-as the capsule the planner reads it as (robots/README.md), circumscribed so that it encloses the
-primitive by ``MARGIN``. To exercise the vendor cases one link per robot is written in millimetres
-(``scale="0.001 0.001 0.001"``) and one link has two collision elements (its capsule cut in two, the
-second mesh in its own frame with an ``<origin>``).
+``package://`` mesh named as the vendor names it, visuals on the same meshes, velocity and effort on
+every joint) and ``meshes/collision/*.stl`` (binary STL). Each mesh is the union of a link's primitives,
+a cylinder read as the capsule the planner reads it as (robots/README.md), circumscribed so that it
+encloses the primitive by ``MARGIN``; a link of several primitives gets one closed shell per primitive in
+its file (a mesh of several bodies, as CAD exports of assemblies are), since the capsules fitted to the
+hull of one fused body would be 2 to 5 times its volume. To exercise the vendor cases one link per
+robot is written in millimetres (``scale="0.001 0.001 0.001"``) and one link has two collision elements
+(a single capsule cut in two, or several primitives split into the first and the rest; the second mesh
+in its own frame with an ``<origin>``).
 
 Into the package data it also writes ``parsed/*.npz``: every built-in URDF as `kinematics.urdf.read_arm`
 parses it (cross-checked by pytorch-kinematics), which ``read_arm`` then reads instead of importing torch.
@@ -21,6 +24,7 @@ what this writes, byte for byte, and that the shipped parses are current and equ
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,20 +45,26 @@ _ICOSPHERE_LEVEL = 3  # 1280 faces per sphere
 
 @dataclass(frozen=True)
 class Vendor:
-    """How one robot is written: joint velocity/effort, the millimetre link, the link cut in two."""
+    """How one robot is written: joint velocity/effort, mesh names, the millimetre link, the link in two."""
 
     name: str
     velocity: tuple[float, ...]  # rad/s per moving joint (sources: robots/README.md)
     effort: tuple[float, ...]  # N·m per moving joint
     mm_link: str  # its mesh is written in millimetres, with scale 0.001
-    split_link: str  # its capsule is cut in two at its middle: two collision elements
-    split_names: tuple[str, str] = field(default=("", ""))  # mesh names of the two halves
+    split_link: str  # two collision elements: its capsule cut at the middle, or its first primitive and the rest
+    split_names: tuple[str, str] = field(default=("", ""))  # mesh names of the two parts
+    mesh_names: tuple[tuple[str, str], ...] = ()  # (link, mesh) as the vendor names them; else the link's name
+
+    def mesh_name(self, link: str) -> str:
+        """The file name (no suffix) of a link's mesh."""
+        return dict(self.mesh_names).get(link, link)
 
 
 # PUMA 560: no joint speeds are published in the sources of robots/README.md; each is the datasheet's
 # 0.5 m/s tool speed over the joint's longest lever to the parallel-jaw gripper's grasp point, rounded
 # down (README).
 # IRB 120: ABB's product specification, 250/250/250/320/320/420 °/s.
+# UR5e, Panda: the primitive files' own (ur_description's joint_limits.yaml; Franka's published limits).
 VENDORS = {
     "puma560": Vendor(
         "puma560",
@@ -71,6 +81,34 @@ VENDORS = {
         mm_link="link_2",
         split_link="link_4",
         split_names=("link_4_elbow", "link_4_wrist"),
+    ),
+    # ur_description's mesh names (meshes/ur5e/collision/*.stl)
+    "ur5e": Vendor(
+        "ur5e",
+        velocity=(math.pi,) * 6,
+        effort=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
+        mm_link="upper_arm_link",
+        split_link="forearm_link",
+        split_names=("forearm_elbow", "forearm_tube"),
+        mesh_names=(
+            ("base_link", "base"),
+            ("shoulder_link", "shoulder"),
+            ("upper_arm_link", "upperarm"),
+            ("forearm_link", "forearm"),
+            ("wrist_1_link", "wrist1"),
+            ("wrist_2_link", "wrist2"),
+            ("wrist_3_link", "wrist3"),
+        ),
+    ),
+    # franka_description's mesh names (meshes/collision/link0.stl ... link7.stl)
+    "panda": Vendor(
+        "panda",
+        velocity=(2.175,) * 4 + (2.61,) * 3,
+        effort=(87.0,) * 4 + (12.0,) * 3,
+        mm_link="panda_link4",
+        split_link="panda_link5",
+        split_names=("link5_elbow", "link5_wrist"),
+        mesh_names=tuple((f"panda_link{k}", f"link{k}") for k in range(8)),
     ),
 }
 
@@ -131,7 +169,7 @@ def primitives(urdf: Path) -> dict[str, list[Primitive]]:
     return out
 
 
-def split(p: Primitive) -> tuple[Primitive, Primitive]:
+def cut(p: Primitive) -> tuple[Primitive, Primitive]:
     """A capsule cut at its middle: two capsules of half the length whose union is the capsule."""
     if p.kind != "capsule":
         raise ValueError(f"only a capsule is cut in two, not a {p.kind}")
@@ -184,11 +222,20 @@ def primitive_mesh(p: Primitive) -> trimesh.Trimesh:
     return mesh
 
 
-def union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
-    """One closed mesh of several (manifold3d's boolean union); a single mesh as it is."""
+def shells(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """One mesh of several closed shells (their union as solids, each a body of its own)."""
     if len(meshes) == 1:
         return meshes[0]
-    return trimesh.boolean.union(meshes, engine="manifold")
+    return trimesh.util.concatenate(meshes)
+
+
+def split(shapes: list[Primitive]) -> tuple[list[Primitive], list[Primitive]]:
+    """A link's collision cut into two parts whose union is the link's: one capsule at its middle, several
+    primitives into the first and the rest."""
+    if len(shapes) == 1:
+        first, second = cut(shapes[0])
+        return [first], [second]
+    return shapes[:1], shapes[1:]
 
 
 @dataclass(frozen=True)
@@ -210,23 +257,22 @@ def elements(name: str) -> list[Element]:
         if not shapes:
             continue
         if link == vendor.split_link:
-            if len(shapes) != 1:
-                raise ValueError(f"{name}: link {link!r} to cut in two must have one primitive")
-            first, second = split(shapes[0])
-            out.append(Element(link, vendor.split_names[0], primitive_mesh(first), np.eye(4), 1.0))
-            # the second half in its own frame, placed by <origin>: the vendor case of a mesh not in the link frame
+            first, second = split(shapes)
+            out.append(Element(link, vendor.split_names[0], shells([primitive_mesh(p) for p in first]), np.eye(4), 1.0))
+            # the second part in its own frame (at its first primitive), placed by <origin>: the vendor
+            # case of a mesh not in the link frame
             T_link_mesh = np.eye(4)
-            T_link_mesh[:3, 3] = np.round(second.T_link_shape[:3, 3], DECIMALS)
-            centred = primitive_mesh(second)
+            T_link_mesh[:3, 3] = np.round(second[0].T_link_shape[:3, 3], DECIMALS)
+            centred = shells([primitive_mesh(p) for p in second])
             centred.apply_translation(-T_link_mesh[:3, 3])
             out.append(Element(link, vendor.split_names[1], centred, T_link_mesh, 1.0))
         else:
-            mesh = union([primitive_mesh(p) for p in shapes])
+            mesh = shells([primitive_mesh(p) for p in shapes])
             scale = 0.001 if link == vendor.mm_link else 1.0
             if scale != 1.0:
                 mesh = mesh.copy()
                 mesh.apply_scale(1.0 / scale)
-            out.append(Element(link, link, mesh, np.eye(4), scale))
+            out.append(Element(link, vendor.mesh_name(link), mesh, np.eye(4), scale))
     for e in out:
         if not (e.mesh.is_watertight and e.mesh.is_winding_consistent and e.mesh.volume > 0):
             raise AssertionError(f"{name}: the mesh of {e.mesh_name} is not a closed solid")

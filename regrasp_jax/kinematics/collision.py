@@ -6,7 +6,10 @@ by capsules fitted to its convex hull: the hull is cut into slabs along one axis
 the smallest capsule around that axis through all of the piece's vertices. A capsule is convex, so it holds
 the whole convex piece; the pieces make up the hull, and the hull holds the mesh. The axis (principal
 axes of the hull and of its oriented bounding box) and the number of slabs (1 to `MAX_PIECES`) are those
-of the smallest total capsule volume, fewer pieces winning ties within `PIECE_GAIN`.
+of the smallest total capsule volume, fewer pieces winning ties within `PIECE_GAIN`. A mesh of a few
+closed bodies (shells; CAD exports of assemblies, overlapping or apart) is bounded body by body when
+that is `PIECE_GAIN` tighter: every point inside the mesh is inside one of its closed shells, so inside
+that body's hull.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from regrasp_jax.kinematics.chain import Chain
 MAX_PIECES = 4
 # A further piece must shrink the total capsule volume by this fraction to be worth its kernel cost.
 PIECE_GAIN = 0.10
+# A mesh of more closed bodies than this is bounded as one (its hull): each body costs at least a capsule.
+MAX_BODIES = 4
 # Radii grow by this fraction of the body's size so that round-off never leaves a vertex outside.
 RADIUS_PAD = 1e-9
 
@@ -134,6 +139,22 @@ def fit_capsules(
         if vol < best_vol:
             best, best_vol = caps, vol
     return best
+
+
+def fit_body_capsules(
+    bodies: list[Float[np.ndarray, "n 3"]],
+) -> list[tuple[Float[np.ndarray, "3"], Float[np.ndarray, "3"], float]]:
+    """Capsules (a, b, radius) whose union contains the convex hull of each body's vertices (m, any frame):
+    `fit_capsules` of each body, or of all of them at once where that is within `PIECE_GAIN` as tight."""
+    whole = fit_capsules(np.concatenate(bodies, axis=0))
+    if len(bodies) == 1 or len(bodies) > MAX_BODIES:
+        return whole
+    each = [c for body in bodies for c in fit_capsules(body)]
+
+    def volume(caps: list[tuple[np.ndarray, np.ndarray, float]]) -> float:
+        return sum(capsule_volume(float(np.linalg.norm(b - a)), r) for a, b, r in caps)
+
+    return each if volume(each) < (1.0 - PIECE_GAIN) * volume(whole) else whole
 
 
 def _candidate_axes(pts: np.ndarray) -> list[np.ndarray]:

@@ -25,7 +25,7 @@ from regrasp_jax.errors import RegraspInputError
 from regrasp_jax.files import content_hash, load_npz, save_npz
 from regrasp_jax.frames import pose_matrix
 from regrasp_jax.kinematics.chain import Chain
-from regrasp_jax.kinematics.collision import fit_capsules, primitive_capsule, snap_to_axes
+from regrasp_jax.kinematics.collision import MAX_BODIES, fit_body_capsules, primitive_capsule, snap_to_axes
 from regrasp_jax.resources import robots_dir
 
 # The joint counts `read_arm` accepts: 6R arms, and 7R arms (the Panda family, `kinematics.panda`; whether
@@ -187,8 +187,9 @@ def mesh_files(root: Any, urdf: Path, package_paths: Sequence[Path] = ()) -> lis
 
 def _mesh_vertices(
     g: Any, name: str, file: Path, package_paths: Sequence[Path]
-) -> tuple[np.ndarray, float, str]:
-    """Vertices (n, 3) m in the collision frame, volume m³ and the file of a ``<mesh>`` element."""
+) -> tuple[list[np.ndarray], float, str]:
+    """Vertices (n_k, 3) m in the mesh frame of each closed body of a ``<mesh>`` element (all of them as
+    one body unless it has 2 to `MAX_BODIES`, each closed), its volume m³ and its file."""
     import trimesh
 
     uri = g.get("filename")
@@ -224,7 +225,12 @@ def _mesh_vertices(
             vol = float(trimesh.convex.convex_hull(verts).volume)
     except Exception:  # a flat mesh has no hull volume
         vol = 0.0
-    return verts, vol, str(found)
+    bodies = [verts]
+    if mesh.is_watertight:
+        parts = mesh.split(only_watertight=False)
+        if 1 < len(parts) <= MAX_BODIES and all(p.is_watertight for p in parts):
+            bodies = [np.asarray(p.vertices, dtype=np.float64) * scale[None, :] for p in parts]
+    return bodies, vol, str(found)
 
 
 def _capsules_of(
@@ -257,10 +263,9 @@ def _capsules_of(
         elif g.tag == "box":
             size = _floats(g.get("size"), 3, (0, 0, 0), file, f"link {name!r} box size")
         elif g.tag == "mesh":
-            verts, vol, found = _mesh_vertices(g, name, file, package_paths)
-            verts = verts @ T[:3, :3].T + T[:3, 3]
+            bodies, vol, found = _mesh_vertices(g, name, file, package_paths)
             volume += vol
-            for a, b, r in fit_capsules(verts):
+            for a, b, r in fit_body_capsules([v @ T[:3, :3].T + T[:3, 3] for v in bodies]):
                 out.append((a, b, r, f"mesh {found}"))
             continue
         else:
