@@ -51,9 +51,13 @@ class Vendor:
     velocity: tuple[float, ...]  # rad/s per moving joint (sources: robots/README.md)
     effort: tuple[float, ...]  # N·m per moving joint
     mm_link: str  # its mesh is written in millimetres, with scale 0.001
-    split_link: str  # two collision elements: its capsule cut at the middle, or its first primitive and the rest
+    split_link: (
+        str  # two collision elements: its capsule cut at the middle, or its first primitive and the rest
+    )
     split_names: tuple[str, str] = field(default=("", ""))  # mesh names of the two parts
-    mesh_names: tuple[tuple[str, str], ...] = ()  # (link, mesh) as the vendor names them; else the link's name
+    mesh_names: tuple[
+        tuple[str, str], ...
+    ] = ()  # (link, mesh) as the vendor names them; else the link's name
 
     def mesh_name(self, link: str) -> str:
         """The file name (no suffix) of a link's mesh."""
@@ -258,7 +262,11 @@ def elements(name: str) -> list[Element]:
             continue
         if link == vendor.split_link:
             first, second = split(shapes)
-            out.append(Element(link, vendor.split_names[0], shells([primitive_mesh(p) for p in first]), np.eye(4), 1.0))
+            out.append(
+                Element(
+                    link, vendor.split_names[0], shells([primitive_mesh(p) for p in first]), np.eye(4), 1.0
+                )
+            )
             # the second part in its own frame (at its first primitive), placed by <origin>: the vendor
             # case of a mesh not in the link frame
             T_link_mesh = np.eye(4)

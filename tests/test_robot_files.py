@@ -5,7 +5,9 @@
   ``scale``, a link with two collision elements, velocity and effort on every joint) and the kinematics
   of the primitive URDF it comes from, to the 5 decimals it is rounded to;
 * every mesh is a closed solid, and the meshes of each link contain the link's primitives (sample
-  points on their surfaces, cylinders read as capsules as robots/README.md says);
+  points on their surfaces, cylinders read as capsules as robots/README.md says); a link of several
+  primitives (the UR5e's and the Panda's) has one closed shell per primitive in its mesh, each body
+  tested on its own (ray parity calls a point inside two overlapping shells outside);
 * the parses shipped with every built-in URDF (``parsed/``) are current and equal a fresh parse, and a
   built-in robot then loads without importing torch.
 """
@@ -30,7 +32,7 @@ from regrasp_jax.kinematics.urdf import read_arm
 from regrasp_jax.resources import BUILTIN_ROBOTS, builtin_robot, robots_dir
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOTS = ("puma560", "irb120")
+ROBOTS = ("puma560", "irb120", "ur5e", "panda")
 ROUNDED = 5e-6  # the vendor files round every number to 5 decimals
 
 
@@ -127,11 +129,20 @@ def test_every_mesh_is_closed_and_the_link_meshes_contain_the_primitives(name) -
     meshes = _vendor_meshes(name)
     samples = _primitive_samples(name)
     assert sorted(meshes) == sorted(samples)
+    primitives = {
+        str(link.get("name")): len(link.findall("collision"))
+        for link in ElementTree.parse(robots_dir() / f"{name}.urdf").getroot().findall("link")
+    }
     for link, (points, exact, radius) in samples.items():
+        # one body per primitive; a single capsule cut in two is two
+        bodies = sum(len(mesh.split(only_watertight=False)) for mesh in meshes[link])
+        assert bodies == max(primitives[link], len(meshes[link])), link
         inside = np.zeros(len(points), dtype=bool)
         for mesh in meshes[link]:
             assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, link
-            inside |= mesh.contains(points)
+            for body in mesh.split(only_watertight=False):
+                assert body.is_watertight and body.volume > 0, link
+                inside |= body.contains(points)
         assert inside.all(), f"{link}: {np.count_nonzero(~inside)} primitive points outside its meshes"
         # tight, too: 32 facets around (robots/README.md) reach at most 1 % of the radius beyond the primitives
         lo = np.min([m.bounds[0] for m in meshes[link]], axis=0)

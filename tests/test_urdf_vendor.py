@@ -1,5 +1,6 @@
 """Vendor URDFs as users bring them: XML declarations, package:// meshes, rounded numbers, mesh collision
-geometry fitted by capsules that enclose it, and clear errors when a mesh is missing."""
+geometry fitted by capsules that enclose it (a mesh of several closed shells body by body), and clear
+errors when a mesh is missing."""
 
 from __future__ import annotations
 
@@ -18,7 +19,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from regrasp_jax.errors import RegraspInputError
-from regrasp_jax.kinematics.collision import fit_capsules, point_segment_distance
+from regrasp_jax.kinematics.collision import (
+    MAX_BODIES,
+    MAX_PIECES,
+    capsule_volume,
+    fit_body_capsules,
+    fit_capsules,
+    point_segment_distance,
+)
 from regrasp_jax.kinematics.robot import load_robot
 from regrasp_jax.maps.driver import cell_margins_kernel
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, layout_of, map_model
@@ -28,7 +36,9 @@ from regrasp_jax.task import load_task
 from regrasp_jax.tolerances import CLEARANCE, IK_POS_TOL, IK_ROT_TOL
 from regrasp_jax.verify.scene import arm_from_bytes, table_box
 
-MESH_ROBOTS = ("puma560_mesh", "irb120_mesh")
+MESH_ROBOTS = ("puma560_mesh", "irb120_mesh")  # OPW arms
+# the UR5e's and the Panda's packages: links of several primitives, each a closed shell of the link's mesh
+FAMILY_MESH_ROBOTS = {"ur5e_mesh": ("ur5e", "ur"), "panda_mesh": ("panda", "panda")}
 PUMA_DH = dict(
     a=[0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0],
     d=[0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0563],
@@ -179,7 +189,90 @@ def link_mesh_vertices(urdf: Path, link: str) -> np.ndarray:
     return np.concatenate(out)
 
 
-@pytest.mark.parametrize("name", MESH_ROBOTS)
+@pytest.mark.parametrize("name", sorted(FAMILY_MESH_ROBOTS))
+def test_ur5e_and_panda_packages_load_from_their_path_with_their_family_and_a_capsule_per_shell(
+    name, cache
+) -> None:
+    """The package's URDF loaded from its path, as a user would: its family is the primitive file's, and
+    each link has as many capsules as the primitive file has cylinders (one per closed shell; two for
+    the capsule cut in two), within 1.1 of their volume."""
+    primitive_name, family = FAMILY_MESH_ROBOTS[name]
+    urdf = robots_dir() / BUILTIN_ROBOTS[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no fallback, no skipped link
+        robot = load_robot(urdf, cache_dir=cache)
+    primitive = load_robot(f"builtin:{primitive_name}", cache_dir=cache)
+    assert robot.ik_params.family == primitive.ik_params.family == family
+    assert robot.ik_params.polish > 0  # rounded numbers: the closed form polished on the file's chain
+    model = {lc.link: lc for lc in robot.collision_model()}
+    assert sorted(model) == sorted(lc.link for lc in primitive.collision_model())
+    elements = {el.get("name"): len(el.findall("collision")) for el in ET.parse(urdf).getroot().iter("link")}
+    for lc in primitive.collision_model():
+        assert len(model[lc.link].capsules) == max(len(lc.capsules), elements[lc.link]), lc.link
+        assert all(c.source.startswith("mesh ") for c in model[lc.link].capsules)
+        assert 1.0 <= model[lc.link].volume_ratio < 1.1, (lc.link, model[lc.link].volume_ratio)
+
+
+def test_the_ur5e_package_moved_out_loads_through_its_package_path(tmp_path, cache) -> None:
+    """Its URDF elsewhere, the package in a workspace given as a package path: the same capsules (the
+    millimetre mesh of two shells included) as from the package itself."""
+    urdf = robots_dir() / BUILTIN_ROBOTS["ur5e_mesh"]
+    ws = tmp_path / "ws" / "src"
+    shutil.copytree(urdf.parent.parent, ws / "ur5e_description")
+    elsewhere = tmp_path / "cell" / "robot.urdf"
+    elsewhere.parent.mkdir(parents=True)
+    shutil.copy(urdf, elsewhere)
+    with pytest.raises(RegraspInputError, match=r"link 'base_link': collision mesh .* not found \(looked in"):
+        load_robot(elsewhere)
+    moved = load_robot(elsewhere, package_paths=[ws])
+    robot = load_robot("builtin:ur5e_mesh", cache_dir=cache)
+    np.testing.assert_array_equal(moved.capsule_radii, robot.capsule_radii)
+    np.testing.assert_array_equal(moved.capsule_a_local, robot.capsule_a_local)
+    np.testing.assert_array_equal(moved.capsule_b_local, robot.capsule_b_local)
+
+
+def _capsule_mesh(radius: float, length: float, T: np.ndarray) -> trimesh.Trimesh:
+    mesh = trimesh.creation.capsule(height=length, radius=radius, count=[16, 16])
+    mesh.apply_transform(T)
+    return mesh
+
+
+def test_a_mesh_of_several_shells_is_bounded_body_by_body() -> None:
+    """An L of two overlapping capsule shells (a UR-like upper arm: housing along z, tube along x): body by
+    body, two capsules within 1.1 of the shells' volume enclose each shell, where the hull of both needs
+    over 2.5 times that; two halves of one capsule, end to end, are fitted as one capsule (as tight within
+    PIECE_GAIN, and fewer); more bodies than MAX_BODIES are fitted as one hull."""
+    housing = _capsule_mesh(0.06, 0.14, trimesh.transformations.translation_matrix([0, 0, 0.07]))
+    T_tube = trimesh.transformations.euler_matrix(0, np.pi / 2, 0)
+    T_tube[:3, 3] = [-0.2, 0, 0.14]
+    tube = _capsule_mesh(0.05, 0.4, T_tube)
+    bodies = [np.asarray(housing.vertices), np.asarray(tube.vertices)]
+    caps = fit_body_capsules(bodies)
+    volume = sum(capsule_volume(float(np.linalg.norm(b - a)), r) for a, b, r in caps)
+    shells = housing.volume + tube.volume
+    assert len(caps) == 2 and shells <= volume < 1.1 * shells
+    for body in bodies:  # each shell inside one capsule (of its own)
+        gap = np.min([point_segment_distance(body, a, b) - r for a, b, r in caps], axis=0)
+        assert gap.max() <= 0.0
+    whole = fit_capsules(np.concatenate(bodies))
+    whole_volume = sum(capsule_volume(float(np.linalg.norm(b - a)), r) for a, b, r in whole)
+    assert whole_volume > 2.5 * volume
+    # two halves of one capsule, end to end: one capsule is as tight (within PIECE_GAIN) and fewer
+    lower = _capsule_mesh(0.05, 0.2, trimesh.transformations.translation_matrix([0, 0, -0.1]))
+    upper = _capsule_mesh(0.05, 0.2, trimesh.transformations.translation_matrix([0, 0, 0.1]))
+    halves = fit_body_capsules([np.asarray(lower.vertices), np.asarray(upper.vertices)])
+    assert len(halves) == 1
+    # more bodies than MAX_BODIES: the hull of all, however loose
+    many = [
+        np.asarray(
+            _capsule_mesh(0.01, 0.02, trimesh.transformations.translation_matrix([0.1 * k, 0, 0])).vertices
+        )
+        for k in range(MAX_BODIES + 1)
+    ]
+    assert len(fit_body_capsules(many)) <= MAX_PIECES
+
+
+@pytest.mark.parametrize("name", [*MESH_ROBOTS, *sorted(FAMILY_MESH_ROBOTS)])
 def test_fitted_capsules_enclose_every_mesh_vertex_of_every_link(name, cache) -> None:
     robot = load_robot(f"builtin:{name}", cache_dir=cache)
     urdf = robots_dir() / BUILTIN_ROBOTS[name]

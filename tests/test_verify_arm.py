@@ -8,7 +8,8 @@
 * a missing mesh is a `SceneError` naming the link and every path looked in; package directories,
   ``file://`` URIs and relative paths are found;
 * the mesh distances are those of the primitives the meshes enclose; a box wholly inside a closed
-  non-convex mesh is found (its surface alone does not show it);
+  non-convex mesh is found (its surface alone does not show it), and one inside where two closed shells of
+  one mesh overlap (a ray's parity there says outside): a mesh of a few closed shells is a solid per shell;
 * a few thousand ``arm_clear_of`` calls take seconds (fcl objects are kept per arm).
 """
 
@@ -31,6 +32,7 @@ from regrasp_jax.verify.scene import (
     SceneError,
     arm_from_bytes,
     box_solid,
+    closed_bodies,
     hand_from_dict,
     load_arm,
     load_part,
@@ -166,6 +168,33 @@ def test_a_box_inside_a_closed_non_convex_mesh_is_found() -> None:
     d, exact = solid_distance(solid, in_the_notch)
     # the notch's walls are at x = 0.01 and z = 0.01, the small box's faces at 0.06: 50 mm, inside the hull
     assert exact and d == pytest.approx(0.05, abs=1e-6)
+
+
+def test_a_box_where_two_shells_of_a_mesh_overlap_is_inside() -> None:
+    """Two overlapping cubes in one mesh (an assembly's shells, as the UR5e package's upper arm has): a box
+    in their overlap is inside, which ray parity over the whole mesh (two crossings) would call outside;
+    the UR5e package's upper arm is two solids, one per shell."""
+    a = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
+    b = trimesh.creation.box(
+        extents=[0.2, 0.2, 0.2], transform=trimesh.transformations.translation_matrix([0.1, 0.0, 0.0])
+    )
+    both = trimesh.util.concatenate([a, b])
+    centre = np.array([[0.05, 0.0, 0.0]])
+    assert not both.contains(centre)[0]  # what one mesh of both says
+    bodies = closed_bodies(np.asarray(both.vertices), np.asarray(both.faces))
+    assert len(bodies) == 2
+    small = box_solid("small", np.array([0.01, 0.01, 0.01]))
+    small.place(pose(centre[0]))
+    distances = []
+    for vertices, faces in bodies:
+        solid = mesh_solid("shell", vertices, faces)
+        solid.place(np.eye(4))
+        distances.append(solid_distance(solid, small)[0])
+    # each cube's nearest face is 0.05 m from the small box's centre along x: 0.06 m to push it out
+    assert distances == pytest.approx([-0.06, -0.06], abs=1e-6)
+    urdf = robots_dir() / "ur5e_description" / "urdf" / "ur5e.urdf"
+    arm = arm_from_bytes(urdf.read_bytes(), urdf.parent)
+    assert [s.link for s in arm.shapes].count("upper_arm_link") == 2
 
 
 def test_arm_clear_of_is_fast(plan) -> None:

@@ -436,6 +436,26 @@ def mesh_solid(name: str, vertices: np.ndarray, faces: np.ndarray) -> Solid:
     return Solid(name, fcl.CollisionObject(geometry, fcl.Transform()), hull, mesh, inner.copy())
 
 
+# A mesh of more closed bodies than this is kept as one solid: an fcl object per body costs a distance
+# query per body, and assemblies with many small shells (screws) gain little from them.
+MAX_BODIES = 16
+
+
+def closed_bodies(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A mesh (vertices (n, 3) m, faces (m, 3)) as its closed bodies, when it has 2 to `MAX_BODIES` and every
+    one is closed (shells of an assembly, overlapping or apart: each is then a solid of its own, convex ones
+    exact, and a point inside two overlapping shells counts as inside); else the mesh as it is."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
+    if not mesh.is_watertight:
+        return [(vertices, faces)]
+    parts = mesh.split(only_watertight=False)
+    if not 1 < len(parts) <= MAX_BODIES or not all(p.is_watertight for p in parts):
+        return [(vertices, faces)]
+    return [(np.asarray(p.vertices, dtype=np.float64), np.asarray(p.faces)) for p in parts]
+
+
 def _a_point_inside(mesh: Any) -> np.ndarray:
     """(3,) a point just inside a mesh (behind its first face), or its first vertex if none is found."""
     n = mesh.face_normals[0]
@@ -718,8 +738,9 @@ def _link_shapes(
                 raise SceneError(f"{where}: a <mesh> without a filename")
             vertices, faces, path = _read_mesh(name, str(filename), base_dir, package_dirs)
             scale = _numbers(g, "scale", 3, (1.0, 1.0, 1.0), where)
-            solid = mesh_solid(name, vertices * scale, faces)
-            shapes.append(LinkShape(name, "mesh", T, solid, str(path)))
+            for body_vertices, body_faces in closed_bodies(vertices * scale, faces):
+                solid = mesh_solid(name, body_vertices, body_faces)
+                shapes.append(LinkShape(name, "mesh", T, solid, str(path)))
             continue
         if tag in ("cylinder", "capsule"):
             r = float(_numbers(g, "radius", 1, None, where)[0])
