@@ -6,8 +6,9 @@
   of the primitive URDF it comes from, to the 5 decimals it is rounded to;
 * every mesh is a closed solid, and the meshes of each link contain the link's primitives (sample
   points on their surfaces, cylinders read as capsules as robots/README.md says); a link of several
-  primitives (the UR5e's and the Panda's) has one closed shell per primitive in its mesh, each body
-  tested on its own (ray parity calls a point inside two overlapping shells outside);
+  primitives (the UR5e's and the Panda's) has one closed convex shell per primitive in its mesh, each
+  body tested on its own (ray parity over the whole mesh calls a point inside two overlapping shells
+  outside);
 * the parses shipped with every built-in URDF (``parsed/``) are current and equal a fresh parse, and a
   built-in robot then loads without importing torch.
 """
@@ -141,8 +142,12 @@ def test_every_mesh_is_closed_and_the_link_meshes_contain_the_primitives(name) -
         for mesh in meshes[link]:
             assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, link
             for body in mesh.split(only_watertight=False):
-                assert body.is_watertight and body.volume > 0, link
-                inside |= body.contains(points)
+                # each body is a faceted capsule, sphere or box: convex, so inside is behind every face
+                assert body.is_watertight and body.is_convex and body.volume > 0, link
+                behind = np.einsum(
+                    "fj,pfj->pf", body.face_normals, points[:, None] - body.triangles[None, :, 0]
+                )
+                inside |= np.all(behind <= 0.0, axis=1)
         assert inside.all(), f"{link}: {np.count_nonzero(~inside)} primitive points outside its meshes"
         # tight, too: 32 facets around (robots/README.md) reach at most 1 % of the radius beyond the primitives
         lo = np.min([m.bounds[0] for m in meshes[link]], axis=0)
