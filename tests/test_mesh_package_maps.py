@@ -35,10 +35,11 @@ N = 12  # map resolution (ϑ and φ)
 # segment through the facets' vertices rather than on the cylinder's axis (measured 1.23 mm for the
 # UR5e, 1.46 mm for the Panda)
 REACH_BOUND = 2e-3
-# the primitive map's arm margins at the differing cells, in the map's float32: measured ≤ 2e-7 m, the
-# cells where a capsule touches the table at exactly the clearance (the flange's housing, grasped low)
 PANDA_IK_SAMPLES = 2  # q7 samples per pose: K = 16 candidates, a small map (the demo task has 16)
-DIFFER_AT_MOST = 0.02  # fraction of the cells (measured 0.85 % for the UR5e)
+# fraction of the cells that may differ (measured 84 of 7200 for the UR5e, 59 of 7200 for the Panda; the
+# primitive map's arm margins there, in float32, at most 2e-7 m: a capsule exactly the clearance from the
+# table, e.g. the flange's housing with the part grasped low)
+DIFFER_AT_MOST = 0.02
 
 
 def _primitive_capsules(name: str) -> dict[str, list[tuple[np.ndarray, np.ndarray, float]]]:
@@ -104,6 +105,7 @@ def test_the_package_map_differs_only_where_the_meshes_margin_says(maps) -> None
     differ = np.argwhere(a != b)
     print(f"{name}: {len(differ)} of {a.size} cells differ, the meshes reach {delta * 1e3:.2f} mm further")
     assert len(differ) <= DIFFER_AT_MOST * a.size
+    worst = 0.0
     for cell in differ:
         i, j, t, f = (int(x) for x in cell)
         was, now = int(a[i, j, t, f]), int(b[i, j, t, f])
@@ -116,3 +118,5 @@ def test_the_package_map_differs_only_where_the_meshes_margin_says(maps) -> None
         # every valid candidate's margin that the package fails is at most delta on the primitive
         margin = table if now == ARM_TABLE else np.minimum(table, part)
         assert 0.0 < margin.max() <= delta, (cell, was, now, margin.max())
+        worst = max(worst, float(margin.max()))
+    print(f"{name}: the primitive's largest arm margin at a differing cell: {worst:.3g} m")
