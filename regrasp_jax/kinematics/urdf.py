@@ -189,7 +189,8 @@ def _mesh_vertices(
     g: Any, name: str, file: Path, package_paths: Sequence[Path]
 ) -> tuple[list[np.ndarray], float, str]:
     """Vertices (n_k, 3) m in the mesh frame of each closed body of a ``<mesh>`` element (all of them as
-    one body unless it has 2 to `MAX_BODIES`, each closed), its volume m³ and its file."""
+    one body unless it has 2 to `MAX_BODIES`, each closed), its volume m³ (overlapping shells counted
+    once each, as the capsules fitted to them are) and its file."""
     import trimesh
 
     uri = g.get("filename")
