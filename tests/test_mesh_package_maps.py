@@ -1,15 +1,15 @@
 """The UR5e's and the Panda's description packages through the map: 12 x 12 maps of their demo tasks
-(scripts/tasks/ur5e_demo.yaml, panda_demo.yaml) on the package (``builtin:ur5e_mesh``,
-``builtin:panda_mesh``) against the same map on the primitive file.
+(scripts/tasks/ur5e_demo.yaml, panda_demo.yaml) on the package (its URDF's path, ``package://`` meshes
+found above it) against the same map on the primitive file.
 
 The package's capsules are fitted to meshes that enclose the primitive file's cylinders (read as
 capsules), so each contains one of them and reaches at most ``reach`` beyond it (measured here: the
 capsules' endpoints against the cylinders' axes, read from the primitive URDF with ElementTree, plus
 the growth of the radius). An arm-table or arm-part gap of the package is then at least the primitive's
 minus ``reach``, and its kinematics are the primitive's to the 5 decimals it is rounded to. So the maps
-may differ only at cells the primitive map accepts and the package rejects for the arm, and there the
-primitive's arm margins (`maps.reference.cell_margins`) of every valid IK candidate are at most
-``reach``: the faceted meshes' margin, 1.2 mm at most.
+may differ only at cells the primitive map accepts (or rejects for the part only) and the package
+rejects for the arm, and there the primitive's arm margins (`maps.reference.cell_margins`) of every
+valid IK candidate are at most ``reach``: the faceted meshes' margin, 1.5 mm at most.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from regrasp_jax.maps.driver import cell_margins
 from regrasp_jax.maps.grid import compute_map
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, layout_of, map_model
 from regrasp_jax.model import load_model
-from regrasp_jax.resources import robots_dir, tasks_dir
+from regrasp_jax.resources import BUILTIN_ROBOTS, robots_dir, tasks_dir
 from regrasp_jax.task import task_from_dict
 
 N = 12  # map resolution (ϑ and φ)
@@ -83,7 +83,9 @@ def maps(request, tmp_path_factory):
     """(name, primitive (model, map model, layout, map), package (the same)) of one demo task at N x N."""
     cache = tmp_path_factory.mktemp("cache")
     out = []
-    for robot in (f"builtin:{request.param}", f"builtin:{request.param}_mesh"):
+    # the package by its URDF's path, as a user gives it (package:// found above it)
+    package = robots_dir() / BUILTIN_ROBOTS[f"{request.param}_mesh"]
+    for robot in (f"builtin:{request.param}", str(package)):
         data = yaml.safe_load((tasks_dir() / f"{request.param}_demo.yaml").read_text())
         data["robot"] = robot
         data["ik_samples"] = PANDA_IK_SAMPLES  # ignored for the 6-joint UR5e
