@@ -109,7 +109,9 @@ def _sampled_endpoints(fmap, refined, oracle, band: float, count: int):
         else:
             b, s_in, s_out, outward = float(refined.intervals.hi[part[q]]), e[q], e[q] + 1, 1.0
         x_in, x_out = step * s_in, step * s_out  # the bracketing samples, in b's frame (unwrapped)
-        assert min(x_in, x_out) <= b <= max(x_in, x_out)
+        # an end may stay at its feasible sample (a probe within tol of it was infeasible), which the
+        # refinement writes as 2π·k/n: an ulp (1e-15 rad) from (2π/n)·k
+        assert min(x_in, x_out) - 1e-12 <= b <= max(x_in, x_out) + 1e-12
         # at the grid's own angles, bit for bit: the grid's verdicts
         ok_in, g_in = oracle(i, j, theta, TAU * (s_in % N) / N)
         ok_out, g_out = oracle(i, j, theta, TAU * (s_out % N) / N)
@@ -322,3 +324,56 @@ def test_guided_bisection_certifies_every_boundary(noise, kink):
     assert np.all(np.abs(b - root) <= TOL + 1e-5 * noise / 3e-8)  # noise 3e-8: flips within 1e-5 rad
     if noise == 0.0 and kink is None:
         assert probes <= 6  # the ends, the root, three around it; plain bisection: 2 + 15
+
+
+class _Flat:
+    """A margin at its threshold all along the bracket: round-off of ~1e-16 that flips the verdict."""
+
+    def __init__(self):
+        self.queries = 0
+
+    def probe(self, rows, phi):
+        x = np.asarray(phi, dtype=np.float64)
+        self.queries += x.size
+        g = 1e-16 * np.sin(3.7e6 * x + rows)  # deterministic "round-off", ~1e-6 rad correlation length
+        return g > 0, g
+
+
+def _flat_brackets(pred, m: int, step: float):
+    """Brackets (a_in feasible, a_out infeasible) of ``pred`` one grid step wide, in either direction."""
+    rng = np.random.default_rng(5)
+    rows = np.arange(m)
+    a_in, a_out = np.empty(m), np.empty(m)
+    for q in range(m):
+        while True:
+            a = step * rng.integers(0, 720)
+            d = rng.choice([-1.0, 1.0])
+            ok, _ = pred.probe(np.array([q, q]), np.mod(np.array([a, a + d * step]), TAU))
+            if ok[0] and not ok[1]:
+                a_in[q], a_out[q] = a, a + d * step
+                break
+    return rows, a_in, a_out
+
+
+def test_flat_brackets_start_with_a_comb_and_still_certify():
+    """`flat` brackets: the comb from the feasible end finds a flip of the round-off in fewer rounds."""
+    m, step = 200, TAU / 360
+    results = {}
+    for flat in (False, True):
+        pred = _Flat()
+        rows, a_in, a_out = _flat_brackets(pred, m, step)
+        pred.queries = 0
+        b, wide, rounds = endpoints.guided_bisection(pred, rows, a_in, a_out, flat=np.full(m, flat), tol=TOL)
+        assert not wide.any()
+        d = np.sign(a_out - a_in)
+        assert pred.probe(rows, np.mod(b, TAU))[0].all()  # a point seen feasible ...
+        # ... within tol of one seen infeasible: some probe in (b, b + tol] is infeasible
+        comb = b[:, None] + d[:, None] * TOL * np.linspace(1e-3, 1.0, 400)[None, :]
+        assert (
+            (~pred.probe(np.repeat(rows, 400), np.mod(comb.ravel(), TAU))[0].reshape(m, 400))
+            .any(axis=1)
+            .all()
+        )
+        assert np.all(d * (b - a_in) >= 0) and np.all(d * (b - a_in) < step)
+        results[flat] = rounds
+    assert results[True] < results[False]

@@ -17,10 +17,11 @@ of g between the bracket's ends, then three probes 0.9·tol apart around the nex
 that disagree close the bracket; float32 margins put the root a few 1e-7 rad off), a plain bisection
 step whenever a round did not halve the bracket. Every bracket end is a verdict, never a margin, so the
 result is the certificate bisection gives (`planning.intervals.bisect_boundaries`): a point seen
-feasible within ``tol`` of one seen infeasible, in about 7 probes per endpoint on the demo map (the
-bracket check included; ~14 where the margin is flat) where bisection takes 17. Where a margin sits
-at its threshold along a whole bracket (`RefinedRows.flat`) the verdict flips with round-off and any
-flip found is the boundary; in float32 a shallow boundary is blurred over ~1e-6 rad the same way.
+feasible within ``tol`` of one seen infeasible, in about 8 probes per endpoint on the demo map (the
+bracket check included) where bisection takes 17. Where a margin sits at its threshold along a whole
+bracket (`RefinedRows.flat`) the verdict flips with round-off and any flip found is the boundary: such
+a bracket's first round is a short comb from its feasible end, which mostly finds one at once; in
+float32 a shallow boundary is blurred over ~1e-6 rad the same way.
 
 `MapRowPredicate` is the verdict as a `planning.intervals.RowPredicate`, for `RowIntervals.refine`
 (plain lockstep bisection): the reference, or the fused kernel with its close calls re-decided by the
@@ -77,6 +78,12 @@ _SPACING = 0.9
 
 #: At most this many extra, evenly spaced probes per bracket in the slots a round's last call would pad.
 _SPARE_MAX = 31
+
+#: Probes of a flat bracket's first round, ``_SPACING``·tol apart from its feasible end: where a margin
+#: sits at its threshold the verdict flips with its round-off, so a short comb finds a flip (the demo
+#: map in float64 has 569 such brackets of 1812; with the comb its endpoints take 14,100 probes in 10
+#: rounds instead of 16,221 in 13; 8 probes close 92 % of them at once, 4 make the fewest probes).
+_FLAT_COMB = 4
 
 #: One float below 2π: where a refined lower end that reached 2π is put, to keep lo < 2π.
 _BELOW_TAU = float(np.nextafter(TAU, 0.0))
@@ -305,6 +312,7 @@ def guided_bisection(
     *,
     g_in: Float[np.ndarray, " m"] | None = None,
     g_out: Float[np.ndarray, " m"] | None = None,
+    flat: Bool[np.ndarray, " m"] | None = None,
     tol: float = ENDPOINT_TOL,
     max_rounds: int = MAX_ROUNDS,
     chunk: int = PROBE_CHUNK,
@@ -318,8 +326,10 @@ def guided_bisection(
     disagree close the bracket; the margins' own round-off puts the root's estimate a few 1e-7 rad off),
     once at the middle when the bracket is nearly closed or the last round did not halve it; the slots
     that the round's last call of ``chunk`` probes would pad get evenly spaced probes across the
-    brackets (up to ``_SPARE_MAX`` each: a round of few brackets shrinks them many times over). Brackets
-    narrow on the verdicts only. Returns the feasible ends (a point seen feasible within tol of one seen
+    brackets (up to ``_SPARE_MAX`` each: a round of few brackets shrinks them many times over). ``flat``
+    (m,): brackets whose margin is within round-off of its threshold at both ends; their first round
+    probes ``_FLAT_COMB`` points ``_SPACING``·tol apart from the feasible end instead (a regula-falsi
+    root of round-off is no estimate). Brackets narrow on the verdicts only. Returns the feasible ends (a point seen feasible within tol of one seen
     infeasible; a_in where nothing was probed), which brackets are still wider than tol after
     max_rounds (bool (m,)), and the rounds run.
     """
@@ -337,7 +347,9 @@ def guided_bisection(
     spacing = _SPACING * tol
     first = np.ones(m, dtype=bool)
     slow = np.zeros(m, dtype=bool)
+    flat_first = np.zeros(m, dtype=bool) if flat is None else np.asarray(flat, dtype=bool).copy()
     slot = np.arange(_COMB) - 0.5 * (_COMB - 1)  # comb offsets, in spacings
+    flat_at = (np.arange(_FLAT_COMB) + 1.0) * spacing  # from the feasible end
     rounds = 0
     for _ in range(max_rounds):
         k = np.flatnonzero(np.abs(x_out - x_in) > tol)
@@ -366,6 +378,13 @@ def guided_bisection(
             even = np.broadcast_to((np.arange(spare) + 1.0) / (spare + 1.0), (k.size, spare))
             frac_at = np.concatenate([frac_at, even], axis=1)
             used = np.concatenate([used, np.ones((k.size, spare), dtype=bool)], axis=1)
+        fc = flat_first[k] & (width > 1.01 * flat_at[-1])  # the comb strictly inside the bracket
+        if fc.any():
+            flat_comb = np.where(fc[:, None], flat_at[None, :] / width[:, None], np.inf)
+            frac_at = np.concatenate([frac_at, flat_comb], axis=1)
+            used = np.concatenate(
+                [used & ~fc[:, None], fc[:, None] & np.ones_like(flat_comb, dtype=bool)], axis=1
+            )
         frac_at = np.sort(np.where(used, frac_at, np.inf), axis=1)  # in order, unused slots last
         used = np.isfinite(frac_at)
         pos = xi[:, None] + d[:, None] * np.where(used, frac_at, 0.0) * width[:, None]
@@ -387,6 +406,7 @@ def guided_bisection(
         new_gin = np.where(moved_in, g[rr, in_at], gi)
         slow[k] = ~first[k] & (np.abs(new_out - new_in) > 0.5 * width)
         first[k] = False
+        flat_first[k] = False
         x_in[k], g_in[k], x_out[k], g_out[k] = new_in, new_gin, new_out, new_gout
     return x_in, np.abs(x_out - x_in) > tol, rounds
 
@@ -506,7 +526,7 @@ def _refine_guided(
     rounds = 0
     if vi.size:
         b[vi], wide[vi], rounds = guided_bisection(
-            pred, rr[vi], a_in[vi], a_out[vi], g_in=g[:m][vi], g_out=g[m:][vi], tol=tol
+            pred, rr[vi], a_in[vi], a_out[vi], g_in=g[:m][vi], g_out=g[m:][vi], flat=flat[vi], tol=tol
         )
     k = idx.size
     new_lo, new_hi = lo.copy(), hi.copy()
