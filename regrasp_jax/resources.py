@@ -32,7 +32,8 @@ BUILTIN_ROBOTS = {
     "puma560": "puma560.urdf",
     "irb120": "irb120.urdf",
     "ur5e": "ur5e.urdf",  # UR family closed form (kinematics.ur)
-    "panda": "panda.urdf",  # 7R, the Panda family (kinematics.panda): maps only, no plans yet
+    "panda": "panda.urdf",  # 7R, the Panda family (kinematics.panda)
+    "iiwa14": "iiwa14.urdf",  # 7R, the SRS family (kinematics.srs)
     # the same arms as vendors ship them: ROS packages, package:// collision meshes, rounded numbers
     "puma560_mesh": "puma560_description/urdf/puma560.urdf",
     "irb120_mesh": "irb120_description/urdf/irb120.urdf",

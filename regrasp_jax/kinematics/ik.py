@@ -20,11 +20,11 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from regrasp_jax._typing import ArrayLike
-from regrasp_jax.kinematics import numeric, opw, panda, ur
+from regrasp_jax.kinematics import numeric, opw, panda, srs, ur
 from regrasp_jax.kinematics.chain import Chain
 from regrasp_jax.kinematics.family import IKFamily
 
-FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY, panda.FAMILY)
+FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY, srs.FAMILY, panda.FAMILY)
 _BY_NAME = {f.name: f for f in FAMILIES}
 
 #: q7 samples per pose of a redundant arm (the Panda family) unless the task's ``ik_samples`` says
