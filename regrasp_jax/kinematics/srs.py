@@ -229,7 +229,9 @@ def srs_fk_numpy(p: dict[str, Any], q: np.ndarray) -> np.ndarray:
     return T @ M
 
 
-def build_srs(chain: Chain, lower: np.ndarray, upper: np.ndarray, n: int = 200) -> tuple[SRSParams | None, str]:
+def build_srs(
+    chain: Chain, lower: np.ndarray, upper: np.ndarray, n: int = 200
+) -> tuple[SRSParams | None, str]:
     """SRS parameters of a 7-joint chain, verified by FK on ``n`` random q inside the limits; or (None, why).
 
     As `panda.build_panda`: the largest |chain FK − ideal-arm FK| entry decides between the closed form as
@@ -387,7 +389,10 @@ def srs_branches(
 
     # 1. the target's wrist point W_t = T M⁻¹ W
     A = _mmt(Rt, RM)  # R_t R_Mᵀ: the rotation Rot1 … Rot7
-    W_t = [a + c for a, c in zip(_mv(A, [w - m for w, m in zip(W0, _vec(P.p_M), strict=True)]), _vec(p_t), strict=True)]
+    W_t = [
+        a + c
+        for a, c in zip(_mv(A, [w - m for w, m in zip(W0, _vec(P.p_M), strict=True)]), _vec(p_t), strict=True)
+    ]
 
     # 2. q4 from |W_t − S| (law of cosines about axis 4)
     k, Dn = _normalised([w - s for w, s in zip(W_t, S, strict=True)])
@@ -429,7 +434,9 @@ def srs_branches(
     q = jnp.stack(jnp.broadcast_arrays(q1, q2, q3, q4, q5, q6, q7), axis=-1)
     q = wrap_to_limits(q, lo, hi)
     joint_slack = jnp.minimum(q - lo[None, :], hi[None, :] - q)
-    return dict(q=q, reach_slack=jnp.broadcast_to(reach / P.reach_scale, (N_BRANCH,)), joint_slack=joint_slack)
+    return dict(
+        q=q, reach_slack=jnp.broadcast_to(reach / P.reach_scale, (N_BRANCH,)), joint_slack=joint_slack
+    )
 
 
 def _polish(chain: Chain, q, R_t, p_t, steps: int):
