@@ -59,3 +59,42 @@ def arm_angle(S: np.ndarray, E: np.ndarray, W: np.ndarray, up: np.ndarray) -> fl
     r = up - (up @ k) * k
     r = r / np.linalg.norm(r)
     return math.atan2(float(k @ np.cross(r, v)), float(r @ v))
+
+
+# The ROS description iiwa_stack (IFL-CAMP, iiwa_description/urdf/iiwa14.xacro): its joint origins
+# (xyz m, rpy rad) from iiwa_link_0 to iiwa_link_7, then iiwa_link_ee, each joint about its z
+IIWA_STACK_ORIGINS = [
+    ((0.0, 0.0, 0.1575), (0.0, 0.0, 0.0)),
+    ((0.0, 0.0, 0.2025), (math.pi / 2, 0.0, math.pi)),
+    ((0.0, 0.2045, 0.0), (math.pi / 2, 0.0, math.pi)),
+    ((0.0, 0.0, 0.2155), (math.pi / 2, 0.0, 0.0)),
+    ((0.0, 0.1845, 0.0), (-math.pi / 2, math.pi, 0.0)),
+    ((0.0, 0.0, 0.2155), (math.pi / 2, 0.0, 0.0)),
+    ((0.0, 0.081, 0.0), (-math.pi / 2, math.pi, 0.0)),
+]
+IIWA_STACK_EE = ((0.0, 0.0, 0.045), (math.pi, math.pi, math.pi))
+
+
+def _origin(xyz, rpy) -> np.ndarray:
+    """A URDF origin: Tr(xyz) Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    T = np.eye(4)
+    T[:3, :3] = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+    T[:3, 3] = xyz
+    return T
+
+
+def iiwa_stack_flange(q: np.ndarray) -> np.ndarray:
+    """iiwa_stack's iiwa_link_ee (4, 4) in iiwa_link_0 at q (7,) rad."""
+    T = np.eye(4)
+    for (xyz, rpy), qk in zip(IIWA_STACK_ORIGINS, q, strict=True):
+        c, s = math.cos(float(qk)), math.sin(float(qk))
+        T = T @ _origin(xyz, rpy) @ np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    return T @ _origin(*IIWA_STACK_EE)
