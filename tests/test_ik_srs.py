@@ -319,7 +319,8 @@ def test_the_arm_angles_of_the_branches_are_the_sample(arms):
     """Every valid branch at a sample ψ has arm angle ψ (DH table), whichever its elbow, shoulder and
     wrist signs: ψ names a posture of the triangle S, E, W, not of a branch."""
     sc, P = arms["iiwa"]
-    q = np.random.default_rng(8).uniform(sc.lower, sc.upper, size=(8, 7))
+    # BATCH targets: the shape `test_roundtrip_float64` compiles for
+    q = np.random.default_rng(8).uniform(sc.lower, sc.upper, size=(BATCH, 7))
     T = _fk_batch(sc, q)
     qs, valid, _ = (
         np.asarray(x) for x in _candidates_fn(N_R)(P, jnp.asarray(T[:, :3, :3]), jnp.asarray(T[:, :3, 3]))
@@ -329,7 +330,7 @@ def test_the_arm_angles_of_the_branches_are_the_sample(arms):
     for i, k in zip(*np.nonzero(valid), strict=True):
         assert _angle_diff(_psi("iiwa", sc, qs[i, k]), psi[k]) < 1e-9, (i, k)
         checked += 1
-    assert checked >= 8 * 8
+    assert checked >= 8 * BATCH
 
 
 @settings(max_examples=3, deadline=None)
