@@ -139,7 +139,7 @@ class Task:
     body: str = "one"  # "one" or "largest": what a mesh file of several separate bodies gives
     package_paths: tuple[str, ...] = ()  # absolute folders searched for the URDF's package:// meshes
     arm_collision: bool = True  # False: the arm's links are checked against nothing (outputs say so)
-    ik_samples: int = DEFAULT_IK_SAMPLES  # n_r: q7 samples per pose of a 7R arm's IK (kinematics.panda)
+    ik_samples: int = DEFAULT_IK_SAMPLES  # n_r: samples per pose of a 7R arm's free parameter (q7, arm angle)
     home: np.ndarray | None = None  # (n_joints,) rad: where motions start and end (None: the robot's zero)
     velocity_limits: np.ndarray | None = None  # (n_joints,) rad/s, replacing the URDF's <limit velocity>
     acceleration_limits: np.ndarray | None = None  # (n_joints,) rad/s², replacing the documented default
@@ -940,7 +940,7 @@ def _ik_samples(value: Any, label: str | None) -> int:
     ):
         raise RegraspInputError(
             f"ik_samples: {_brief(value) if isinstance(value, (int, np.integer)) else _kind(value)} is not an "
-            f"integer in 1..{MAX_IK_SAMPLES} (q7 samples per pose of a 7-joint arm: 8 IK candidates each, and "
+            f"integer in 1..{MAX_IK_SAMPLES} (a 7-joint arm's samples per pose of q7 or the arm angle: 8 IK candidates each, and "
             "the map's int8 branch array holds a candidate's index)",
             file=label,
             fix=f"give ik_samples between 1 and {MAX_IK_SAMPLES} (default {DEFAULT_IK_SAMPLES})",

@@ -63,7 +63,8 @@ def close_call_band(dtype: Any) -> float:
     return CLOSE_CALL_F32 if is_f32(dtype) else CLOSE_CALL_F64
 
 
-# A 7-joint arm's IK (the Panda family, `kinematics.panda`; He & Liu 2021) samples its free joint q7 at
+# A 7-joint arm's IK (the Panda family, `kinematics.panda`, He & Liu 2021; the SRS family, `kinematics.srs`,
+# Shimizu et al. 2008) samples its free parameter (q7; the arm angle) at
 # IK_SAMPLES values per pose, 8 branches each: K = 8·IK_SAMPLES candidates, and a cell is feasible iff
 # one of them is. The task's ``ik_samples`` sets it; at most IK_SAMPLES_MAX, since the map's int8
 # ``branch`` array holds the candidate's index (8·16 − 1 = 127).

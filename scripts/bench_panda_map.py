@@ -1,9 +1,9 @@
-"""A 7-joint arm's map against a 6R arm's, in one run: the Panda task and the PUMA 560's, same resolution.
+"""7-joint arms' maps against a 6R arm's, in one run: the Panda and iiwa tasks and the PUMA 560's, same resolution.
 
 Each arm in its own subprocess (a fresh process: the first map includes its compile), float32 as the
 command line maps: ``grid.compute_map`` twice (the first with the compile, the second warm), cells/s of
-the warm one, peak RSS of the process. The Panda's map runs the reference predicate per cell over its
-K = 8·ik_samples IK candidates (`maps.driver.cells_kind`); the PUMA's the fused OPW kernel.
+the warm one, peak RSS of the process. The Panda's and the iiwa's maps run the reference predicate per
+cell over their K = 8·ik_samples IK candidates (`maps.driver.cells_kind`); the PUMA's the fused OPW kernel.
 Run: ``python scripts/bench_panda_map.py [--resolution 36] [--ik-samples 16]``; prints one JSON line per arm.
 """
 
@@ -18,6 +18,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 TASKS = {
     "panda": REPO / "scripts" / "tasks" / "panda_demo.yaml",
+    "iiwa14": REPO / "scripts" / "tasks" / "iiwa_demo.yaml",
     "puma560": REPO / "scripts" / "tasks" / "l_bracket_grasp.yaml",
 }
 

@@ -96,7 +96,7 @@ class IKFamily:
     ``kernel(params, R_root_flange (3, 3), p_root_flange (3,))`` → q (K, n_joints) rad, valid (K,),
     margin (K,) rad; written for one pose. K, the candidates a pose gets, is ``n_branch`` (the closed
     forms' and the numeric fallback's 8 branches) unless ``candidates(params)`` says otherwise (the
-    Panda's 8 branches at each of its q7 samples). ``params`` is an `IKParams` for the 6R families,
+    7R families' 8 branches at each sample of q7 or the arm angle). ``params`` is an `IKParams` for the 6R families,
     the family's own pytree otherwise (with ``family``, ``chain``, ``lower``, ``upper``,
     ``reach_scale`` and ``model_error`` as `IKParams` has them). ``n_joints``: the chains it is tried
     on. ``with_samples(params, n_r)``: the params with n_r samples of a redundant arm's free joint

@@ -3,11 +3,12 @@
 Families, tried in order on the chains of their joint count: for 6R arms OPW (`kinematics.opw`, the
 closed form of ortho-parallel arms with a spherical wrist), UR (`kinematics.ur`, the closed form of arms
 with three parallel middle axes and an offset wrist), then the numeric fallback (`kinematics.numeric`),
-which accepts any 6R chain; for 7R arms the Panda family (`kinematics.panda`, He & Liu 2021: q7 sampled,
-the other six in closed form), and nothing else: a 7-joint arm of another kind has no family (the
-numeric fallback is 6R). Every kernel returns, for one pose, its K candidates: q (K, n_joints) rad,
-valid (K,) and margin (K,) rad, > 0 exactly where valid (K = 8 for the 6R families, 8·n_r for the
-Panda). A new family is one module with a ``FAMILY`` added to ``FAMILIES``.
+which accepts any 6R chain; for 7R arms the SRS family (`kinematics.srs`, Shimizu et al. 2008: the arm
+angle sampled, all seven joints in closed form; tried first, since the Panda family's conditions hold
+for an SRS arm too) and the Panda family (`kinematics.panda`, He & Liu 2021: q7 sampled, the other six
+in closed form), and nothing else: a 7-joint arm of another kind has no family (the numeric fallback is
+6R). Every kernel returns, for one pose, its K candidates: q (K, n_joints) rad, valid (K,) and margin
+(K,) rad, > 0 exactly where valid (K = 8 for the 6R families, 8·n_r for the 7R ones). A new family is one module with a ``FAMILY`` added to ``FAMILIES``.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from regrasp_jax.kinematics.family import IKFamily
 FAMILIES: tuple[IKFamily, ...] = (opw.FAMILY, ur.FAMILY, numeric.FAMILY, srs.FAMILY, panda.FAMILY)
 _BY_NAME = {f.name: f for f in FAMILIES}
 
-#: q7 samples per pose of a redundant arm (the Panda family) unless the task's ``ik_samples`` says
-#: otherwise; at most `panda.MAX_N_R` (the map's int8 ``branch`` holds the candidate's index).
+#: samples per pose of a redundant arm's free parameter (the Panda family's q7, the SRS family's arm
+#: angle) unless the task's ``ik_samples`` says otherwise; at most `panda.MAX_N_R` (= `srs.MAX_N_R`: the
+#: map's int8 ``branch`` holds the candidate's index).
 DEFAULT_IK_SAMPLES = panda.DEFAULT_N_R
 MAX_IK_SAMPLES = panda.MAX_N_R
 
@@ -38,9 +40,9 @@ def build_ik_params(
 ) -> tuple[Any | None, str]:
     """IK parameters of the first family that accepts the chain, and why the ones before it did not.
 
-    ``n_samples``: the free joint's samples per pose of a family that has one (the Panda's q7);
-    (None, why) when no family of the chain's joint count accepts it (a 7-joint arm that is not
-    Panda-like).
+    ``n_samples``: the free parameter's samples per pose of a family that has one (the Panda's q7, the
+    SRS arm angle); (None, why) when no family of the chain's joint count accepts it (a 7-joint arm of
+    neither 7R family).
     """
     reasons: list[str] = []
     n = len(chain.axes)
@@ -64,7 +66,7 @@ def family_of(params: Any) -> IKFamily:
 
 
 def n_candidates(params: Any) -> int:
-    """K: the candidates `ik_kernel` returns per pose (8 for the 6R families, 8·n_r for the Panda)."""
+    """K: the candidates `ik_kernel` returns per pose (8 for the 6R families, 8·n_r for the 7R ones)."""
     family = family_of(params)
     return family.n_branch if family.candidates is None else int(family.candidates(params))
 

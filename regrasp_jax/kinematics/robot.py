@@ -2,8 +2,8 @@
 
 The URDF's numbers become Python-float constants (`kinematics.chain`), so that `fk` is scalar
 rotation/translation arithmetic with zeros and ones folded away at trace time; IK comes from the arm's
-family (`kinematics.ik`): K candidates per pose, 8 for a 6R arm, 8·n_r for a Panda-like 7R arm (n_r
-samples of q7, the task's ``ik_samples``). Collision primitives on the chain's links are capsules
+family (`kinematics.ik`): K candidates per pose, 8 for a 6R arm, 8·n_r for a 7R arm of the SRS or the
+Panda family (n_r samples of the arm angle or of q7, the task's ``ik_samples``). Collision primitives on the chain's links are capsules
 (segment + radius). Maps, plans and motions take both (a 7R arm's plans are ``regrasp-plan/3`` and
 ``/4``); layouts and the explorer take 6R arms only (`Robot.require_six_joints`).
 """
@@ -62,12 +62,12 @@ class Robot(ArmDescription):
 
     @property
     def ik_family(self) -> str:
-        """The name of the arm's IK family (`kinematics.ik.FAMILIES`): "opw", "ur", "numeric", "panda"."""
+        """The name of the arm's IK family (`kinematics.ik.FAMILIES`): "opw", "ur", "numeric", "srs", "panda"."""
         return str(self.ik_params.family)
 
     @property
     def ik_candidates(self) -> int:
-        """K, the IK candidates per pose: 8 for the 6R families, 8·n_r for the Panda family."""
+        """K, the IK candidates per pose: 8 for the 6R families, 8·n_r for the 7R ones (SRS, Panda)."""
         return n_candidates(self.ik_params)
 
     def require_six_joints(self, what: str = "layouts") -> None:
@@ -186,21 +186,21 @@ def load_robot(
     arm_collision: bool = True,
     ik_samples: int = DEFAULT_IK_SAMPLES,
 ) -> Robot:
-    """Load a 6R or Panda-like 7R arm from ``builtin:NAME`` or a URDF path, with its IK family and collision model.
+    """Load a 6R or an SRS / Panda-like 7R arm from ``builtin:NAME`` or a URDF path, with its IK family and collision model.
 
     ``cache_dir``: where the parsed URDF and its fitted capsules are kept (`kinematics.urdf.read_arm`;
     None: parsed every time). ``package_paths``: folders searched for ``package://`` meshes after those
     above the URDF. ``arm_collision=False`` drops the links' collision geometry (nothing is checked
-    against the arm; outputs say so). ``ik_samples``: n_r, the q7 samples per pose of a 7R arm (the
-    task's ``ik_samples``; 1..16, ignored for a 6R arm).
+    against the arm; outputs say so). ``ik_samples``: n_r, the samples per pose of a 7R arm's free
+    parameter (the arm angle, q7; the task's ``ik_samples``; 1..16, ignored for a 6R arm).
     Raises `RegraspInputError` (naming the file) for a missing/malformed file, entity declarations, a
     non-tree link graph, joints other than 6 or 7 revolute ones on the root-to-flange chain, a 7-joint arm
-    that is not of the Panda family, missing limits.
+    of neither 7R family, missing limits.
     """
     path = _resolve(path_or_builtin)
     if not (isinstance(ik_samples, int) and 1 <= ik_samples <= MAX_IK_SAMPLES):
         raise RegraspInputError(
-            f"ik_samples = {ik_samples!r}: a 7-joint arm's q7 samples per pose must be an integer in "
+            f"ik_samples = {ik_samples!r}: a 7-joint arm's samples per pose must be an integer in "
             f"1..{MAX_IK_SAMPLES} (the map's int8 branch array holds the candidate's index, 8·n_r ≤ 128)",
             file=str(path_or_builtin),
             fix=f"give ik_samples between 1 and {MAX_IK_SAMPLES}",
@@ -211,11 +211,12 @@ def load_robot(
         n = len(arm.joint_names)
         raise RegraspInputError(
             f"the chain {arm.root_link!r} → {arm.flange_link!r} has {n} revolute joints but no IK family takes "
-            f"it ({reason}); only 6-joint arms and 7-joint arms of the Panda family are supported (the numeric "
-            "IK fallback is 6R)",
+            f"it ({reason}); only 6-joint arms and 7-joint arms of the SRS or the Panda family are supported "
+            "(the numeric IK fallback is 6R)",
             file=path,
-            fix="give a 6-joint arm, or a 7-joint arm with a ZYZ spherical shoulder and axes 5 ⟂ 6 meeting "
-            "at the wrist, as the Franka Panda's (builtin:panda)",
+            fix="give a 6-joint arm, or a 7-joint arm with a ZYZ spherical shoulder and a ZYZ spherical wrist, "
+            "as the KUKA iiwa's (builtin:iiwa14), or axes 5 ⟂ 6 meeting at the wrist, as the Franka Panda's "
+            "(builtin:panda)",
         )
     if params.family == "numeric":
         warnings.warn(

@@ -809,8 +809,8 @@ def reference_bytes_per_cell(mm: MapModel) -> int:
 
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
-    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the Panda's
-    K = 8·n_r candidates, exact)."""
+    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the 7R
+    families' K = 8·n_r candidates, exact)."""
     if kernels_for(mm).tables.opw is not None:
         return "opw"
     robot = mm.model.robot

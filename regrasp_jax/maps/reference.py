@@ -17,7 +17,8 @@ and at the pick / destination situations 6 ``hand-obstacle``, 7 ``arm-obstacle``
 ``arm-part`` (the part at its pick / destination pose).
 
 The IK candidates of a pose are the arm's family's K (`kinematics.ik`): the 8 branches of a 6R arm, or
-the 8 branches at each of a Panda-like 7R arm's n_r q7 samples (K = 8·n_r, He & Liu 2021); the shapes
+the 8 branches at each of a 7R arm's n_r samples of its free parameter (K = 8·n_r: the Panda family's
+q7, He & Liu 2021; the SRS family's arm angle, Shimizu et al. 2008); the shapes
 below hold for any K and any number of joints, and ``branch`` is the index of the first candidate that
 passes (int8: K ≤ 128).
 """

@@ -32,7 +32,7 @@ def map_key(mm: MapModel, layout: Layout, n_theta: int, n_phi: int, dtype_name: 
         robot.capsule_b_local,
         robot.capsule_radii,
         robot.capsule_frame,
-        robot.ik_candidates,  # a 7-joint arm's K = 8·ik_samples: more q7 samples, more feasible cells
+        robot.ik_candidates,  # a 7-joint arm's K = 8·ik_samples: more samples, more feasible cells
         mm.T_object_grasp,
         mm.R_rest,
         mm.H_object,

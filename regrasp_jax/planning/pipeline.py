@@ -328,7 +328,7 @@ def _pick_candidates(
 
 def _by_margin(mm: MapModel) -> bool:
     """Whether a plan picks its IK candidates by the largest margin: for an arm whose K candidates hold
-    samples of a redundancy (K > 8: a 7R arm's 8 branches at each q7 sample), where the first in order
+    samples of a redundancy (K > 8: a 7R arm's 8 branches at each sample of q7 or the arm angle), where the first in order
     would sit at the lowest sample, next to a joint limit. A 6R arm's K = 8 branches keep the IK family's
     order (the first that clears), as its plans (``regrasp-plan/1``, ``/2``) always have."""
     robot = mm.model.robot
