@@ -231,7 +231,7 @@ def test_transfer_across_a_branch_change(demo):
     assert planner.checker.valid(q, ctx, False, near(q))
 
 
-# the 7-joint example plans at a coarser resolution, in tests/test_panda_plan.py
+# the 7-joint examples plan at a coarser resolution, in tests/test_panda_plan.py and tests/test_iiwa_plan.py
 EXAMPLES = sorted(
     p.stem for p in tasks_dir().glob("*.yaml") if chain_joint_count(load_task(p).robot_source) == 6
 )

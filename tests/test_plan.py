@@ -33,7 +33,7 @@ def solved(tmp_path_factory) -> dict:
     for path in sorted(TASKS.glob("*.yaml")):
         task = load_task(path).with_overrides(resolution=RESOLUTION)
         if chain_joint_count(task.robot_source) != 6:
-            continue  # the 7-joint example: tests/test_panda_plan.py, at a coarser resolution
+            continue  # the 7-joint examples: tests/test_panda_plan.py, tests/test_iiwa_plan.py, coarser
         solution = solve(task, progress=False, object_dir=cache)
         write_part_file(solution.model)  # the plan names its part's STL beside its outputs
         prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks

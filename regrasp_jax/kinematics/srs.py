@@ -15,9 +15,10 @@ for lengths):
 - neither S nor W on axis 4 (the elbow); axis 4 anywhere else (offsets of the elbow included).
 
 The arm angle: the elbow point E is the foot of S's perpendicular on axis 4 (fixed in link 3; the
-iiwa's elbow). ψ is the angle about S→W of E's lever (its part ⟂ S→W) from the reference half-plane,
-the one through S→W and axis 1 on the side of +u1 (Shimizu's reference plane, θ3 = 0 for a ZYZ shoulder;
-ψ = 0 is "elbow up" for an arm standing on its base, whichever elbow branch). Where S→W lies along axis 1
+iiwa's elbow). ψ is the angle about S→W of E's lever (its part ⟂ S→W) from the reference half-plane:
+the plane through S→W and axis 1 (Shimizu's reference plane, the arm's at θ3 = 0 for a ZYZ shoulder),
+on the side of +u1 (our choice, so that ψ names one posture of the triangle S, E, W whichever the
+branch: ψ = 0 is "elbow up" for an arm standing on its base). Where S→W lies along axis 1
 (within the wrist tolerance of `ik_tolerances`) that plane is undefined and the one through S→W and
 axis 2 takes its place: there ψ's origin jumps, which changes which q a sample gives, never whether it
 is a solution.
