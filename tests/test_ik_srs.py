@@ -472,13 +472,13 @@ def test_numeric_fallback_agrees(arms):
     sc, P = arms["iiwa"]
     chain6, B = _frozen_last_joint(sc)
     P6, _ = numeric.build_numeric(chain6, sc.lower[:6], sc.upper[:6])
-    rng = np.random.default_rng(12)
-    q = rng.uniform(sc.lower, sc.upper, size=(3, 7))
+    # BATCH poses, as other tests compile for; the first 3, at every 4th arm-angle sample, are compared
+    q = np.random.default_rng(12).uniform(sc.lower, sc.upper, size=(BATCH, 7))
     T = _fk_batch(sc, q)
-    n_r = 4
     qa, va, _ = (
-        np.asarray(x) for x in _candidates_fn(n_r)(P, jnp.asarray(T[:, :3, :3]), jnp.asarray(T[:, :3, 3]))
+        np.asarray(x) for x in _candidates_fn(N_R)(P, jnp.asarray(T[:, :3, :3]), jnp.asarray(T[:, :3, 3]))
     )
+    va = va[:3] & (np.arange(8 * N_R) // 8 % 4 == 0)[None, :]
     pose, branch = np.nonzero(va)
     targets = []
     u7 = np.asarray(sc.chain.axes[6])
@@ -508,10 +508,16 @@ def test_numeric_fallback_agrees(arms):
     q_sol = np.asarray([s for _, s in sols])
     T_sol = T[[i for i, _ in sols]]
     psi = np.array([_psi("iiwa", sc, s) for s in q_sol])
-    qk, vk, _ = (
-        np.asarray(x)
-        for x in _kernel_fn(P, jnp.asarray(T_sol[:, :3, :3]), jnp.asarray(T_sol[:, :3, 3]), jnp.asarray(psi))
-    )
+    # in chunks of BATCH (the last one padded by its first row): the kernel compiled for BATCH targets
+    pad = -len(q_sol) % BATCH
+    rows = np.concatenate([np.arange(len(q_sol)), np.zeros(pad, dtype=int)])
+    qk, vk = [], []
+    for c in range(0, len(rows), BATCH):
+        r = rows[c : c + BATCH]
+        out = _kernel_fn(P, jnp.asarray(T_sol[r, :3, :3]), jnp.asarray(T_sol[r, :3, 3]), jnp.asarray(psi[r]))
+        qk.append(np.asarray(out[0]))
+        vk.append(np.asarray(out[1]))
+    qk, vk = np.concatenate(qk)[: len(q_sol)], np.concatenate(vk)[: len(q_sol)]
     for s in range(len(q_sol)):
         assert np.abs(chain_fk_numpy(sc.chain, q_sol[s])[1] - T_sol[s]).max() < 1e-6
         assert vk[s].any() and (_angle_diff(qk[s][vk[s]], q_sol[s][None]).max(-1) < AGREE_TOL).any(), s
