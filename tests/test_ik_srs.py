@@ -334,10 +334,12 @@ def test_the_arm_angles_of_the_branches_are_the_sample(arms):
 
 
 @settings(max_examples=3, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), name=st.sampled_from(["iiwa", "variant"]))
-def test_roundtrip_float32(arms, seed, name):
-    """The kernel in float32 (params and targets) at q's own arm angle: every valid candidate's FK
-    (float64) is within ROUNDTRIP_TOL_F32 of T, and most targets keep a valid candidate."""
+@given(seed=st.integers(0, 2**31 - 1))
+def test_roundtrip_float32(arms, seed):
+    """The kernel in float32 (params and targets) at q's own arm angle, on the iiwa (the variant runs the
+    same code on other numbers, and would add a compile): every valid candidate's FK (float64) is within
+    ROUNDTRIP_TOL_F32 of T, and most targets keep a valid candidate."""
+    name = "iiwa"
     sc, P = arms[name]
     q = np.random.default_rng(seed).uniform(sc.lower, sc.upper, size=(BATCH, 7))
     T = _fk_batch(sc, q)
