@@ -810,7 +810,7 @@ def reference_bytes_per_cell(mm: MapModel) -> int:
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "ur" (the UR family's (cos, sin) closed form),
     "by_branch" (another closed form with an elementwise solver) or "reference" (the reference predicate
-    per cell: the numeric fallback, and the Panda's K = 8·n_r candidates, exact)."""
+    per cell: the numeric fallback, and the 7R families' K = 8·n_r candidates, exact)."""
     tables = kernels_for(mm).tables
     if tables.opw is not None:
         return "opw"
