@@ -517,3 +517,260 @@ FAMILY = IKFamily(
     candidates=lambda P: P.n_candidates,
     with_samples=with_samples,
 )
+
+
+# --- the closed form elementwise, in (cos, sin) pairs: the map's fused kernel (`maps.fused.cells_panda`) ----
+
+# Round-off of the (cos, sin) solver (`panda_trig_branches`), found through its formulas: every angle is
+# a quotient of unit-vector products by conditioning terms (`cond`): sin q2 (q1 and q3 about the nearly
+# aligned axes 1 and 3), the sine of q4's acos (the elbow stretched or folded: q4, and every later
+# angle through it), rr = sin θn sin θa (ψ's cone) and the sine of ψ's acos (the cone tangent to the
+# plane ⟂ axis 6). Two of them compound (q4's error moves ψ's argument), so an angle's (cos, sin) pair
+# is off by at most ROUNDOFF / cond² (float32: q4's acos argument alone carries ~4e-7 from
+# |W_t − S|² over 2|r_s||r_w| = 0.26 m²; measured worst 1.4e-6 · cond⁻² on 3000 random poses x 128
+# candidates, tests/test_panda_map.py): a test that reads an angle is a close call within
+# band + ROUNDOFF / cond² of its threshold (a limit in cosine units moves by at most the angle's
+# error, a capsule by at most its lever times it). The reference computing in the same precision
+# errs as much again: ROUNDOFF covers both.
+PANDA_ROUNDOFF_F32 = 4e-6
+PANDA_ROUNDOFF_F64 = 1e-14
+
+
+def panda_roundoff(dtype: Any) -> float:
+    """`PANDA_ROUNDOFF_F32` or `PANDA_ROUNDOFF_F64`: the solver's angle round-off at cond = 1 (rad)."""
+    return PANDA_ROUNDOFF_F32 if np.dtype(dtype) == np.float32 else PANDA_ROUNDOFF_F64
+
+
+def _f(x) -> float:
+    return float(np.asarray(x, dtype=np.float64))
+
+
+def _fv(x) -> tuple[float, float, float]:
+    x = np.asarray(x, dtype=np.float64)
+    return (float(x[0]), float(x[1]), float(x[2]))
+
+
+@dataclass(frozen=True)
+class PandaTrig:
+    """Static constants of `panda_trig_branches` (Python floats and float64 numpy, built once per arm).
+
+    ``u`` the 7 unit axes; ``S``, ``W``, ``P4`` m; per q7 sample s (`q7_samples`): ``c7``/``s7`` its
+    cosine and sine, ``x7`` (n_r, 3) m the wrist point W's offset and ``n7`` (n_r, 3) axis 6 in link 6
+    of the flange frame moved back by q7 (G6 = T M⁻¹ e^{−ξ7 q7}: W_t = R_t R_Mᵀ x7 + p_t, n = R_t R_Mᵀ
+    n7); ``R_M`` the flange rotation at q = 0; q4's law of cosines: ``c0`` m² = |r_s|² + |r_w|² + dh²,
+    ``amp`` m² = |r_s||r_w|, ``cos_phi``/``sin_phi`` the angle φ of q4 = φ ± acos; per joint ``centre``
+    rad and ``cos_half`` the cosine of half its range (a joint is inside iff cos(q − centre) > cos_half;
+    every range of the family is shorter than 2π); ``elbow_args``: per elbow branch, the acos
+    arguments (lo, hi) outside which its q4 is outside the limits for every target (None: never inside).
+    """
+
+    u: tuple[tuple[float, float, float], ...]
+    S: tuple[float, float, float]
+    W: tuple[float, float, float]
+    P4: tuple[float, float, float]
+    R_M: tuple[tuple[float, float, float], ...]
+    c7: np.ndarray
+    s7: np.ndarray
+    x7: np.ndarray
+    n7: np.ndarray
+    c0: float
+    amp: float
+    cos_phi: float
+    sin_phi: float
+    d_min: float
+    d_max: float
+    reach_scale: float
+    centre: tuple[float, ...]
+    cos_half: tuple[float, ...]
+    elbow_args: tuple[tuple[float, float] | None, ...]
+
+    @staticmethod
+    def of(P: PandaParams) -> PandaTrig:
+        """The constants of ``P`` at its ``n_r`` q7 samples."""
+        axes = np.asarray(P.axes, dtype=np.float64)
+        lo, hi = np.asarray(P.lower, dtype=np.float64), np.asarray(P.upper, dtype=np.float64)
+        if np.any(hi - lo >= 2.0 * np.pi):
+            raise ValueError("a joint range of 2π or more: the (cos, sin) limit test needs a shorter one")
+        S, W, P4, P7 = (np.asarray(x, dtype=np.float64) for x in (P.S, P.W, P.P4, P.P7))
+        R_M, p_M = np.asarray(P.R_M, dtype=np.float64), np.asarray(P.p_M, dtype=np.float64)
+        t = (np.arange(P.n_r) + 0.5) / P.n_r
+        q7 = lo[6] + t * (hi[6] - lo[6])
+        x7, n7 = [], []
+        for q in q7:
+            Rot7 = axis_rot_numpy(axes[6], q)
+            # G6 = [A Rot7ᵀ | A (Rot7ᵀ (W − P7) + P7 − p_M) + p_t] with A = R_t R_Mᵀ, at W (the reference's step 1)
+            x7.append(Rot7.T @ (W - P7) + P7 - p_M)
+            n7.append(Rot7.T @ axes[5])
+        r_s, r_w, u4 = (np.asarray(x, dtype=np.float64) for x in (P.r_s, P.r_w, axes[3]))
+        cos0, sin0 = float(r_s @ r_w), float(r_s @ np.cross(u4, r_w))
+        amp = math.hypot(cos0, sin0)
+        phi = math.atan2(sin0, cos0)
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        elbow_args: list[tuple[float, float] | None] = []
+        for e in (1.0, -1.0):  # q4 = φ + e t, t = acos(arg) ∈ [0, π]: the t at which q4 is inside
+            inside = []
+            for m in range(-2, 3):
+                a, b = sorted((e * (lo[3] + 2 * np.pi * m - phi), e * (hi[3] + 2 * np.pi * m - phi)))
+                a, b = max(a, 0.0), min(b, np.pi)
+                if a < b:
+                    inside.append((a, b))
+            if not inside:
+                elbow_args.append(None)
+                continue
+            t_lo, t_hi = min(a for a, _ in inside), max(b for _, b in inside)
+            elbow_args.append((math.cos(t_hi), math.cos(t_lo)))  # arg = cos t falls as t grows
+        return PandaTrig(
+            u=tuple(_fv(a) for a in axes),
+            S=_fv(S),
+            W=_fv(W),
+            P4=_fv(P4),
+            R_M=tuple(_fv(r) for r in R_M),
+            c7=np.cos(q7),
+            s7=np.sin(q7),
+            x7=np.stack(x7),
+            n7=np.stack(n7),
+            c0=float(r_s @ r_s + r_w @ r_w + _f(P.dh) ** 2),
+            amp=amp,
+            cos_phi=math.cos(phi),
+            sin_phi=math.sin(phi),
+            d_min=_f(P.d_min),
+            d_max=_f(P.d_max),
+            reach_scale=float(P.reach_scale),
+            centre=tuple(float(c) for c in centre),
+            cos_half=tuple(float(math.cos(h)) for h in half),
+            elbow_args=tuple(elbow_args),
+        )
+
+
+def _cdot(a, b):
+    """a · b of a term vector and a constant one (Python floats: zeros cost nothing)."""
+    out: Any = 0.0
+    for x, y in zip(a, b, strict=True):
+        if y != 0.0:
+            out = out + (x if y == 1.0 else -x if y == -1.0 else x * y)
+    return out
+
+
+def _rot_const(u, c, s, x):
+    """Rot(u; c, s) x for constant unit u and x (Rodrigues: c x + s u × x + (1 − c)(u · x) u), terms."""
+    ux = float(np.dot(u, x))
+    uxx = np.cross(u, x)
+    return [c * (x[m] - ux * u[m]) + s * float(uxx[m]) + ux * u[m] for m in range(3)]
+
+
+def panda_trig_sample(K: PandaTrig, R_root_flange, p_root_flange, c7, s7, x7, n7) -> dict[str, Any]:
+    """The terms of one q7 sample that no branch changes, elementwise over a block of poses.
+
+    ``R_root_flange`` (3 x 3 terms), ``p_root_flange`` (3 terms, m): the targets; ``c7``, ``s7``, ``x7``
+    (3 terms), ``n7`` (3 terms): the sample's (`PandaTrig`). Returns k (3 terms) the unit S→W_t, its
+    frame e1t, e2t, n (3 terms) axis 6 and n_t the same in that frame, R_G6 (3 x 3 terms), arg (q4's acos argument, clipped),
+    sin_acos (√(1 − arg²)), reach (rad, the reach slack over ``reach_scale``).
+    """
+    Rt = R_root_flange
+    A = [[_cdot(Rt[i], K.R_M[j]) for j in range(3)] for i in range(3)]  # R_t R_Mᵀ
+    W_t = [_dot(A[i], x7) + p_root_flange[i] for i in range(3)]
+    n = [_dot(A[i], n7) for i in range(3)]
+    # R_G6 = A Rot7ᵀ: Rot7ᵀ's columns are Rot7's rows, Rot(u7; c7, −s7) applied to e_j
+    u7 = K.u[6]
+    cols = [_rot_const(u7, c7, -s7, tuple(float(i == j) for i in range(3))) for j in range(3)]
+    R_G6 = [[_dot(A[i], cols[j]) for j in range(3)] for i in range(3)]
+    k, Dn = _normalised([w - s for w, s in zip(W_t, K.S, strict=True)])
+    arg_raw = (K.c0 - Dn * Dn) / (2.0 * K.amp)
+    arg = jnp.clip(arg_raw, -1.0, 1.0)
+    sin_acos = safe_sqrt((1.0 - arg) * (1.0 + arg))
+    reach = jnp.minimum(K.d_max - Dn, Dn - K.d_min) / K.reach_scale
+    e1t, e2t = _basis(k)
+    n_t = [_dot(n, k), _dot(n, e1t), _dot(n, e2t)]
+    return dict(k=k, e1t=e1t, e2t=e2t, n=n, n_t=n_t, R_G6=R_G6, arg=arg, sin_acos=sin_acos, reach=reach)
+
+
+def panda_trig_branches(K: PandaTrig, pre: dict[str, Any], elbow: Any, wrist: Any) -> dict[str, Any]:
+    """Branches 4 elbow + 2 wrist + shoulder (shoulder 0, 1) of one q7 sample, elementwise, as (cos, sin).
+
+    ``pre``: `panda_trig_sample`; ``elbow``, ``wrist``: 0 or 1 (ints, or int32 terms). The reference's steps (`panda_branches`) with every angle a normalised
+    (cos, sin) pair from arithmetic and square roots: q4 turns φ by the acos, ψ turns atan2(B, A) by its
+    acos, q1 and q3 are the components of Q u1 and Qᵀ u1 across u1 (over sin q2), q5 and q6 those of
+    N u6 and Nᵀ u5 (N = Rot5 Rot6). The other shoulder is q1 + π, −q2, q3 + π with the same q4-q6.
+    Returns ``trig``: per shoulder the 6 pairs (c_k, s_k) of q1-q6; ``limits``: per shoulder the 6 limit
+    tests cos(q_k − centre_k) − cos_half_k (> 0 iff inside); ``wrist_g`` rr² − cC² (> 0 iff step 3 has
+    a solution: the sign of the reference's wrist slack), ``cond`` the smallest conditioning term
+    (sin q2, the sines of q4's and ψ's acos, rr: `panda_roundoff`).
+    """
+    # integer signs: a traced int32 branch index keeps the terms' float dtype
+    e = 1 - 2 * elbow
+    w_sign = 1 - 2 * wrist
+    u = K.u
+    arg, sa = pre["arg"], pre["sin_acos"]
+    # q4 = φ + e·acos(arg)
+    c4 = K.cos_phi * arg - K.sin_phi * (e * sa)
+    s4 = K.sin_phi * arg + K.cos_phi * (e * sa)
+    # S→W at q4, and axis 5 turned by q4
+    d = [
+        a + p - s for a, p, s in zip(_rot_const(u[3], c4, s4, np.subtract(K.W, K.P4)), K.P4, K.S, strict=True)
+    ]
+    dd, _ = _normalised(d)
+    e1d, e2d = _basis(dd)
+    a5 = _rot_const(u[3], c4, s4, u[4])
+    a_d = [_dot(a5, dd), _dot(a5, e1d), _dot(a5, e2d)]
+    n_t, k, e1t, e2t = pre["n_t"], pre["k"], pre["e1t"], pre["e2t"]
+    cA = n_t[1] * a_d[1] + n_t[2] * a_d[2]
+    cB = n_t[2] * a_d[1] - n_t[1] * a_d[2]
+    cC = n_t[0] * a_d[0]
+    rr2 = cA * cA + cB * cB
+    rr = safe_sqrt(rr2)
+    wrist_g = rr2 - cC * cC
+    inv = 1.0 / jnp.maximum(rr, TINY)
+    x = jnp.clip(-cC * inv, -1.0, 1.0)
+    sx = w_sign * safe_sqrt((1.0 - x) * (1.0 + x))
+    ca, sb = cA * inv, cB * inv
+    cp, sp = ca * x - sb * sx, sb * x + ca * sx  # ψ = atan2(B, A) + w·acos(x)
+    cols_t = [
+        k,
+        [cp * a + sp * c for a, c in zip(e1t, e2t, strict=True)],
+        [cp * c - sp * a for a, c in zip(e1t, e2t, strict=True)],
+    ]
+    cols_d = [dd, e1d, e2d]
+    Q = [[sum(cols_t[m][i] * cols_d[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
+    # shoulder 0 (sin q2 ≥ 0): v = Q u1 = c2 u1 + s2 (c1 (u2 × u1) + s1 u2), w = Qᵀ u1 likewise for q3
+    u1, u2 = u[0], u[1]
+    w12 = tuple(float(x_) for x_ in np.cross(u2, u1))
+    v = [_cdot(Q[i], u1) for i in range(3)]
+    wq = [sum(Q[i][j] * u1[i] for i in range(3) if u1[i] != 0.0) for j in range(3)]
+    vu1, vu2, vw = _cdot(v, u1), _cdot(v, u2), _cdot(v, w12)
+    s2 = safe_sqrt(vu2 * vu2 + vw * vw)
+    inv2 = 1.0 / jnp.maximum(s2, TINY)
+    c1, s1 = vw * inv2, vu2 * inv2
+    sigma = float(np.dot(u[2], u1))  # u3 = σ u1: w = c2 u1 + s2 (cos σq3 (u1 × u2) + sin σq3 u2)
+    u12 = tuple(-x_ for x_ in w12)
+    c3, s3 = _cdot(wq, u12) * inv2, sigma * _cdot(wq, u2) * inv2
+    c2 = vu1
+    # wrist: N = (Q Rot4)ᵀ R_G6 = Rot5 Rot6; N u6 = Rot5 u6, Nᵀ u5 = Rot6ᵀ u5
+    R_G6 = pre["R_G6"]
+    n_w = pre["n"]  # axis 6 in the root frame
+    a5w = [sum(Q[i][m] * a5[m] for m in range(3)) for i in range(3)]  # axis 5 in the root frame
+    Qn = [sum(Q[m][i] * n_w[m] for m in range(3)) for i in range(3)]  # Qᵀ n
+    # Rot4ᵀ Qᵀ n, with Rot4ᵀ = Rot(u4; c4, −s4) applied to a term vector
+    u4 = u[3]
+    ud = _cdot(Qn, u4)
+    cr = _cross(list(u4), Qn)
+    Nu6 = [c4 * (Qn[m] - ud * u4[m]) - s4 * cr[m] + ud * u4[m] for m in range(3)]
+    u56 = tuple(float(x_) for x_ in np.cross(u[4], u[5]))
+    c5, s5 = _cdot(Nu6, u[5]), _cdot(Nu6, u56)
+    Ntu5 = [sum(R_G6[m][i] * a5w[m] for m in range(3)) for i in range(3)]  # R_G6ᵀ Q Rot4 u5
+    c6, s6 = _cdot(Ntu5, u[4]), _cdot(Ntu5, u56)
+    n5 = 1.0 / jnp.maximum(safe_sqrt(c5 * c5 + s5 * s5), TINY)
+    n6 = 1.0 / jnp.maximum(safe_sqrt(c6 * c6 + s6 * s6), TINY)
+    c5, s5, c6, s6 = c5 * n5, s5 * n5, c6 * n6, s6 * n6
+    shared = [(c4, s4), (c5, s5), (c6, s6)]
+    trig = [
+        [(c1, s1), (c2, s2), (c3, s3), *shared],
+        [(-c1, -s1), (c2, -s2), (-c3, -s3), *shared],
+    ]
+    cc = [math.cos(c) for c in K.centre]
+    sc = [math.sin(c) for c in K.centre]
+    tail = [c * cc[3 + m] + s * sc[3 + m] - K.cos_half[3 + m] for m, (c, s) in enumerate(shared)]
+    limits = [
+        [c * cc[m] + s * sc[m] - K.cos_half[m] for m, (c, s) in enumerate(tr[:3])] + tail for tr in trig
+    ]
+    cond = jnp.minimum(jnp.minimum(s2, sa), jnp.minimum(rr, jnp.abs(sx)))
+    return dict(trig=trig, limits=limits, wrist_g=wrist_g, cond=cond)

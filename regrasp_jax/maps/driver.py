@@ -733,7 +733,12 @@ def compute_rows(
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
     chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
-    if cells_kind(mm) == "reference":
+    kind = cells_kind(mm)
+    if kind == "panda":
+        # a Panda cell costs ~K / 8 times an OPW arm's: rows padded to a power of two, not to the budget
+        need = max((len(idx) for idx, _ in todo), default=1)
+        chunk = min(chunk, -(-bucket(need) // n_dev) * n_dev)
+    if kind == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
         # temporaries grow with the IK candidates (a Panda's 128 against 8), and its rows shrink with them
@@ -809,11 +814,13 @@ def reference_bytes_per_cell(mm: MapModel) -> int:
 
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "by_branch" (a closed form with an elementwise
-    solver) or "reference" (the reference predicate per cell: the numeric fallback, and the Panda's
-    K = 8·n_r candidates, exact)."""
+    solver), "panda" (the Panda family's K = 8·n_r candidates, `fused.cells_panda`) or "reference" (the
+    reference predicate per cell: the numeric fallback, and a Panda model polished on its URDF)."""
     if kernels_for(mm).tables.opw is not None:
         return "opw"
     robot = mm.model.robot
+    if robot is not None and robot.ik_params.family == "panda" and not robot.ik_params.polish:
+        return "panda"
     if robot is not None and family_of(robot.ik_params).branch_terms is not None:
         return "by_branch"
     return "reference"
@@ -822,8 +829,8 @@ def cells_kind(mm: MapModel) -> str:
 def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
-    The fused kernel for an OPW arm; for another closed form with an elementwise solver (UR), the fused
-    kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
+    The fused kernel for an OPW arm; for the Panda family, its fused kernel over the q7 samples; for
+    another closed form with an elementwise solver (UR), the fused kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
     exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
     layout's own).
@@ -835,6 +842,12 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
         name = "cells" if decide is None else f"cells_for_{jnp.dtype(decide).name}"
         return kc.jitted(
             name, lambda m, a, b, t, lay, c, s: fused.cells(m, tables, lay, a, b, t, c, s, decide=decide)
+        )
+    if kind == "panda":
+        name = "cells_panda" if decide is None else f"cells_panda_for_{jnp.dtype(decide).name}"
+        return kc.jitted(
+            name,
+            lambda m, a, b, t, lay, c, s: fused.cells_panda(m, tables, lay, a, b, t, c, s, decide=decide),
         )
     if kind == "by_branch":
         return kc.jitted(
@@ -853,14 +866,15 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
 
 
 def fast_precision(mm: MapModel, dtype: Any) -> Any:
-    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW arm.
+    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW arm
+    or a Panda (`cells_kind` "opw" or "panda").
 
     Every fast float32 test reports the cells it decides within ``CLOSE_CALL_F32`` of a float64
     threshold (and the wrist within float32's resolution of its singularity), and those cells are
     re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
     the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
     """
-    if jnp.dtype(dtype) == jnp.float64 and kernels_for(mm).tables.opw is not None:
+    if jnp.dtype(dtype) == jnp.float64 and cells_kind(mm) in ("opw", "panda"):
         return np.dtype(np.float32)
     return jnp.dtype(dtype)
 

@@ -22,7 +22,8 @@ import numpy as np
 from regrasp_jax.kinematics.chain import chain_frames_of
 from regrasp_jax.kinematics.family import wrap_to_limits
 from regrasp_jax.kinematics.ik import family_of
-from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, joint_trig, opw_trig_variant
+from regrasp_jax.kinematics.opw import CloseCalls, OPWConstants, chain_reach, joint_trig, opw_trig_variant
+from regrasp_jax.kinematics.panda import PandaTrig, panda_roundoff, panda_trig_branches, panda_trig_sample
 from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
@@ -266,8 +267,8 @@ def segment_clear(a, b, center, half, t, close=None):
         sq = h[i] * h[i] + h[j] * h[j]
         lhs = jnp.abs(h[j] * m[i] - h[i] * m[j]) - (ah[j] * half[i] + ah[i] * half[j])
         clear = clear | ((sq > floor) & (lhs > 0) & (lhs * lhs > (tt * tt) * sq))
-        if band is not None:  # |lhs/|c| − tt| < band, squared
-            lo, hi = max(tt - band, 0.0), tt + band
+        if band is not None:  # |lhs/|c| − tt| < band, squared (band: a float, or per cell)
+            lo, hi = jnp.maximum(tt - band, 0.0), tt + band
             used = (sq > floor) & (lhs > 0)
             near = near | (used & (lhs * lhs > (lo * lo) * sq) & (lhs * lhs < (hi * hi) * sq))
             # an axis this far above its threshold, well clear of the parallel-axis cut-off, decides
@@ -615,6 +616,227 @@ def cells_by_branch(mm: MapModel, tables: FusedTables, layout: Layout, i, j, the
     per_variant = jax.lax.map(variant, jnp.arange(n_branch, dtype=jnp.int32))  # (n_branch, R, Φ)
     fixed, fixed_part, flag = sc.fixed_capsules(plan, band)
     return cell_codes_of(lambda b: (b, 1), n_branch, 16, per_variant, fixed, fixed_part, flag)
+
+
+def _status(ok, close: CloseCalls):
+    """(sure pass, sure fail) of a test's verdict and its close call (neither: a close call)."""
+    if close.flag is False:
+        return ok, ~ok
+    return ok & ~close.flag, ~ok & ~close.flag
+
+
+PANDA_BLOCK_CELLS = 128  # cells a Panda sub-block holds: its candidates' work is skipped where none needs it
+
+
+def cells_panda(
+    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, decide=None
+):
+    """`cells` for the Panda family (`kinematics.panda`): K = 8 n_r candidates per cell, first feasible first.
+
+    The rows go in sub-blocks of about `PANDA_BLOCK_CELLS` cells (a loop: `panda_block`), each over all
+    φ; codes (n_row, n_phi) uint8, branches int8 (the candidate's index 8 sample + branch), close calls.
+    ``decide``: as `cells` (the thresholds are zero crossings in every precision; the close calls are
+    those of the computing precision's band and round-off).
+    """
+    n_row, n_phi = i.shape[0], phi_cos.shape[0]
+    rows = max(1, min(n_row, PANDA_BLOCK_CELLS // max(n_phi, 1)))
+    n_grp = -(-n_row // rows)
+    pad = n_grp * rows - n_row
+
+    def grouped(x):
+        x = jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,))]) if pad else x
+        return x.reshape(n_grp, rows)
+
+    def one(args):
+        return panda_block(mm, tables, layout, *args, phi_cos, phi_sin)
+
+    code, branch, flag = jax.lax.map(one, (grouped(i), grouped(j), grouped(theta)))
+    return tuple(x.reshape(n_grp * rows, n_phi)[:n_row] for x in (code, branch, flag))
+
+
+def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
+    """`cells_panda` on one sub-block of rows over all φ.
+
+    Per q7 sample (a scan over the n_r samples, so that no (cells x K) array is made): `panda_trig_sample`
+    once, then per elbow and wrist branch `panda_trig_branches` (both shoulders: q4-q6, and the link
+    frames from joint 3 on, are theirs in common) and its limit, reach and wrist tests in their (cos,
+    sin) form; only where some cell of the block may pass them, and has no sure candidate yet, FK on
+    the chain's terms and the moving capsules. An elbow branch whose acos argument is outside its
+    `PandaTrig.elbow_args` in every cell is skipped; one outside them for every target is not traced.
+    Each test of a candidate is a sure pass, a sure fail or a close call (within the band plus the
+    solver's round-off `panda_roundoff` / cond² of its threshold); the cell is a close call only where
+    one could change its code or its first feasible candidate.
+    """
+    dtype = layout.table_point.dtype
+    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    robot = sc.robot
+    P = robot.ik_params
+    chain, plan = robot.chain, tables.capsules
+    K = PandaTrig.of(P)
+    assert not P.polish, "a polished Panda model maps through the reference (`maps.driver.cells_kind`)"
+    eye, zero = np.eye(3), np.zeros(3)
+    R_t, p_t = sc.base_tool(eye, zero, eye, zero)  # the Panda's IK frame is its root, its tool the flange
+    shape = R_t[0][0].shape
+    band = close_call_band(dtype)
+    roundoff = panda_roundoff(dtype)
+    # a capsule end moves by at most its distance to each of joints 1-6 times that joint's error
+    lever = 6.0 * chain_reach(chain)
+    samples = jnp.asarray(np.concatenate([K.c7[:, None], K.s7[:, None], K.x7, K.n7], axis=1), dtype=dtype)
+    caps = list(sc.moving_capsules(plan))
+    to_world = lambda x: vadd(rot_apply(sc.world[0], x), sc.world[1])  # noqa: E731
+    zeros8 = jnp.zeros(shape, dtype=jnp.uint8)
+
+    def first_frames(trig):
+        """The root-frame frames after joints 1 and 2 (`chain_frames_of`'s first two)."""
+        R: Any = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        p: Any = (0.0, 0.0, 0.0)
+        out = []
+        for k in range(2):
+            Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
+            p = vadd(rot_apply(R, pc), p)
+            R = rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], *trig[k]))
+            out.append((R, p))
+        return out
+
+    def capsule_status(frame, a_l, b_l, t, point, tol):
+        a_w, b_w = to_world(place(frame, a_l)), to_world(place(frame, b_l))
+        table, part = CloseCalls(tol), CloseCalls(tol)
+        return (
+            _status(sc.table_clear(a_w, b_w, t, point, table), table),
+            _status(sc.part_clear(a_w, b_w, t, point, part, "world"), part),
+        )
+
+    def arm_status(br, tol_m, c7, s7):
+        """Per shoulder: FK beyond round-off (bool), table (sure, fail), part (sure, fail)."""
+        frames = chain_frames_of(chain, [*br["trig"][0], (c7, s7)])
+        own = [frames[:2], first_frames(br["trig"][1])]
+        # FK(q) = T holds by construction; a pose error beyond the round-off is a degenerate target (a
+        # set of measure zero) that the reference decides
+        R_f, p_f = frames[7]
+        ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_t[a]) for a in range(3)])
+        er = functools.reduce(
+            jnp.maximum, [jnp.abs(R_f[a][c] - R_t[a][c]) for a in range(3) for c in range(3)]
+        )
+        fk_odd = ~(jnp.maximum(ep, er) <= 10.0 * tol_m)
+        sure, fail = jnp.ones(shape, bool), jnp.zeros(shape, bool)
+        per_sh: list[list[Any]] = [[sure, fail, sure, fail] for _ in range(2)]  # table (sure, fail), part
+        for _, k_frame, a_l, b_l, t, point in caps:
+            # frames from joint 3 on are both shoulders' (Rot1 Rot2 Rot3 = Q either way)
+            shared = capsule_status(frames[k_frame], a_l, b_l, t, point, tol_m) if k_frame >= 2 else None
+            for sh in range(2):
+                ((ty, tn), (py, pn)) = shared or capsule_status(own[sh][k_frame], a_l, b_l, t, point, tol_m)
+                ty0, tn0, py0, pn0 = per_sh[sh]
+                per_sh[sh] = [ty0 & ty, tn0 | tn, py0 & py, pn0 | pn]
+        return (fk_odd, *(x for sh in range(2) for x in per_sh[sh]))
+
+    def variant_bits(pre, v, c7, s7, open_):
+        """Six uint8 bit fields of variant v = 2 elbow + wrist (bit 2 v + shoulder): IK, IK and table,
+        feasible; each sure, then close. ``open_``: the cells whose verdict is still open."""
+        elbow, wrist = v >> 1, v & 1
+        br = panda_trig_branches(K, pre, elbow, wrist)
+        cond = jnp.maximum(br["cond"], 1e-3)
+        err = roundoff / (cond * cond)
+        tol, tol_m = band + err, band + lever * err
+        sa = jnp.maximum(pre["sin_acos"], 1e-3)
+        tol_w = band + roundoff / (sa * sa)
+        ik = []
+        for sh in range(2):
+            # each test within its own round-off: the reach reads |W_t − S| only, step 3's test q4 and
+            # the target's axes, the limits every angle (a test alone fails a candidate for sure)
+            g = [(x, tol) for x in br["limits"][sh]] + [(br["wrist_g"], tol_w), (pre["reach"], band)]
+            ik.append(
+                (
+                    functools.reduce(jnp.logical_and, [x > t for x, t in g]),
+                    functools.reduce(jnp.logical_or, [x < -t for x, t in g]),
+                )
+            )
+        # the arm only where a cell still open may pass IK (elsewhere its candidates fail, or do not
+        # matter): a block mostly decided, or out of this branch's reach, skips it
+        may = open_ & ~(ik[0][1] & ik[1][1])
+        skipped = (jnp.zeros(shape, bool),) + (jnp.zeros(shape, bool), jnp.ones(shape, bool)) * 4
+        arm = jax.lax.cond(jnp.any(may), lambda: arm_status(br, tol_m, c7, s7), lambda: skipped)
+        fk_odd = arm[0]
+        acc = [zeros8] * 6
+        for sh in range(2):
+            ty, tn, py, pn = arm[1 + 4 * sh : 5 + 4 * sh]
+            ik_y, ik_n = ik[sh][0] & ~fk_odd, ik[sh][1]
+            a_y, a_n = ik_y & ty, ik_n | tn
+            f_y, f_n = a_y & py, a_n | pn
+            bit = (2 * v + sh).astype(jnp.uint8)
+            fields = (ik_y, ~ik_y & ~ik_n, a_y, ~a_y & ~a_n, f_y, ~f_y & ~f_n)
+            acc = [
+                x | (jnp.broadcast_to(f, shape).astype(jnp.uint8) << bit)
+                for x, f in zip(acc, fields, strict=True)
+            ]
+        return tuple(acc)
+
+    # per elbow: the acos arguments that can put its q4 inside the limits (none: never traced)
+    spans = [(-2.0, 2.0) if sp is None else sp for sp in K.elbow_args]
+    variants = jnp.asarray([v for v in range(4) if K.elbow_args[v >> 1] is not None], dtype=jnp.int32)
+
+    def sample_bits(s, open_):
+        row = samples[s]
+        c7, s7 = row[0], row[1]
+        pre = panda_trig_sample(
+            K, R_t, p_t, c7, s7, [row[2 + m] for m in range(3)], [row[5 + m] for m in range(3)]
+        )
+        # outside an elbow's span by more than the argument's round-off, its q4 is surely outside the
+        # limits: a block where no cell is inside it skips that elbow's work
+        pad = 1e-3
+        need = jnp.stack([jnp.any((pre["arg"] >= lo - pad) & (pre["arg"] <= hi + pad)) for lo, hi in spans])
+
+        def one(v):
+            return jax.lax.cond(
+                need[v >> 1], lambda: variant_bits(pre, v, c7, s7, open_), lambda: (zeros8,) * 6
+            )
+
+        # one traced copy of the branch's work serves the variants (a loop, not unrolled copies)
+        per = jax.lax.map(one, variants)  # 6 x (V, R, Φ)
+        return [functools.reduce(jnp.bitwise_or, [f[m] for m in range(variants.shape[0])]) for f in per]
+
+    def step(carry, s):
+        found, best, m_before, ik_y, ik_m, a_y, a_m = carry
+        # a cell is decided once it has a sure candidate, or a close one before any sure one; the
+        # others need every candidate's IK and arm verdicts (which test fails first)
+        open_ = ~found & ~m_before
+        bik_y, bik_m, ba_y, ba_m, bf_y, bf_m = jax.lax.cond(
+            jnp.any(open_), lambda: tuple(sample_bits(s, open_)), lambda: (zeros8,) * 6
+        )
+        low = bf_y & (~bf_y + jnp.uint8(1))  # the lowest sure-feasible candidate's bit (0: none)
+        below = low - jnp.uint8(1)  # the bits under it (all of them where there is none)
+        new = ~found & (bf_y != 0)
+        index = (8 * s).astype(jnp.int8) + jax.lax.population_count(below).astype(jnp.int8)
+        best = jnp.where(new, index, best)
+        m_before = m_before | (~found & ((bf_m & below) != 0))
+        carry = (
+            found | (bf_y != 0),
+            best,
+            m_before,
+            ik_y | (bik_y != 0),
+            ik_m | (bik_m != 0),
+            a_y | (ba_y != 0),
+            a_m | (ba_m != 0),
+        )
+        return carry, None
+
+    no = jnp.zeros(shape, bool)
+    init = (no, jnp.full(shape, -1, jnp.int8), no, no, no, no, no)
+    (found, best, m_before, ik_y, ik_m, a_y, a_m), _ = jax.lax.scan(step, init, jnp.arange(K.c7.shape[0]))
+    fixed, fixed_part, fixed_flag = sc.fixed_capsules(plan, band)
+    # close: a candidate before the first sure one might pass; or none passes for sure, and which
+    # test fails first is not sure
+    flag = m_before | (~found & ((~ik_y & ik_m) | (~a_y & a_m)))
+    if fixed_flag is not False:
+        flag = flag | fixed_flag
+    branch = jnp.where(found, best, jnp.int8(-1))
+    any_table = a_y & fixed
+    any_arm = found & fixed & fixed_part
+    code = jnp.where(
+        ~ik_y,
+        jnp.uint8(IK),
+        jnp.where(~any_table, jnp.uint8(ARM_TABLE), jnp.where(~any_arm, jnp.uint8(ARM_PART), jnp.uint8(0))),
+    )
+    return code, jnp.where(code == 0, branch, jnp.int8(-1)), jnp.broadcast_to(flag, code.shape)
 
 
 def hand_table_verdicts(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin):
