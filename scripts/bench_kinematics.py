@@ -5,7 +5,8 @@ Prints, per arm, FK poses/s at batches 1e3, 1e5, 1e6 (torch chunked by 1e5), and
 agreement of the two feasibility verdicts; then the UR5e's IK solves/s, the UR closed form
 (`kinematics.ur`) against the numeric fallback (`kinematics.numeric`) on the same chain and targets;
 then whole-map cells/s of the demo scene on the PUMA 560 (OPW) and the UR5e (UR), against the UR
-arm's reference predicate. Run: ``python scripts/bench_kinematics.py [--quick] [--maps-only]``.
+arm's reference predicate; then the Panda's IK solves/s and its map against the PUMA's and against its
+own reference predicate. Run: ``python scripts/bench_kinematics.py [--quick] [--maps-only | --panda-only]``.
 """
 
 from __future__ import annotations
@@ -165,11 +166,80 @@ def bench_maps(res: int, n_reference: int) -> None:
     )
 
 
+PANDA_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("panda", "panda_demo.yaml"))
+
+
+def bench_panda(res: int, n_ik: int) -> None:
+    """The Panda's IK solves/s (`robot.ik`, all K = 8 n_r candidates of a pose) and its whole map against
+    the PUMA 560's, in one run.
+
+    The map of the demo scene (the paper's Figure 1 scene for each arm) as ``bench_maps`` times it:
+    float64 verdicts, the fused tests in float32 with their close calls re-decided in float64, warm,
+    best of 3; and, as the baseline, the Panda through the reference predicate cell by cell (the
+    driver's "reference" per-cell stage, float64, what its maps used before `maps.fused.cells_panda`).
+    """
+    import jax.numpy as jnp
+
+    from regrasp_jax.maps import driver, grid
+    from regrasp_jax.maps import types as mtypes
+    from regrasp_jax.model import load_model
+    from regrasp_jax.task import load_task
+
+    robot = load_robot("builtin:panda")
+    rng = np.random.default_rng(0)
+    q = rng.uniform(robot.lower, robot.upper, size=(n_ik, 7))
+    T = jnp.asarray(np.asarray(robot.fk(jnp.asarray(q))))
+    solve = jax.jit(lambda T: robot.ik(T)[1])
+    jax.block_until_ready(solve(T))
+    t = _best_of(lambda: jax.block_until_ready(solve(T)))
+    k = robot.ik_candidates
+    print(
+        f"\npanda ik (robot.ik, {k} candidates per pose, float64): {n_ik / t:.3g} poses/s, {k * n_ik / t:.3g} candidates/s"
+    )
+    tasks = Path(__file__).resolve().parent / "tasks"
+    print(f"\nwhole map, {res}x{res}, warm, best of 3 (cells/s over every (class, placement, theta, phi)):")
+    rates: dict[str, float] = {}
+    for label, file in PANDA_TASKS:
+        model = load_model(load_task(tasks / file))
+        mm = mtypes.map_model(model)
+        layout = mtypes.layout_of(model, jnp.float64)
+        kinds = [(label, None)] + (
+            [(label + " reference (baseline)", "reference")] if label == "panda" else []
+        )
+        for name, kind in kinds:
+            own = driver.cells_kind, driver.fast_precision
+            if kind is not None:  # the per-cell reference stage, as before the fused kernel
+                driver.cells_kind = lambda m: "reference"  # type: ignore[assignment]
+                driver.fast_precision = lambda m, d: jnp.dtype(d)  # type: ignore[assignment]
+
+            def run(mm=mm, layout=layout):
+                return grid.compute_map(mm, layout, res, res, progress=False)
+
+            try:
+                fmap = run()
+                t = _best_of(run)
+            finally:
+                driver.cells_kind, driver.fast_precision = own
+            rates[name] = fmap.rejected_by.size / t
+            print(f"  {name:<36}{t:>8.3f} s {rates[name]:>12.3g} cells/s")
+    opw, fast, slow = rates["puma560 (OPW)"], rates["panda"], rates["panda reference (baseline)"]
+    print(
+        f"  Panda map / PUMA map time per cell: {opw / fast:.1f}x (goal <= 24x); "
+        f"before (the reference per cell): {opw / slow:.1f}x; fused / reference: {fast / slow:.1f}x"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small batches (smoke test)")
     ap.add_argument("--maps-only", action="store_true", help="only the whole-map comparison")
+    ap.add_argument(
+        "--panda-only", action="store_true", help="only the Panda's IK and map against the PUMA's"
+    )
     args = ap.parse_args()
+    if args.panda_only:
+        bench_panda(24 if args.quick else 36, 2_000 if args.quick else 10_000)
+        return
     if args.maps_only:
         bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
         return
@@ -186,6 +256,7 @@ def main() -> None:
     print(f"\n{'case':<34}{'UR analytic /s':>14}{'numeric /s':>14}{'ratio':>10}")
     print(f"{case:<34}{analytic:>14.3g}{fallback:>14.3g}{analytic / fallback:>9.0f}x")
     bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
+    bench_panda(24 if args.quick else 36, 2_000 if args.quick else 10_000)
 
 
 if __name__ == "__main__":

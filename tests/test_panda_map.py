@@ -10,6 +10,12 @@ sampled cell the map decides past the part-only tests (hand-object, contact area
 feasible cell's ``branch`` is a valid candidate whose FK is the cell's flange target (1e-9 m). Through
 the command line, ``regrasp map`` writes the map and its picture, and ``regrasp layout`` and ``regrasp
 explore`` stop at once with one line (exit 2); plans are tests/test_panda_plan.py's.
+
+The map's fused kernel (`maps.fused.cells_panda`, float32 with its close calls re-decided in float64)
+is held to the float64 reference predicate cell for cell, and its (cos, sin) solver
+(`kinematics.panda.panda_trig_branches`) to the reference solver `panda_branches` in float64 and to its
+own round-off bound (`panda_roundoff`) in float32, on random targets and on targets near the joint
+limits and the singular configurations.
 """
 
 from __future__ import annotations
@@ -24,8 +30,11 @@ import pytest
 from franka import dh_frames
 
 from regrasp_jax.apps.cli import main
+from regrasp_jax.frames import grid_angles as frames_grid
+from regrasp_jax.kinematics import panda as PD
 from regrasp_jax.kinematics.panda import panda_candidates
-from regrasp_jax.maps import grid
+from regrasp_jax.maps import driver, grid
+from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.store import map_key
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, CONTACT_AREA, HAND_OBJECT, HAND_TABLE, IK
@@ -256,3 +265,155 @@ def test_the_q7_samples_are_part_of_the_maps_cache_key(mapped):
     assert fewer.robot is not None and fewer.robot.ik_candidates == 32
     layout = mtypes.layout_of(model, jnp.float64)
     assert map_key(mm, layout, N, N, "float64") != map_key(mtypes.map_model(fewer), layout, N, N, "float64")
+
+
+# --- the fused kernel and its (cos, sin) solver ---------------------------------------------------------
+
+N_POSES = 400  # targets per family of configurations (random, and near each limit or singularity)
+STRETCHED = -0.4674  # rad: q4 of the stretched elbow (φ − π, `PandaTrig`), where q4's acos turns
+
+
+def _near_special(robot, rng, n: int) -> np.ndarray:
+    """Joint vectors (m, 7) rad: random inside the limits, then with one joint pinned near a limit or a
+    singular value each (shoulder q2 ≈ 0, elbow stretched, wrist q6 ≈ 0 and ≈ π, every joint's limits)."""
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    base = rng.uniform(lo, hi, size=(n, 7))
+    out = [base]
+    pins = [(1, 0.0), (3, STRETCHED), (5, 0.0), (5, np.pi)] + [
+        (k, v) for k in range(6) for v in (lo[k], hi[k])
+    ]
+    for k, v in pins:
+        q = rng.uniform(lo, hi, size=(n, 7))
+        q[:, k] = v + rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-7, -2, n)
+        out.append(q)
+    return np.concatenate(out)
+
+
+def _trig_all(P, T: np.ndarray, dtype) -> list[dict]:
+    """`panda_trig_branches` of every sample and variant, for targets T (n, 4, 4), in ``dtype``: per
+    (sample, elbow, wrist) the solver's output and the sample's terms, as numpy float64."""
+    K = PD.PandaTrig.of(P)
+    Rt = [[jnp.asarray(T[:, a, b], dtype) for b in range(3)] for a in range(3)]
+    pt = [jnp.asarray(T[:, a, 3], dtype) for a in range(3)]
+    out = []
+    for s in range(P.n_r):
+        x7, n7 = (tuple(float(v) for v in x[s]) for x in (K.x7, K.n7))
+        pre = PD.panda_trig_sample(K, Rt, pt, float(K.c7[s]), float(K.s7[s]), x7, n7)
+        for elbow in range(2):
+            for wrist in range(2):
+                br = PD.panda_trig_branches(K, pre, elbow, wrist)
+                f = lambda x: np.broadcast_to(np.asarray(x, np.float64), (len(T),))  # noqa: E731
+                out.append(
+                    dict(
+                        s=s,
+                        variant=2 * elbow + wrist,
+                        trig=[[(f(c), f(si)) for c, si in sh] for sh in br["trig"]],
+                        limits=[[f(g) for g in sh] for sh in br["limits"]],
+                        wrist_g=f(br["wrist_g"]),
+                        reach=f(pre["reach"]),
+                        cond=f(br["cond"]),
+                        sin_acos=f(pre["sin_acos"]),
+                    )
+                )
+    return out
+
+
+@pytest.fixture(scope="module")
+def panda_targets():
+    model = load_model(load_task(TASK))
+    robot = model.robot
+    q = _near_special(robot, np.random.default_rng(3), N_POSES // 4)
+    T = np.asarray(robot.fk(jnp.asarray(q)), dtype=np.float64)
+    return robot, T
+
+
+def test_the_trig_solver_is_the_reference_solver_in_float64(panda_targets):
+    """Every branch's (cos, sin) pairs are the reference angles' (1e-9), its tests decide as the
+    reference's slacks do (a limit test's sign is the joint slack's, step 3's the wrist slack's), except
+    within 1e-9 of a threshold or where a conditioning term is below 1e-6 (rad: round-off, not method)."""
+    robot, T = panda_targets
+    P = robot.ik_params
+    qs = PD.q7_samples(P, P.n_r)
+    br = jax.jit(jax.vmap(lambda t: jax.vmap(lambda q7: PD.panda_branches(P, t[:3, :3], t[:3, 3], q7))(qs)))(
+        jnp.asarray(T)
+    )
+    q_ref, js, ws, rs = (np.asarray(br[k]) for k in ("q", "joint_slack", "wrist_slack", "reach_slack"))
+    checked = 0
+    for out in _trig_all(P, T, jnp.float64):
+        s, v = out["s"], out["variant"]
+        for sh in range(2):
+            b = 2 * v + sh
+            reach_ok, wrist_ok = rs[:, s, b] > 1e-9, ws[:, s, b] > 1e-9
+            good = reach_ok & wrist_ok & (out["cond"] > 1e-6)
+            np.testing.assert_array_equal(
+                (out["reach"] > 0)[np.abs(rs[:, s, b]) > 1e-9], rs[:, s, b][np.abs(rs[:, s, b]) > 1e-9] > 0
+            )
+            near_w = np.abs(ws[:, s, b]) > 1e-9
+            np.testing.assert_array_equal(
+                (out["wrist_g"] > 0)[reach_ok & near_w], wrist_ok[reach_ok & near_w]
+            )
+            for k in range(6):
+                c, si = out["trig"][sh][k]
+                err = np.hypot(c - np.cos(q_ref[:, s, b, k]), si - np.sin(q_ref[:, s, b, k]))
+                assert err[good].max(initial=0.0) < 1e-9, (s, b, k)
+                decided = good & (np.abs(js[:, s, b, k]) > 1e-9)
+                np.testing.assert_array_equal(out["limits"][sh][k][decided] > 0, js[:, s, b, k][decided] > 0)
+            checked += int(good.sum())
+    assert checked > 0.3 * len(T) * 8 * P.n_r  # most candidates are checked, not excused
+
+
+def test_float32_round_off_is_within_the_kernels_bound(panda_targets):
+    """The float32 solver's pairs and tests are within `panda_roundoff(float32)` / cond² (rad, cosine
+    units) of the float64 solver's, and its reach and step-3 tests within their own bounds: the margins
+    by which the fused kernel calls a test sure (`fused.panda_block`) hold float32's round-off, near the
+    limits and the singular configurations as well as elsewhere."""
+    robot, T = panda_targets
+    P = robot.ik_params
+    r32 = PD.panda_roundoff(jnp.float32)
+    worst = 0.0
+    for o32, o64 in zip(_trig_all(P, T, jnp.float32), _trig_all(P, T, jnp.float64), strict=True):
+        reach_ok = o64["reach"] > 1e-5  # beyond the reach q4's acos is clipped: the reach test decides
+        cond = np.maximum(o64["cond"], 1e-3)
+        bound = r32 / cond**2
+        sa = np.maximum(o64["sin_acos"], 1e-3)
+        assert np.all(np.abs(o32["reach"] - o64["reach"]) < 1e-6)
+        assert np.all((np.abs(o32["wrist_g"] - o64["wrist_g"]) < r32 / sa**2)[reach_ok])
+        for sh in range(2):
+            for k in range(6):
+                err = np.hypot(*(o32["trig"][sh][k][m] - o64["trig"][sh][k][m] for m in range(2)))
+                assert np.all((err < bound)[reach_ok]), (o32["s"], o32["variant"], sh, k)
+                assert np.all((np.abs(o32["limits"][sh][k] - o64["limits"][sh][k]) < bound)[reach_ok])
+                worst = max(worst, float((err * cond**2)[reach_ok].max(initial=0.0)))
+    assert worst > 0.05 * r32  # the bound is not vacuous: float32 comes within 20x of it
+
+
+def _round_off_decided(mm, layout, cells: np.ndarray) -> np.ndarray:
+    """(n,) bool: some margin of the cell (i, j, a, b) that its code or branch reads is within
+    `ZERO_MARGIN_TOL` of 0 in the float64 reference (its verdict there is the round-off's)."""
+    theta, phi = frames_grid(N), frames_grid(N)
+
+    def one(a, b, t, p):
+        m = ref.cell_margins(mm, layout, a, b, t, p)
+        parts = [m["hand_table"][None], m["ik"], m["arm_table"], m["arm_part"]]
+        return jnp.min(jnp.abs(jnp.concatenate(parts)))
+
+    fn = jax.jit(jax.vmap(one))
+    i, j, a, b = (jnp.asarray(cells[:, k]) for k in range(4))
+    near = np.asarray(fn(i, j, jnp.asarray(theta)[a], jnp.asarray(phi)[b]))
+    return near < ZERO_MARGIN_TOL
+
+
+def test_the_fused_map_is_the_float64_reference_map(mapped):
+    """The float64 map, its fused tests in float32 and its close calls re-decided in float64, equals the
+    float64 reference predicate (`maps.reference.reference_map`) in every cell, code and candidate,
+    except where the reference itself is decided by round-off (a margin within `ZERO_MARGIN_TOL` of 0:
+    the flange's capsule exactly the clearance above the table, in both computations); at the task's
+    table point and at one near the edge of the reach (the elbow stretched, the limits binding)."""
+    model, mm, fmap = mapped
+    assert driver.cells_kind(mm) == "panda" and "cells_panda_for_float64" in driver.kernels_for(mm).names()
+    layout = mtypes.layout_of(model, jnp.float64)
+    codes, branch = ref.reference_map(mm, layout, N, N)
+    differ = np.argwhere((fmap.rejected_by != codes) | (fmap.branch != branch))
+    assert np.all(_round_off_decided(mm, layout, differ)), differ[:5]
+    assert len(differ) <= 0.002 * codes.size
+    assert {0, IK} <= set(np.unique(codes).tolist()) and len(np.unique(branch[codes == 0])) >= 2

@@ -648,7 +648,8 @@ def cells_panda(
         return x.reshape(n_grp, rows)
 
     def one(args):
-        return panda_block(mm, tables, layout, *args, phi_cos, phi_sin)
+        a, b, t = args
+        return panda_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
 
     code, branch, flag = jax.lax.map(one, (grouped(i), grouped(j), grouped(theta)))
     return tuple(x.reshape(n_grp * rows, n_phi)[:n_row] for x in (code, branch, flag))
@@ -743,7 +744,8 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         for sh in range(2):
             # each test within its own round-off: the reach reads |W_t − S| only, step 3's test q4 and
             # the target's axes, the limits every angle (a test alone fails a candidate for sure)
-            g = [(x, tol) for x in br["limits"][sh]] + [(br["wrist_g"], tol_w), (pre["reach"], band)]
+            g: list[tuple[Any, Any]] = [(x, tol) for x in br["limits"][sh]]
+            g += [(br["wrist_g"], tol_w), (pre["reach"], band)]
             ik.append(
                 (
                     functools.reduce(jnp.logical_and, [x > t for x, t in g]),
