@@ -2,8 +2,10 @@
 
 Each arm in its own subprocess (a fresh process: the first map includes its compile), float32 as the
 command line maps: ``grid.compute_map`` twice (the first with the compile, the second warm), cells/s of
-the warm one, peak RSS of the process. The Panda's map runs the reference predicate per cell over its
-K = 8·ik_samples IK candidates (`maps.driver.cells_kind`); the PUMA's the fused OPW kernel.
+the warm one, peak RSS of the process. The Panda's map runs its fused kernel over its K = 8·ik_samples
+IK candidates (`maps.fused.cells_panda`, `maps.driver.cells_kind`); the PUMA's the fused OPW kernel.
+`scripts/bench_kinematics.py --panda-only` times both maps with float64 verdicts in one process, and the
+Panda's reference predicate per cell as the baseline.
 Run: ``python scripts/bench_panda_map.py [--resolution 36] [--ik-samples 16]``; prints one JSON line per arm.
 """
 

@@ -50,6 +50,11 @@ BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` 
 REFERENCE_BYTES_PER_CANDIDATE = 6_000
 
 
+# Cells per call of the Panda's fused kernel (`fused.cells_panda`): its compile is ~20 s, its cells
+# ~10² times an OPW arm's; a chunk of this size is ~0.1-0.3 s of work
+PANDA_CHUNK_CELLS = 4096
+
+
 CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
 
 
@@ -735,9 +740,10 @@ def compute_rows(
     chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
     kind = cells_kind(mm)
     if kind == "panda":
-        # a Panda cell costs ~K / 8 times an OPW arm's: rows padded to a power of two, not to the budget
-        need = max((len(idx) for idx, _ in todo), default=1)
-        chunk = min(chunk, -(-bucket(need) // n_dev) * n_dev)
+        # a Panda cell costs ~K / 8 times an OPW arm's (and its kernel walks sub-blocks, so its memory
+        # does not grow with the chunk): chunks of about PANDA_CHUNK_CELLS, whatever the number of
+        # rows, so that a map and its exact rows share one compiled shape and little is padding
+        chunk = min(chunk, max(n_dev, (PANDA_CHUNK_CELLS // max(n_phi, 1)) // n_dev * n_dev))
     if kind == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
