@@ -684,23 +684,27 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     lever = 6.0 * chain_reach(chain)
     samples = jnp.asarray(np.concatenate([K.c7[:, None], K.s7[:, None], K.x7, K.n7], axis=1), dtype=dtype)
     caps = list(sc.moving_capsules(plan))
-    to_world = lambda x: vadd(rot_apply(sc.world[0], x), sc.world[1])  # noqa: E731
     zeros8 = jnp.zeros(shape, dtype=jnp.uint8)
+    # the target in the world, for FK on world frames (once per cell, not per candidate)
+    R_wt, p_wt = rot_mul(sc.world[0], R_t), vadd(rot_apply(sc.world[0], p_t), sc.world[1])
 
-    def first_frames(trig):
-        """The root-frame frames after joints 1 and 2 (`chain_frames_of`'s first two)."""
-        R: Any = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-        p: Any = (0.0, 0.0, 0.0)
+    def world_frames(trig, n: int):
+        """`chain_frames_of`'s frames after the first n joints (and the flange, for n = 7), in the world:
+        the capsules' ends are then placed without a move out of the root frame each."""
+        R, p = sc.world
         out = []
-        for k in range(2):
+        for k in range(n):
             Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
             p = vadd(rot_apply(R, pc), p)
             R = rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], *trig[k]))
             out.append((R, p))
+        if n == len(chain.axes):
+            Rc, pc = const_frame(np.asarray(chain.T_last_flange))
+            out.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
         return out
 
     def capsule_status(frame, a_l, b_l, t, point, tol):
-        a_w, b_w = to_world(place(frame, a_l)), to_world(place(frame, b_l))
+        a_w, b_w = place(frame, a_l), place(frame, b_l)
         table, part = CloseCalls(tol), CloseCalls(tol)
         return (
             _status(sc.table_clear(a_w, b_w, t, point, table), table),
@@ -709,14 +713,14 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
 
     def arm_status(br, tol_m, c7, s7):
         """Per shoulder: FK beyond round-off (bool), table (sure, fail), part (sure, fail)."""
-        frames = chain_frames_of(chain, [*br["trig"][0], (c7, s7)])
-        own = [frames[:2], first_frames(br["trig"][1])]
+        frames = world_frames([*br["trig"][0], (c7, s7)], len(chain.axes))
+        own = [frames[:2], world_frames(br["trig"][1], 2)]
         # FK(q) = T holds by construction; a pose error beyond the round-off is a degenerate target (a
         # set of measure zero) that the reference decides
         R_f, p_f = frames[7]
-        ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_t[a]) for a in range(3)])
+        ep = functools.reduce(jnp.maximum, [jnp.abs(p_f[a] - p_wt[a]) for a in range(3)])
         er = functools.reduce(
-            jnp.maximum, [jnp.abs(R_f[a][c] - R_t[a][c]) for a in range(3) for c in range(3)]
+            jnp.maximum, [jnp.abs(R_f[a][c] - R_wt[a][c]) for a in range(3) for c in range(3)]
         )
         fk_odd = ~(jnp.maximum(ep, er) <= 10.0 * tol_m)
         sure, fail = jnp.ones(shape, bool), jnp.zeros(shape, bool)
