@@ -554,10 +554,10 @@ def _fv(x) -> tuple[float, float, float]:
 class PandaTrig:
     """Static constants of `panda_trig_branches` (Python floats and float64 numpy, built once per arm).
 
-    ``u`` the 7 unit axes; ``S``, ``W``, ``P4`` m; per q7 sample s (`q7_samples`): ``c7``/``s7`` its
-    cosine and sine, ``x7`` (n_r, 3) m the wrist point W's offset and ``n7`` (n_r, 3) axis 6 in link 6
-    of the flange frame moved back by q7 (G6 = T M⁻¹ e^{−ξ7 q7}: W_t = R_t R_Mᵀ x7 + p_t, n = R_t R_Mᵀ
-    n7); ``R_M`` the flange rotation at q = 0; q4's law of cosines: ``c0`` m² = |r_s|² + |r_w|² + dh²,
+    ``u`` the 7 unit axes; ``S``, ``W``, ``P4`` m; per q7 sample (`q7_samples`, n_r of them): ``c7``,
+    ``s7`` (n_r,) its cosine and sine, ``x7`` (n_r, 3) m and ``n7`` (n_r, 3) the wrist point and axis
+    6 of link 6 in the terms of the target (G6 = T M⁻¹ e^{−ξ7 q7} puts them at W_t = R_t R_Mᵀ x7 + p_t
+    and n = R_t R_Mᵀ n7); ``R_M`` the flange rotation at q = 0; q4's law of cosines: ``c0`` m² = |r_s|² + |r_w|² + dh²,
     ``amp`` m² = |r_s||r_w|, ``cos_phi``/``sin_phi`` the angle φ of q4 = φ ± acos; per joint ``centre``
     rad and ``cos_half`` the cosine of half its range (a joint is inside iff cos(q − centre) > cos_half;
     every range of the family is shorter than 2π); ``elbow_args``: per elbow branch, the acos
@@ -663,8 +663,9 @@ def panda_trig_sample(K: PandaTrig, R_root_flange, p_root_flange, c7, s7, x7, n7
 
     ``R_root_flange`` (3 x 3 terms), ``p_root_flange`` (3 terms, m): the targets; ``c7``, ``s7``, ``x7``
     (3 terms), ``n7`` (3 terms): the sample's (`PandaTrig`). Returns k (3 terms) the unit S→W_t, its
-    frame e1t, e2t, n (3 terms) axis 6 and n_t the same in that frame, R_G6 (3 x 3 terms), arg (q4's acos argument, clipped),
-    sin_acos (√(1 − arg²)), reach (rad, the reach slack over ``reach_scale``).
+    frame e1t, e2t, n (3 terms) axis 6 and n_t the same in that frame, R_G6 (3 x 3 terms), arg (q4's
+    acos argument, clipped), sin_acos (√(1 − arg²)), reach (rad, the reach slack over
+    ``reach_scale``).
     """
     Rt = R_root_flange
     A = [[_cdot(Rt[i], K.R_M[j]) for j in range(3)] for i in range(3)]  # R_t R_Mᵀ
