@@ -50,6 +50,11 @@ BYTES_PER_CELL = 6_000  # measured scale of the per-cell temporaries of `cells` 
 REFERENCE_BYTES_PER_CANDIDATE = 6_000
 
 
+# Cells per call of the Panda's fused kernel (`fused.cells_panda`): its compile is ~20 s, its cells
+# ~10² times an OPW arm's; a chunk of this size is ~0.1-0.3 s of work
+PANDA_CHUNK_CELLS = 4096
+
+
 CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
 
 
@@ -733,7 +738,13 @@ def compute_rows(
         (np.flatnonzero(alive & (status == ROW_UNDECIDED)), True),
     ]
     chunk = rows_chunk(n_phi, n_dev, budget // host_threads())  # the calls at once share the budget
-    if cells_kind(mm) == "reference":
+    kind = cells_kind(mm)
+    if kind == "panda":
+        # a Panda cell costs ~K / 8 times an OPW arm's (and its kernel walks sub-blocks, so its memory
+        # does not grow with the chunk): chunks of about PANDA_CHUNK_CELLS, whatever the number of
+        # rows, so that a map and its exact rows share one compiled shape and little is padding
+        chunk = min(chunk, max(n_dev, (PANDA_CHUNK_CELLS // max(n_phi, 1)) // n_dev * n_dev))
+    if kind == "reference":
         # the reference predicate per cell costs ~1e3 times a fused cell: pad the rows to a power of
         # two, not to the memory budget (a coarse map's budget chunk is thousands of rows); its
         # temporaries grow with the IK candidates (a Panda's 128 against 8), and its rows shrink with them
@@ -809,14 +820,17 @@ def reference_bytes_per_cell(mm: MapModel) -> int:
 
 def cells_kind(mm: MapModel) -> str:
     """Which per-cell stage `cells_kernel` gives: "opw", "ur" (the UR family's (cos, sin) closed form),
-    "by_branch" (another closed form with an elementwise solver) or "reference" (the reference predicate
-    per cell: the numeric fallback, and the 7R families' K = 8·n_r candidates, exact)."""
+    "panda" (the Panda family's K = 8·n_r candidates, `fused.cells_panda`), "by_branch" (another closed
+    form with an elementwise solver) or "reference" (the reference predicate per cell: the numeric
+    fallback, the SRS family, and a Panda model polished on its URDF)."""
     tables = kernels_for(mm).tables
     if tables.opw is not None:
         return "opw"
     if tables.ur is not None:
         return "ur"
     robot = mm.model.robot
+    if robot is not None and robot.ik_params.family == "panda" and not robot.ik_params.polish:
+        return "panda"
     if robot is not None and family_of(robot.ik_params).branch_terms is not None:
         return "by_branch"
     return "reference"
@@ -825,8 +839,9 @@ def cells_kind(mm: MapModel) -> str:
 def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     """The jitted per-cell stage of rows over all φ: ``(i, j, ϑ, layout, cos φ, sin φ)`` → codes, branch, close.
 
-    The fused kernel for an OPW arm, its (cos, sin) counterpart for a UR arm (`fused.cells_ur`); for
-    another closed form with an elementwise solver, the fused kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
+    The fused kernel for an OPW arm, its (cos, sin) counterpart for a UR arm (`fused.cells_ur`); for the
+    Panda family, its fused kernel over the q7 samples (`fused.cells_panda`); for another closed form with
+    an elementwise solver, the fused kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
     exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
     layout's own).
@@ -842,6 +857,12 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     if kind == "ur":  # its close calls protect a float64 map's verdicts as well as its own precision's
         name = "cells_ur" if decide is None else f"cells_ur_for_{jnp.dtype(decide).name}"
         return kc.jitted(name, lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s))
+    if kind == "panda":
+        name = "cells_panda" if decide is None else f"cells_panda_for_{jnp.dtype(decide).name}"
+        return kc.jitted(
+            name,
+            lambda m, a, b, t, lay, c, s: fused.cells_panda(m, tables, lay, a, b, t, c, s, decide=decide),
+        )
     if kind == "by_branch":
         return kc.jitted(
             "cells_by_branch",
@@ -859,16 +880,15 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
 
 
 def fast_precision(mm: MapModel, dtype: Any) -> Any:
-    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW or a
-    UR arm (`fused.cells`, `fused.cells_ur`).
+    """The precision the fast tests of a ``dtype`` map run in: float32 for a float64 map of an OPW, a UR
+    or a Panda arm (`cells_kind` "opw", "ur" or "panda").
 
     Every fast float32 test reports the cells it decides within ``CLOSE_CALL_F32`` of a float64
     threshold (and the wrist within float32's resolution of its singularity), and those cells are
     re-decided by the float64 reference: outside that band float32's round-off cannot turn a verdict, so
     the map equals the float64 map cell for cell (tests/test_fast_kernel.py) at about float32's speed.
     """
-    tables = kernels_for(mm).tables
-    if jnp.dtype(dtype) == jnp.float64 and (tables.opw is not None or tables.ur is not None):
+    if jnp.dtype(dtype) == jnp.float64 and cells_kind(mm) in ("opw", "ur", "panda"):
         return np.dtype(np.float32)
     return jnp.dtype(dtype)
 
