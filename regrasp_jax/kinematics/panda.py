@@ -68,6 +68,21 @@ from regrasp_jax.kinematics.family import (
 )
 from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
 from regrasp_jax.kinematics.ur import axis_rot_numpy
+from regrasp_jax.kinematics.vec3 import (
+    angle_about,
+    basis,
+    cross,
+    dot,
+    mm,
+    mmt,
+    mtm,
+    mtv,
+    mv,
+    normalised,
+    rot,
+    unit,
+    vec,
+)
 from regrasp_jax.tolerances import (
     FAMILY_DETECT_REL,
     FAMILY_VERIFY_TOL,
@@ -138,10 +153,6 @@ jax.tree_util.register_dataclass(
 )
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
 def derive_panda(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     """The ideal Panda-like arm of a 7-joint chain from its axes at q = 0, or (None, why not, in numbers).
 
@@ -154,7 +165,7 @@ def derive_panda(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     tol = FAMILY_DETECT_REL
     meet_tol = FAMILY_DETECT_REL * chain_reach(chain)
     frames, T_flange0 = chain_fk_numpy(chain, np.zeros(N_JOINTS))
-    u = [_unit(f[:3, :3] @ np.asarray(chain.axes[k])) for k, f in enumerate(frames)]
+    u = [unit(f[:3, :3] @ np.asarray(chain.axes[k])) for k, f in enumerate(frames)]
     pts = [f[:3, 3] for f in frames]
     for i, j in ((0, 1), (1, 2), (4, 5)):
         if abs(u[i] @ u[j]) > tol:
@@ -173,9 +184,9 @@ def derive_panda(chain: Chain) -> tuple[dict[str, Any] | None, str]:
                 f"{meet_tol:.3g} m)"
             )
     # the ideal arm: the relations above exact
-    u[1] = _unit(u[1] - (u[1] @ u[0]) * u[0])
+    u[1] = unit(u[1] - (u[1] @ u[0]) * u[0])
     u[2] = np.sign(u[2] @ u[0]) * u[0]
-    u[5] = _unit(u[5] - (u[5] @ u[4]) * u[4])
+    u[5] = unit(u[5] - (u[5] @ u[4]) * u[4])
     P4 = pts[3]
     rs_full, rw_full = S - P4, W - P4
     r_s = rs_full - (rs_full @ u[3]) * u[3]
@@ -259,78 +270,6 @@ def build_panda(
     ), ""
 
 
-# --- scalar terms: 3-vectors as lists of terms, 3x3 as nested lists (they fuse into one loop on CPU) --------
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _mv(R, v):
-    return [_dot(R[i], v) for i in range(3)]
-
-
-def _mtv(R, v):
-    """Rᵀ v."""
-    return [R[0][j] * v[0] + R[1][j] * v[1] + R[2][j] * v[2] for j in range(3)]
-
-
-def _mm(A, B):
-    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)] for i in range(3)]
-
-
-def _mtm(A, B):
-    """Aᵀ B."""
-    return [[A[0][i] * B[0][j] + A[1][i] * B[1][j] + A[2][i] * B[2][j] for j in range(3)] for i in range(3)]
-
-
-def _mmt(A, B):
-    """A Bᵀ."""
-    return [[_dot(A[i], B[j]) for j in range(3)] for i in range(3)]
-
-
-def _vec(x) -> list[Any]:
-    return [x[i] for i in range(3)]
-
-
-def _basis(v):
-    """Two unit vectors completing the unit v to a right-handed frame (Duff et al. 2017, branchless: no
-    direction is degenerate, unlike a cross product with a fixed helper)."""
-    sign = jnp.where(v[2] >= 0, 1.0, -1.0)
-    a = -1.0 / (sign + v[2])
-    b = v[0] * v[1] * a
-    return [1.0 + sign * v[0] * v[0] * a, sign * b, -sign * v[0]], [b, sign + v[1] * v[1] * a, -v[1]]
-
-
-def _normalised(v):
-    n = safe_sqrt(_dot(v, v))
-    # a zero vector reads as z (its frame is then arbitrary, and the branch unreachable or singular)
-    ok = n > TINY
-    return [jnp.where(ok, v[0] / n, 0.0), jnp.where(ok, v[1] / n, 0.0), jnp.where(ok, v[2] / n, 1.0)], n
-
-
-def _rot(u, c, s):
-    """Rotation about the unit axis u (3 terms) by the angle of cosine c and sine s (Rodrigues), nested lists."""
-    ux, uy, uz = u
-    v = 1.0 - c
-    return [
-        [c + ux * ux * v, ux * uy * v - uz * s, ux * uz * v + uy * s],
-        [uy * ux * v + uz * s, c + uy * uy * v, uy * uz * v - ux * s],
-        [uz * ux * v - uy * s, uz * uy * v + ux * s, c + uz * uz * v],
-    ]
-
-
-def _angle_about(R, u):
-    """The angle (rad) of a rotation R about the unit axis u (exact when R is such a rotation, the nearest
-    otherwise: sin from the skew part along u, cos from the trace)."""
-    vee = [R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1]]
-    return safe_atan2(_dot(vee, u), R[0][0] + R[1][1] + R[2][2] - 1.0, 0.0)
-
-
 def panda_branches(
     P: PandaParams, R_root_flange: Float[ArrayLike, "3 3"], p_root_flange: Float[ArrayLike, "3"], q7: Any
 ) -> dict[str, Array]:
@@ -343,46 +282,46 @@ def panda_branches(
     elbow = 1.0 - 2.0 * ((b >> 2) & 1).astype(dtype)
     wrist = 1.0 - 2.0 * ((b >> 1) & 1).astype(dtype)
     shoulder = 1.0 - 2.0 * (b & 1).astype(dtype)
-    u = [_vec(P.axes[k]) for k in range(N_JOINTS)]
-    S, W0, P4, P7 = _vec(P.S), _vec(P.W), _vec(P.P4), _vec(P.P7)
+    u = [vec(P.axes[k]) for k in range(N_JOINTS)]
+    S, W0, P4, P7 = vec(P.S), vec(P.W), vec(P.P4), vec(P.P7)
     centre = 0.5 * (P.lower + P.upper)
     _, _, sing_eps = ik_tolerances(dtype)
     Rt = [[R_t[i, j] for j in range(3)] for i in range(3)]
     RM = [[P.R_M[i, j] for j in range(3)] for i in range(3)]
 
     # 1. link 6's pose G6 = T M⁻¹ e^{−ξ7 q7}: the wrist point and the axis of joint 6
-    Rot7 = _rot(u[6], jnp.cos(q7), jnp.sin(q7))
-    A = _mmt(Rt, RM)  # R_t R_Mᵀ
-    R_G6 = _mmt(A, Rot7)
+    Rot7 = rot(u[6], jnp.cos(q7), jnp.sin(q7))
+    A = mmt(Rt, RM)  # R_t R_Mᵀ
+    R_G6 = mmt(A, Rot7)
     x = [w - c for w, c in zip(W0, P7, strict=True)]
-    x = [a + c - m for a, c, m in zip(_mtv(Rot7, x), P7, _vec(P.p_M), strict=True)]
-    W_t = [a + c for a, c in zip(_mv(A, x), _vec(p_t), strict=True)]
-    n = _mv(R_G6, u[5])
+    x = [a + c - m for a, c, m in zip(mtv(Rot7, x), P7, vec(P.p_M), strict=True)]
+    W_t = [a + c for a, c in zip(mv(A, x), vec(p_t), strict=True)]
+    n = mv(R_G6, u[5])
 
     # 2. q4 from |W_t − S| (law of cosines about axis 4)
-    k, Dn = _normalised([w - s for w, s in zip(W_t, S, strict=True)])
-    r_s, r_w = _vec(P.r_s), _vec(P.r_w)
-    cos0 = _dot(r_s, r_w)
-    sin0 = _dot(r_s, _cross(u[3], r_w))
+    k, Dn = normalised([w - s for w, s in zip(W_t, S, strict=True)])
+    r_s, r_w = vec(P.r_s), vec(P.r_w)
+    cos0 = dot(r_s, r_w)
+    sin0 = dot(r_s, cross(u[3], r_w))
     amp = jnp.sqrt(cos0 * cos0 + sin0 * sin0)  # |r_s| |r_w| > 0 (derive_panda)
     phi = jnp.arctan2(sin0, cos0)
-    arg = (_dot(r_s, r_s) + _dot(r_w, r_w) + P.dh * P.dh - Dn * Dn) / (2.0 * amp)
+    arg = (dot(r_s, r_s) + dot(r_w, r_w) + P.dh * P.dh - Dn * Dn) / (2.0 * amp)
     q4 = phi + elbow * safe_acos(arg)
     reach = jnp.minimum(P.d_max - Dn, Dn - P.d_min)  # m; ≤ 0 where the acos argument is clipped
 
     # 3. ψ about S→W_t: axis 5 (Q Rot4 u5) ⟂ n, in the frames F_d (of S→W at q4) and F_t (of S→W_t)
     c4, s4 = jnp.cos(q4), jnp.sin(q4)
-    Rot4 = _rot(u[3], c4, s4)
+    Rot4 = rot(u[3], c4, s4)
     d = [
         a + p4 - s
-        for a, p4, s in zip(_mv(Rot4, [w - p4 for w, p4 in zip(W0, P4, strict=True)]), P4, S, strict=True)
+        for a, p4, s in zip(mv(Rot4, [w - p4 for w, p4 in zip(W0, P4, strict=True)]), P4, S, strict=True)
     ]
-    dd, _ = _normalised(d)
-    e1d, e2d = _basis(dd)
-    e1t, e2t = _basis(k)
-    a5 = _mv(Rot4, u[4])
-    a_d = [_dot(a5, dd), _dot(a5, e1d), _dot(a5, e2d)]
-    n_t = [_dot(n, k), _dot(n, e1t), _dot(n, e2t)]
+    dd, _ = normalised(d)
+    e1d, e2d = basis(dd)
+    e1t, e2t = basis(k)
+    a5 = mv(Rot4, u[4])
+    a_d = [dot(a5, dd), dot(a5, e1d), dot(a5, e2d)]
+    n_t = [dot(n, k), dot(n, e1t), dot(n, e2t)]
     cA = n_t[1] * a_d[1] + n_t[2] * a_d[2]
     cB = n_t[2] * a_d[1] - n_t[1] * a_d[2]
     cC = n_t[0] * a_d[0]
@@ -406,25 +345,25 @@ def panda_branches(
     Q = [[sum(cols_t[m][i] * cols_d[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
 
     # 4a. shoulder: Q = Rot1 Rot2 Rot3 with u3 = ±u1
-    v = _mv(Q, u[0])
-    w12 = _cross(u[1], u[0])
-    s2_mag = safe_sqrt(_dot(_cross(u[0], v), _cross(u[0], v)))
-    q2 = jnp.arctan2(shoulder * s2_mag, _dot(u[0], v))
+    v = mv(Q, u[0])
+    w12 = cross(u[1], u[0])
+    s2_mag = safe_sqrt(dot(cross(u[0], v), cross(u[0], v)))
+    q2 = jnp.arctan2(shoulder * s2_mag, dot(u[0], v))
     # Only where sin q2 is below sing_eps² is q1 the convention's: above it the formula's q1 error
     # (round-off / sin q2) is a turn about the nearly aligned axes that q3 takes back, while q1 = centre
     # would leave sin q2 · |Δq1| (up to π sing_eps²: 3e-16 in float64, 3e-6 in float32) in FK
     sing = s2_mag < sing_eps * sing_eps
-    q1_reg = safe_atan2(shoulder * _dot(v, u[1]), shoulder * _dot(v, w12), centre[0])
+    q1_reg = safe_atan2(shoulder * dot(v, u[1]), shoulder * dot(v, w12), centre[0])
     q1 = jnp.where(sing, centre[0], q1_reg)
-    R12 = _mm(_rot(u[0], jnp.cos(q1), jnp.sin(q1)), _rot(u[1], jnp.cos(q2), jnp.sin(q2)))
+    R12 = mm(rot(u[0], jnp.cos(q1), jnp.sin(q1)), rot(u[1], jnp.cos(q2), jnp.sin(q2)))
     # q3 from what is left: near the singularity it absorbs q1's error along the aligned axes
-    q3 = _angle_about(_mtm(R12, Q), u[2])
+    q3 = angle_about(mtm(R12, Q), u[2])
     # 4b. wrist: Rot5 Rot6 = (Q Rot4)ᵀ R_G6
-    N = _mtm(_mm(Q, Rot4), R_G6)
-    Nu6 = _mv(N, u[5])
-    q5 = safe_atan2(_dot(Nu6, _cross(u[4], u[5])), _dot(Nu6, u[5]), 0.0)
-    Rot5 = _rot(u[4], jnp.cos(q5), jnp.sin(q5))
-    q6 = _angle_about(_mtm(Rot5, N), u[5])
+    N = mtm(mm(Q, Rot4), R_G6)
+    Nu6 = mv(N, u[5])
+    q5 = safe_atan2(dot(Nu6, cross(u[4], u[5])), dot(Nu6, u[5]), 0.0)
+    Rot5 = rot(u[4], jnp.cos(q5), jnp.sin(q5))
+    q6 = angle_about(mtm(Rot5, N), u[5])
 
     lo, hi = P.lower, P.upper
     q16 = jnp.stack(jnp.broadcast_arrays(q1, q2, q3, q4, q5, q6, jnp.zeros(N_BRANCH, dtype)), axis=-1)
@@ -669,19 +608,19 @@ def panda_trig_sample(K: PandaTrig, R_root_flange, p_root_flange, c7, s7, x7, n7
     """
     Rt = R_root_flange
     A = [[_cdot(Rt[i], K.R_M[j]) for j in range(3)] for i in range(3)]  # R_t R_Mᵀ
-    W_t = [_dot(A[i], x7) + p_root_flange[i] for i in range(3)]
-    n = [_dot(A[i], n7) for i in range(3)]
+    W_t = [dot(A[i], x7) + p_root_flange[i] for i in range(3)]
+    n = [dot(A[i], n7) for i in range(3)]
     # R_G6 = A Rot7ᵀ: Rot7ᵀ's columns are Rot7's rows, Rot(u7; c7, −s7) applied to e_j
     u7 = K.u[6]
     cols = [_rot_const(u7, c7, -s7, tuple(float(i == j) for i in range(3))) for j in range(3)]
-    R_G6 = [[_dot(A[i], cols[j]) for j in range(3)] for i in range(3)]
-    k, Dn = _normalised([w - s for w, s in zip(W_t, K.S, strict=True)])
+    R_G6 = [[dot(A[i], cols[j]) for j in range(3)] for i in range(3)]
+    k, Dn = normalised([w - s for w, s in zip(W_t, K.S, strict=True)])
     arg_raw = (K.c0 - Dn * Dn) / (2.0 * K.amp)
     arg = jnp.clip(arg_raw, -1.0, 1.0)
     sin_acos = safe_sqrt((1.0 - arg) * (1.0 + arg))
     reach = jnp.minimum(K.d_max - Dn, Dn - K.d_min) / K.reach_scale
-    e1t, e2t = _basis(k)
-    n_t = [_dot(n, k), _dot(n, e1t), _dot(n, e2t)]
+    e1t, e2t = basis(k)
+    n_t = [dot(n, k), dot(n, e1t), dot(n, e2t)]
     return dict(k=k, e1t=e1t, e2t=e2t, n=n, n_t=n_t, R_G6=R_G6, arg=arg, sin_acos=sin_acos, reach=reach)
 
 
@@ -709,10 +648,10 @@ def panda_trig_branches(K: PandaTrig, pre: dict[str, Any], elbow: Any, wrist: An
     d = [
         a + p - s for a, p, s in zip(_rot_const(u[3], c4, s4, np.subtract(K.W, K.P4)), K.P4, K.S, strict=True)
     ]
-    dd, _ = _normalised(d)
-    e1d, e2d = _basis(dd)
+    dd, _ = normalised(d)
+    e1d, e2d = basis(dd)
     a5 = _rot_const(u[3], c4, s4, u[4])
-    a_d = [_dot(a5, dd), _dot(a5, e1d), _dot(a5, e2d)]
+    a_d = [dot(a5, dd), dot(a5, e1d), dot(a5, e2d)]
     n_t, k, e1t, e2t = pre["n_t"], pre["k"], pre["e1t"], pre["e2t"]
     cA = n_t[1] * a_d[1] + n_t[2] * a_d[2]
     cB = n_t[2] * a_d[1] - n_t[1] * a_d[2]
@@ -753,7 +692,7 @@ def panda_trig_branches(K: PandaTrig, pre: dict[str, Any], elbow: Any, wrist: An
     # Rot4ᵀ Qᵀ n, with Rot4ᵀ = Rot(u4; c4, −s4) applied to a term vector
     u4 = u[3]
     ud = _cdot(Qn, u4)
-    cr = _cross(list(u4), Qn)
+    cr = cross(list(u4), Qn)
     Nu6 = [c4 * (Qn[m] - ud * u4[m]) - s4 * cr[m] + ud * u4[m] for m in range(3)]
     u56 = tuple(float(x_) for x_ in np.cross(u[4], u[5]))
     c5, s5 = _cdot(Nu6, u[5]), _cdot(Nu6, u56)

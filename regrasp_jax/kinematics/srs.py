@@ -67,7 +67,6 @@ from jaxtyping import Array, Bool, Float
 from regrasp_jax._typing import ArrayLike
 from regrasp_jax.kinematics.chain import Chain, chain_fk_numpy
 from regrasp_jax.kinematics.family import (
-    TINY,
     IKFamily,
     finish_chain,
     pose_error,
@@ -78,6 +77,20 @@ from regrasp_jax.kinematics.family import (
 )
 from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
 from regrasp_jax.kinematics.ur import axis_rot_numpy
+from regrasp_jax.kinematics.vec3 import (
+    angle_about,
+    cross,
+    dot,
+    mm,
+    mmt,
+    mtm,
+    mv,
+    normalised,
+    rot,
+    scaled,
+    unit,
+    vec,
+)
 from regrasp_jax.tolerances import (
     FAMILY_DETECT_REL,
     FAMILY_VERIFY_TOL,
@@ -147,10 +160,6 @@ jax.tree_util.register_dataclass(
 )
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
 def derive_srs(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     """The ideal SRS arm of a 7-joint chain from its axes at q = 0, or (None, why not, in numbers).
 
@@ -163,7 +172,7 @@ def derive_srs(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     tol = FAMILY_DETECT_REL
     meet_tol = FAMILY_DETECT_REL * chain_reach(chain)
     frames, T_flange0 = chain_fk_numpy(chain, np.zeros(N_JOINTS))
-    u = [_unit(f[:3, :3] @ np.asarray(chain.axes[k])) for k, f in enumerate(frames)]
+    u = [unit(f[:3, :3] @ np.asarray(chain.axes[k])) for k, f in enumerate(frames)]
     pts = [f[:3, 3] for f in frames]
     for i, j in ((0, 1), (1, 2), (4, 5), (5, 6)):
         if abs(u[i] @ u[j]) > tol:
@@ -185,9 +194,9 @@ def derive_srs(chain: Chain) -> tuple[dict[str, Any] | None, str]:
                 f"{meet_tol:.3g} m)"
             )
     # the ideal arm: the relations above exact
-    u[1] = _unit(u[1] - (u[1] @ u[0]) * u[0])
+    u[1] = unit(u[1] - (u[1] @ u[0]) * u[0])
     u[2] = np.sign(u[2] @ u[0]) * u[0]
-    u[5] = _unit(u[5] - (u[5] @ u[4]) * u[4])
+    u[5] = unit(u[5] - (u[5] @ u[4]) * u[4])
     u[6] = np.sign(u[6] @ u[4]) * u[4]
     P4 = pts[3]
     rs_full, rw_full = S - P4, W - P4
@@ -271,101 +280,34 @@ def build_srs(
     ), ""
 
 
-# --- scalar terms: 3-vectors as lists of terms, 3x3 as nested lists (they fuse into one loop on CPU) --------
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _mv(R, v):
-    return [_dot(R[i], v) for i in range(3)]
-
-
-def _mtv(R, v):
-    """Rᵀ v."""
-    return [R[0][j] * v[0] + R[1][j] * v[1] + R[2][j] * v[2] for j in range(3)]
-
-
-def _mm(A, B):
-    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)] for i in range(3)]
-
-
-def _mtm(A, B):
-    """Aᵀ B."""
-    return [[A[0][i] * B[0][j] + A[1][i] * B[1][j] + A[2][i] * B[2][j] for j in range(3)] for i in range(3)]
-
-
-def _mmt(A, B):
-    """A Bᵀ."""
-    return [[_dot(A[i], B[j]) for j in range(3)] for i in range(3)]
-
-
-def _vec(x) -> list[Any]:
-    return [x[i] for i in range(3)]
-
-
-def _scaled(v, s):
-    return [x * s for x in v]
-
-
-def _normalised(v):
-    n = safe_sqrt(_dot(v, v))
-    # a zero vector reads as z (its frame is then arbitrary, and the branch unreachable or singular)
-    ok = n > TINY
-    return [jnp.where(ok, v[0] / n, 0.0), jnp.where(ok, v[1] / n, 0.0), jnp.where(ok, v[2] / n, 1.0)], n
-
-
-def _rot(u, c, s):
-    """Rotation about the unit axis u (3 terms) by the angle of cosine c and sine s (Rodrigues), nested lists."""
-    ux, uy, uz = u
-    v = 1.0 - c
-    return [
-        [c + ux * ux * v, ux * uy * v - uz * s, ux * uz * v + uy * s],
-        [uy * ux * v + uz * s, c + uy * uy * v, uy * uz * v - ux * s],
-        [uz * ux * v - uy * s, uz * uy * v + ux * s, c + uz * uz * v],
-    ]
-
-
-def _angle_about(R, u):
-    """The angle (rad) of a rotation R about the unit axis u (exact when R is such a rotation, the nearest
-    otherwise: sin from the skew part along u, cos from the trace)."""
-    vee = [R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1]]
-    return safe_atan2(_dot(vee, u), R[0][0] + R[1][1] + R[2][2] - 1.0, 0.0)
-
-
 def _frame_about(k, a, b, eps):
     """The right-handed orthonormal frame (k, e1, e2) whose e1 is the part of ``a`` ⟂ the unit k, or of
     ``b`` where |k × a| < eps (then ``b`` must not be along k); Gram-Schmidt by cross products, so that it
     is orthonormal to round-off however short that part is."""
-    ka = _cross(k, a)
-    use_a = safe_sqrt(_dot(ka, ka)) >= eps
-    kb = _cross(k, b)
-    e2, _ = _normalised([jnp.where(use_a, x, y) for x, y in zip(ka, kb, strict=True)])
-    e1, _ = _normalised(_cross(e2, k))
-    return k, e1, _cross(k, e1)
+    ka = cross(k, a)
+    use_a = safe_sqrt(dot(ka, ka)) >= eps
+    kb = cross(k, b)
+    e2, _ = normalised([jnp.where(use_a, x, y) for x, y in zip(ka, kb, strict=True)])
+    e1, _ = normalised(cross(e2, k))
+    return k, e1, cross(k, e1)
 
 
 def _spherical(R, ua, ub, uc, sign, centre_a, sing_eps):
     """(qa, qb, qc) rad with Rot(ua, qa) Rot(ub, qb) Rot(uc, qc) = R, for ua ⟂ ub and uc = ±ua (a ZYZ
     joint triple); ``sign`` ±1 picks the branch of sin qb, ``centre_a`` is qa where the triple is singular."""
-    v = _mv(R, ua)  # = Rot_a Rot_b ua, since Rot_c keeps ua
-    wba = _cross(ub, ua)
-    sb_mag = safe_sqrt(_dot(_cross(ua, v), _cross(ua, v)))
-    qb = jnp.arctan2(sign * sb_mag, _dot(ua, v))
+    v = mv(R, ua)  # = Rot_a Rot_b ua, since Rot_c keeps ua
+    wba = cross(ub, ua)
+    sb_mag = safe_sqrt(dot(cross(ua, v), cross(ua, v)))
+    qb = jnp.arctan2(sign * sb_mag, dot(ua, v))
     # Only where sin qb is below sing_eps² is qa the convention's: above it the formula's qa error
     # (round-off / sin qb) is a turn about the nearly aligned axes that qc takes back, while qa = centre
     # would leave sin qb · |Δqa| (up to π sing_eps²: 3e-16 in float64, 3e-6 in float32) in FK
     sing = sb_mag < sing_eps * sing_eps
-    qa_reg = safe_atan2(sign * _dot(v, ub), sign * _dot(v, wba), centre_a)
+    qa_reg = safe_atan2(sign * dot(v, ub), sign * dot(v, wba), centre_a)
     qa = jnp.where(sing, centre_a, qa_reg)
-    Rab = _mm(_rot(ua, jnp.cos(qa), jnp.sin(qa)), _rot(ub, jnp.cos(qb), jnp.sin(qb)))
+    Rab = mm(rot(ua, jnp.cos(qa), jnp.sin(qa)), rot(ub, jnp.cos(qb), jnp.sin(qb)))
     # qc from what is left: near the singularity it absorbs qa's error along the aligned axes
-    qc = _angle_about(_mtm(Rab, R), uc)
+    qc = angle_about(mtm(Rab, R), uc)
     return qa, qb, qc
 
 
@@ -381,41 +323,41 @@ def srs_branches(
     elbow = 1.0 - 2.0 * ((b >> 2) & 1).astype(dtype)
     wrist = 1.0 - 2.0 * ((b >> 1) & 1).astype(dtype)
     shoulder = 1.0 - 2.0 * (b & 1).astype(dtype)
-    u = [_vec(P.axes[k]) for k in range(N_JOINTS)]
-    S, W0, P4 = _vec(P.S), _vec(P.W), _vec(P.P4)
+    u = [vec(P.axes[k]) for k in range(N_JOINTS)]
+    S, W0, P4 = vec(P.S), vec(P.W), vec(P.P4)
     centre = 0.5 * (P.lower + P.upper)
     _, _, sing_eps = ik_tolerances(dtype)
     Rt = [[R_t[i, j] for j in range(3)] for i in range(3)]
     RM = [[P.R_M[i, j] for j in range(3)] for i in range(3)]
 
     # 1. the target's wrist point W_t = T M⁻¹ W
-    A = _mmt(Rt, RM)  # R_t R_Mᵀ: the rotation Rot1 … Rot7
+    A = mmt(Rt, RM)  # R_t R_Mᵀ: the rotation Rot1 … Rot7
     W_t = [
         a + c
-        for a, c in zip(_mv(A, [w - m for w, m in zip(W0, _vec(P.p_M), strict=True)]), _vec(p_t), strict=True)
+        for a, c in zip(mv(A, [w - m for w, m in zip(W0, vec(P.p_M), strict=True)]), vec(p_t), strict=True)
     ]
 
     # 2. q4 from |W_t − S| (law of cosines about axis 4)
-    k, Dn = _normalised([w - s for w, s in zip(W_t, S, strict=True)])
-    r_s, r_w = _vec(P.r_s), _vec(P.r_w)
-    cos0 = _dot(r_s, r_w)
-    sin0 = _dot(r_s, _cross(u[3], r_w))
+    k, Dn = normalised([w - s for w, s in zip(W_t, S, strict=True)])
+    r_s, r_w = vec(P.r_s), vec(P.r_w)
+    cos0 = dot(r_s, r_w)
+    sin0 = dot(r_s, cross(u[3], r_w))
     amp = jnp.sqrt(cos0 * cos0 + sin0 * sin0)  # |r_s| |r_w| > 0 (derive_srs)
     phi = jnp.arctan2(sin0, cos0)
-    arg = (_dot(r_s, r_s) + _dot(r_w, r_w) + P.dh * P.dh - Dn * Dn) / (2.0 * amp)
+    arg = (dot(r_s, r_s) + dot(r_w, r_w) + P.dh * P.dh - Dn * Dn) / (2.0 * amp)
     q4 = phi + elbow * safe_acos(arg)
     reach = jnp.minimum(P.d_max - Dn, Dn - P.d_min)  # m; ≤ 0 where the acos argument is clipped
 
     # 3. Q = F_t(ψ) F_dᵀ: S→W (q4) onto S→W_t, E's lever (−r_s) onto the half-plane at ψ
-    Rot4 = _rot(u[3], jnp.cos(q4), jnp.sin(q4))
+    Rot4 = rot(u[3], jnp.cos(q4), jnp.sin(q4))
     d = [
         a + p4 - s
-        for a, p4, s in zip(_mv(Rot4, [w - p4 for w, p4 in zip(W0, P4, strict=True)]), P4, S, strict=True)
+        for a, p4, s in zip(mv(Rot4, [w - p4 for w, p4 in zip(W0, P4, strict=True)]), P4, S, strict=True)
     ]
-    dd, _ = _normalised(d)
+    dd, _ = normalised(d)
     # E's lever along S→W (a stretched or folded elbow): any frame about S→W, here the one from axis 4
     # (⟂ the lever, so never along S→W there)
-    Fd = _frame_about(dd, _scaled(r_s, -1.0), u[3], sing_eps * P.reach_scale)
+    Fd = _frame_about(dd, scaled(r_s, -1.0), u[3], sing_eps * P.reach_scale)
     # S→W_t along axis 1: the reference half-plane is the one through axis 2 (u2 ⟂ u1)
     k0, e1t, e2t = _frame_about(k, u[0], u[1], sing_eps)
     cp, sp = jnp.cos(psi), jnp.sin(psi)
@@ -428,7 +370,7 @@ def srs_branches(
 
     # 4. the shoulder Q = Rot1 Rot2 Rot3 and the wrist Rot5 Rot6 Rot7 = (Q Rot4)ᵀ R_t R_Mᵀ, both ZYZ
     q1, q2, q3 = _spherical(Q, u[0], u[1], u[2], shoulder, centre[0], sing_eps)
-    N = _mtm(_mm(Q, Rot4), A)
+    N = mtm(mm(Q, Rot4), A)
     q5, q6, q7 = _spherical(N, u[4], u[5], u[6], wrist, centre[4], sing_eps)
 
     lo, hi = P.lower, P.upper
