@@ -17,10 +17,10 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import jsonschema
 import numpy as np
 import pytest
 from kuka import IIWA_LIMITS, dh_frames
+from plans7 import joint_vectors, schema
 
 from regrasp_jax.apps.cli import main
 from regrasp_jax.maps import reference as ref
@@ -28,7 +28,6 @@ from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import cell_margins, cells_kind
 from regrasp_jax.model import load_model
 from regrasp_jax.planning.plan import Plan
-from regrasp_jax.resources import schema_path
 from regrasp_jax.task import load_task
 from regrasp_jax.verify.plan_checks import check_plan
 
@@ -58,38 +57,18 @@ def model():
     return load_model(load_task(TASK).with_overrides(resolution=RESOLUTION))
 
 
-def _schema(name: str) -> jsonschema.Draft202012Validator:
-    return jsonschema.Draft202012Validator(json.loads(schema_path(name).read_text(encoding="utf-8")))
-
-
-def _joint_vectors(data: dict) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(label, q, T_world_flange the plan asks of it) of every joint vector of a plan."""
-    grasps, task = data["grasps"], data["task"]
-    out = []
-    for s, p in enumerate(data["placements"]):
-        T_wo = np.asarray(p["T_world_object"])
-        for label, key, g in (("place", "q_place", grasps[s]), ("pick", "q_pick", grasps[s + 1])):
-            out.append((f"{label} {s}", np.asarray(p[key]), T_wo @ np.asarray(g["T_object_flange"])))
-    for key, situation, g in (("q_start", "start", grasps[0]), ("q_goal", "goal", grasps[-1])):
-        sit = task[situation].get("pick" if situation == "start" else "place")
-        if data[key] is not None:
-            T_wo = np.asarray(sit["T_world_object"])
-            out.append((key, np.asarray(data[key]), T_wo @ np.asarray(g["T_object_flange"])))
-    return out
-
-
 def test_the_iiwa_maps_through_the_reference_predicate_with_the_srs_family(model):
     robot = model.robot
     assert (robot.n_joints, robot.ik_family, robot.ik_candidates) == (7, "srs", 128)
     assert cells_kind(mtypes.map_model(model)) == "reference"
 
 
-def test_the_iiwa_plan_matches_its_schema(plan):
+def test_the_iiwa_plan_matches_itsschema(plan):
     assert plan["schema"] == "regrasp-plan/3" and plan["status"] == "solved"
     assert plan["regrasps"] >= 1 and plan["n_joints"] == 7 and plan["joint_names"] == NAMES
-    errors = list(_schema("plan3").iter_errors(plan))
+    errors = list(schema("plan3").iter_errors(plan))
     assert not errors, [e.message[:200] for e in errors[:5]]
-    assert not _schema("plan").is_valid(plan)  # the 6-joint version keeps its 6-item joint vectors
+    assert not schema("plan").is_valid(plan)  # the 6-joint version keeps its 6-item joint vectors
     again = Plan.from_json(plan).to_json()
     assert again["schema"] == plan["schema"] and again["joint_names"] == NAMES
 
@@ -104,7 +83,7 @@ def test_the_joint_vectors_reach_their_flange_targets_by_kukas_table(plan):
     KUKA's ranges."""
     lo, hi = np.array(IIWA_LIMITS).T
     T_world_root = np.asarray(plan["task"]["robot_base"])
-    vectors = _joint_vectors(plan)
+    vectors = joint_vectors(plan)
     assert len(vectors) == 2 * plan["regrasps"] + 2  # the pick and the destination too
     for label, q, T_world_flange in vectors:
         assert q.shape == (7,), label

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import jsonschema
 import numpy as np
 import pytest
 from franka import FRANKA_LIMITS, dh_frames
+from plans7 import joint_vectors, schema
 
 from regrasp_jax.apps.cli import main
 from regrasp_jax.errors import RegraspInputError
@@ -31,7 +31,6 @@ from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.driver import cell_margins
 from regrasp_jax.model import load_model
 from regrasp_jax.planning.plan import Plan
-from regrasp_jax.resources import schema_path
 from regrasp_jax.task import load_task
 from regrasp_jax.verify.motion_checks import check_motions
 from regrasp_jax.verify.plan_checks import check_plan
@@ -62,34 +61,16 @@ def plans(tmp_path_factory) -> dict[str, dict]:
     return out
 
 
-def _schema(name: str) -> jsonschema.Draft202012Validator:
-    return jsonschema.Draft202012Validator(json.loads(schema_path(name).read_text(encoding="utf-8")))
-
-
-def _joint_vectors(data: dict) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(label, q, T_world_flange the plan asks of it) of every joint vector of a plan."""
-    grasps, task = data["grasps"], data["task"]
-    out = []
-    for s, p in enumerate(data["placements"]):
-        T_wo = np.asarray(p["T_world_object"])
-        for label, key, g in (("place", "q_place", grasps[s]), ("pick", "q_pick", grasps[s + 1])):
-            out.append((f"{label} {s}", np.asarray(p[key]), T_wo @ np.asarray(g["T_object_flange"])))
-    for key, situation, g in (("q_start", "start", grasps[0]), ("q_goal", "goal", grasps[-1])):
-        sit = task[situation].get("pick" if situation == "start" else "place")
-        if data[key] is not None:
-            T_wo = np.asarray(sit["T_world_object"])
-            out.append((key, np.asarray(data[key]), T_wo @ np.asarray(g["T_object_flange"])))
-    return out
-
-
-@pytest.mark.parametrize(("name", "schema", "six"), [("plan3", "plan3", "plan"), ("plan4", "plan4", "plan2")])
-def test_the_panda_plans_match_their_schemas(plans, name, schema, six):
+@pytest.mark.parametrize(
+    ("name", "version", "six"), [("plan3", "plan3", "plan"), ("plan4", "plan4", "plan2")]
+)
+def test_the_panda_plans_match_their_schemas(plans, name, version, six):
     data = plans[name]
-    assert data["schema"] == f"regrasp-plan/{schema[-1]}" and data["status"] == "solved"
+    assert data["schema"] == f"regrasp-plan/{version[-1]}" and data["status"] == "solved"
     assert data["regrasps"] >= 1 and data["n_joints"] == 7 and data["joint_names"] == NAMES
-    errors = list(_schema(schema).iter_errors(data))
+    errors = list(schema(version).iter_errors(data))
     assert not errors, [e.message[:200] for e in errors[:5]]
-    assert not _schema(six).is_valid(data)  # the 6-joint versions keep their 6-item joint vectors
+    assert not schema(six).is_valid(data)  # the 6-joint versions keep their 6-item joint vectors
     again = Plan.from_json(data).to_json()
     assert again["schema"] == data["schema"] and again["joint_names"] == NAMES
 
@@ -107,7 +88,7 @@ def test_the_joint_vectors_reach_their_flange_targets_by_frankas_table(plans):
     lo, hi = np.array(FRANKA_LIMITS).T
     for data in plans.values():
         T_world_root = np.asarray(data["task"]["robot_base"])
-        vectors = _joint_vectors(data)
+        vectors = joint_vectors(data)
         assert len(vectors) == 2 * data["regrasps"] + 2  # the pick and the destination too
         for label, q, T_world_flange in vectors:
             assert q.shape == (7,), label
