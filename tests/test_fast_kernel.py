@@ -7,6 +7,7 @@ kernel sends its own close calls through `feasibility.cell_codes`, so in practic
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import jax
@@ -164,6 +165,22 @@ N_UR = 18  # the reference map of a UR arm runs ~1e3 cells/s on CI's CPU: 18² k
 UR_KERNELS = {"float64-by-recheck": "cells_ur_for_float64", "float64": "cells_ur", "float32": "cells_ur"}
 
 
+@functools.cache
+def _ur_reference(task: str, seed: int | None, dtype: str):
+    """A UR task's model arrays, layout and reference map (codes, branch) at N_UR², once per precision:
+    float64 by recheck and float64 throughout are held to the same float64 reference."""
+    model = load_model(load_task(TASKS / task))
+    assert model.robot is not None and model.robot.ik_params.family == "ur"
+    mm = mtypes.map_model(model)
+    layout = mtypes.layout_of(model, dtype)
+    if seed is not None:
+        H = _random_table_point(model, seed)
+        H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
+        layout = mtypes.Layout(jnp.asarray(H, dtype=dtype), layout.table_center, layout.T_world_root)
+    codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
+    return mm, layout, codes, branch
+
+
 @pytest.mark.parametrize("precision", list(UR_KERNELS))
 @pytest.mark.parametrize(("task", "seed"), UR_TASKS, ids=["ur5e-demo", "ur5e-conveyor-random"])
 def test_fused_ur_equals_reference_on_a_ur_arm(task, seed, precision):
@@ -175,17 +192,9 @@ def test_fused_ur_equals_reference_on_a_ur_arm(task, seed, precision):
     the fused kernel.
     """
     dtype, recheck = PRECISIONS[precision]
-    model = load_model(load_task(TASKS / task))
-    assert model.robot is not None and model.robot.ik_params.family == "ur"
-    mm = mtypes.map_model(model)
-    layout = mtypes.layout_of(model, dtype)
-    if seed is not None:
-        H = _random_table_point(model, seed)
-        H[2] = np.random.default_rng(seed).uniform(0.0, 0.3)
-        layout = mtypes.Layout(jnp.asarray(H, dtype=dtype), layout.table_center, layout.T_world_root)
+    mm, layout, codes, branch = _ur_reference(task, seed, jnp.dtype(dtype).name)
     fmap = grid.compute_map(mm, layout, N_UR, N_UR, progress=False, recheck=recheck)
     assert UR_KERNELS[precision] in driver.kernels_for(mm).names()
-    codes, branch = ref.reference_map(mm, layout, N_UR, N_UR)
     np.testing.assert_array_equal(fmap.rejected_by, codes)
     np.testing.assert_array_equal(fmap.branch, branch)
     assert {0, mtypes.HAND_OBJECT, mtypes.HAND_TABLE, mtypes.ARM_TABLE} <= set(np.unique(codes).tolist())
