@@ -8,6 +8,7 @@ a chain (or says why it does not apply) and a kernel for ONE pose, batched with 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -129,6 +130,24 @@ def safe_atan2(y, x, default):
 def safe_acos(a):
     a = jnp.clip(a, -1.0, 1.0)
     return jnp.arctan2(safe_sqrt(1.0 - a * a), a)
+
+
+def sampled_candidates(kernel: Callable[..., Any], P: Any, R_root_flange, p_root_flange, samples):
+    """A 7R family's candidates for one pose: ``kernel(P, R, p, s)`` (its branches at one sample s of the
+    free parameter) at each of ``samples`` (n_r,): q (n_branch·n_r, n) rad, valid and margin
+    (n_branch·n_r,); row n_branch·i + branch is sample i."""
+    qs, valid, margin = jax.vmap(kernel, in_axes=(None, None, None, 0))(
+        P, R_root_flange, p_root_flange, samples
+    )
+    return qs.reshape(-1, qs.shape[-1]), valid.reshape(-1), margin.reshape(-1)
+
+
+def with_n_r(P: Any, n_r: int, max_n_r: int, what: str) -> Any:
+    """``P`` with n_r samples per pose of its free parameter, 1 ≤ n_r ≤ max_n_r (`ValueError` naming
+    ``what`` otherwise)."""
+    if not (isinstance(n_r, int) and 1 <= n_r <= max_n_r):
+        raise ValueError(f"n_r = {n_r!r}: {what} must be an integer in 1..{max_n_r}")
+    return dataclasses.replace(P, n_r=n_r)
 
 
 def wrap_to_limits(q, lower, upper):

@@ -44,7 +44,6 @@ losing its crossing with the plane ⟂ n) and every joint's limit slack.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -64,6 +63,8 @@ from regrasp_jax.kinematics.family import (
     safe_acos,
     safe_atan2,
     safe_sqrt,
+    sampled_candidates,
+    with_n_r,
     wrap_to_limits,
 )
 from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
@@ -427,17 +428,12 @@ def panda_candidates(
 ) -> tuple[Float[Array, "m 7"], Bool[Array, " m"], Float[Array, " m"]]:
     """Every branch at each of `q7_samples`' n_r values, for one pose: q (8·n_r, 7) rad, valid (8·n_r,),
     margin (8·n_r,) rad; row 8 i + branch is sample i. Batch over poses with ``vmap`` (n_r static)."""
-    qs, valid, margin = jax.vmap(panda_kernel, in_axes=(None, None, None, 0))(
-        P, R_root_flange, p_root_flange, q7_samples(P, n_r)
-    )
-    return qs.reshape(N_BRANCH * n_r, N_JOINTS), valid.reshape(-1), margin.reshape(-1)
+    return sampled_candidates(panda_kernel, P, R_root_flange, p_root_flange, q7_samples(P, n_r))
 
 
 def with_samples(P: PandaParams, n_r: int) -> PandaParams:
     """``P`` with n_r q7 samples per pose, 1 ≤ n_r ≤ `MAX_N_R` (`ValueError` otherwise)."""
-    if not (isinstance(n_r, int) and 1 <= n_r <= MAX_N_R):
-        raise ValueError(f"n_r = {n_r!r}: the Panda's q7 samples must be an integer in 1..{MAX_N_R}")
-    return dataclasses.replace(P, n_r=n_r)
+    return with_n_r(P, n_r, MAX_N_R, "the Panda's q7 samples")
 
 
 def family_kernel(
