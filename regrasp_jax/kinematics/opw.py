@@ -184,15 +184,15 @@ def derive_opw(chain: Chain) -> tuple[dict[str, Any] | None, str]:
     return p, ""
 
 
-def fit_closed_form(
-    family: str, chain: Chain, lower: np.ndarray, upper: np.ndarray, p: dict[str, Any], model_fk, n: int = 200
-) -> tuple[IKParams | None, str]:
-    """The parameters ``p`` of a closed-form ``family``, measured by FK against the URDF's chain.
+def closed_form_fit(
+    label: str, chain: Chain, lower: np.ndarray, upper: np.ndarray, model_fk, n: int = 200
+) -> tuple[float, int, str]:
+    """How a closed form's model fits a URDF's chain: err, polish steps, and why it is not of the family.
 
-    ``model_fk(q)``: the closed form's root-to-flange pose (4, 4) at URDF joints q (6,) rad. The largest
-    entry of |URDF FK − model FK| over ``n`` random q inside the limits decides: exact (the family as
-    it is), within what rounded URDF numbers explain (the closed form, polished on the chain), or the
-    arm is not of the family.
+    ``model_fk(q)``: the closed form's root-to-flange pose (4, 4) at URDF joints q (n_joints,) rad. err is
+    the largest entry of |URDF FK − model FK| over ``n`` random q inside the limits (m / rotation
+    entries). Exact (≤ `FAMILY_VERIFY_TOL`): 0 steps; within what rounded URDF numbers explain: the
+    closed form polished on the chain, `POLISH_STEPS`; beyond: the ``label`` family's refusal ('' else).
     """
     rng = np.random.default_rng(0)
     err = 0.0
@@ -201,18 +201,32 @@ def fit_closed_form(
         _, T_urdf = chain_fk_numpy(chain, q)
         err = max(err, float(np.abs(T_urdf - model_fk(q)).max()))
     if err <= FAMILY_VERIFY_TOL:
-        return make_params(p, chain, lower, upper, family, float(p["c2"])), ""
-    # six joint frames, each off by up to the detection tolerance, move the flange by up to this
-    near = 6.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
+        return err, 0, ""
+    # each joint frame, off by up to the detection tolerance, moves the flange by up to this
+    near = len(chain.axes) * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
     if err > near:
-        return None, (
-            f"the derived {family.upper()} model misses the URDF FK by {err:.3g} (m / rotation entries), more "
-            f"than the {near:.3g} that rounded numbers explain"
+        return (
+            err,
+            0,
+            (
+                f"the derived {label} model misses the URDF FK by {err:.3g} (m / rotation entries), more "
+                f"than the {near:.3g} that rounded numbers explain"
+            ),
         )
-    # rounded numbers: the ideal arm's closed form, polished on the URDF's own chain
-    return make_params(
-        p, chain, lower, upper, family, float(p["c2"]), model_error=err, polish=POLISH_STEPS
-    ), ""
+    return err, POLISH_STEPS, ""
+
+
+def fit_closed_form(
+    family: str, chain: Chain, lower: np.ndarray, upper: np.ndarray, p: dict[str, Any], model_fk, n: int = 200
+) -> tuple[IKParams | None, str]:
+    """The parameters ``p`` of a 6R closed-form ``family``, measured by FK against the URDF's chain
+    (`closed_form_fit`): the family as it is, polished on the chain, or (None, why not)."""
+    err, polish, why = closed_form_fit(family.upper(), chain, lower, upper, model_fk, n)
+    if why:
+        return None, why
+    if not polish:
+        return make_params(p, chain, lower, upper, family, float(p["c2"])), ""
+    return make_params(p, chain, lower, upper, family, float(p["c2"]), model_error=err, polish=polish), ""
 
 
 def build_opw(chain: Chain, lower: np.ndarray, upper: np.ndarray) -> tuple[IKParams | None, str]:

@@ -67,7 +67,7 @@ from regrasp_jax.kinematics.family import (
     with_n_r,
     wrap_to_limits,
 )
-from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
+from regrasp_jax.kinematics.opw import chain_reach, closed_form_fit, line_meet
 from regrasp_jax.kinematics.ur import axis_rot_numpy
 from regrasp_jax.kinematics.vec3 import (
     angle_about,
@@ -86,7 +86,6 @@ from regrasp_jax.kinematics.vec3 import (
 )
 from regrasp_jax.tolerances import (
     FAMILY_DETECT_REL,
-    FAMILY_VERIFY_TOL,
     IK_SAMPLES,
     IK_SAMPLES_MAX,
     ik_tolerances,
@@ -235,7 +234,7 @@ def build_panda(
 ) -> tuple[PandaParams | None, str]:
     """Panda parameters of a 7-joint chain, verified by FK on ``n`` random q inside the limits; or (None, why).
 
-    As `opw.fit_closed_form`: the largest |chain FK − ideal-arm FK| entry decides between the closed form as
+    As `opw.closed_form_fit`: the largest |chain FK − ideal-arm FK| entry decides between the closed form as
     it is (≤ `FAMILY_VERIFY_TOL`), the closed form polished on the chain (what rounded URDF numbers explain),
     or not of the family.
     """
@@ -243,21 +242,9 @@ def build_panda(
     if p is None:
         return None, f"not a Panda-type arm: {reason}"
     lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
-    rng = np.random.default_rng(0)
-    err = 0.0
-    for _ in range(n):
-        q = rng.uniform(lower, upper)
-        err = max(err, float(np.abs(chain_fk_numpy(chain, q)[1] - panda_fk_numpy(p, q)).max()))
-    polish = 0
-    if err > FAMILY_VERIFY_TOL:
-        # seven joint frames, each off by up to the detection tolerance, move the flange by up to this
-        near = 7.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
-        if err > near:
-            return None, (
-                f"the derived Panda model misses the chain's FK by {err:.3g} (m / rotation entries), more than "
-                f"the {near:.3g} that rounded numbers explain"
-            )
-        polish = POLISH_STEPS
+    err, polish, why = closed_form_fit("Panda", chain, lower, upper, lambda q: panda_fk_numpy(p, q), n)
+    if why:
+        return None, why
     # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
     f = lambda x: jax.device_put(np.asarray(x, dtype=jnp.result_type(float)))  # noqa: E731
     return PandaParams(

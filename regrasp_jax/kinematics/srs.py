@@ -76,7 +76,7 @@ from regrasp_jax.kinematics.family import (
     with_n_r,
     wrap_to_limits,
 )
-from regrasp_jax.kinematics.opw import POLISH_STEPS, chain_reach, line_meet
+from regrasp_jax.kinematics.opw import chain_reach, closed_form_fit, line_meet
 from regrasp_jax.kinematics.ur import axis_rot_numpy
 from regrasp_jax.kinematics.vec3 import (
     angle_about,
@@ -94,7 +94,6 @@ from regrasp_jax.kinematics.vec3 import (
 )
 from regrasp_jax.tolerances import (
     FAMILY_DETECT_REL,
-    FAMILY_VERIFY_TOL,
     IK_SAMPLES,
     IK_SAMPLES_MAX,
     ik_tolerances,
@@ -253,21 +252,9 @@ def build_srs(
     if p is None:
         return None, f"not an SRS arm: {reason}"
     lower, upper = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
-    rng = np.random.default_rng(0)
-    err = 0.0
-    for _ in range(n):
-        q = rng.uniform(lower, upper)
-        err = max(err, float(np.abs(chain_fk_numpy(chain, q)[1] - srs_fk_numpy(p, q)).max()))
-    polish = 0
-    if err > FAMILY_VERIFY_TOL:
-        # seven joint frames, each off by up to the detection tolerance, move the flange by up to this
-        near = 7.0 * FAMILY_DETECT_REL * max(chain_reach(chain), 1.0)
-        if err > near:
-            return None, (
-                f"the derived SRS model misses the chain's FK by {err:.3g} (m / rotation entries), more than "
-                f"the {near:.3g} that rounded numbers explain"
-            )
-        polish = POLISH_STEPS
+    err, polish, why = closed_form_fit("SRS", chain, lower, upper, lambda q: srs_fk_numpy(p, q), n)
+    if why:
+        return None, why
     # put on the device from the host: jnp.asarray(x, dtype) compiles a one-op kernel per process
     f = lambda x: jax.device_put(np.asarray(x, dtype=jnp.result_type(float)))  # noqa: E731
     return SRSParams(
