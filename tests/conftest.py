@@ -15,19 +15,28 @@ import jax
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-# The test process keeps ONE persistent compilation cache of its own for the whole session: the many
-# tests that solve the same example task from scratch (a new model each time, the same programs) load
-# its kernels instead of compiling them again. The CLI called in-process does not move it to each test's
-# cache folder; tests/test_cache.py checks that behaviour in a process of its own.
+# The test session keeps ONE persistent compilation cache for all its processes: the many tests that
+# solve the same example task from scratch (a new model each time, the same programs) load its kernels
+# instead of compiling them again, on every pytest-xdist worker and in the notebooks' kernels
+# (tests/test_notebooks.py). The controlling process makes the folder before it starts the workers,
+# which inherit its environment. The CLI called in-process does not move it to each test's cache
+# folder; the tests that run `regrasp` in processes of their own start without it (tests/commands.py),
+# and tests/test_cache.py checks that behaviour.
 import atexit  # noqa: E402
 import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
 import regrasp_jax.maps.driver as _driver  # noqa: E402
 
-_SESSION_XLA = Path(tempfile.mkdtemp(prefix="regrasp-tests-xla-"))
-atexit.register(shutil.rmtree, _SESSION_XLA, ignore_errors=True)
-_driver.enable_compilation_cache(_SESSION_XLA)
+if "REGRASP_TEST_XLA" not in os.environ:
+    os.environ["REGRASP_TEST_XLA"] = tempfile.mkdtemp(prefix="regrasp-tests-xla-")
+    atexit.register(shutil.rmtree, os.environ["REGRASP_TEST_XLA"], ignore_errors=True)
+SESSION_XLA = Path(os.environ["REGRASP_TEST_XLA"])
+# a size limit turns on JAX's file lock around every read and write of the cache, which processes
+# sharing one folder need (without it a reader may see an entry half written); no entry is evicted
+XLA_CACHE_MAX_BYTES = 1 << 40
+jax.config.update("jax_compilation_cache_max_size", XLA_CACHE_MAX_BYTES)
+_driver.enable_compilation_cache(SESSION_XLA)
 _driver.enable_compilation_cache = lambda folder: folder
 
 

@@ -96,6 +96,8 @@ def test_gradients_match_central_differences_at_random_layouts(obj4, metric_fn, 
         assert np.all(np.isfinite(g))
         np.testing.assert_allclose(g, fd, rtol=0, atol=FD_RTOL * scale + FD_ATOL)
         checked += 1
+        if checked == 3:
+            break  # the fourth layout is a spare, for when one of the first three is at a kink
     assert checked >= 3, "too few smooth random layouts"
 
 

@@ -82,6 +82,8 @@ def test_gradients_of_each_new_parameter_match_central_differences(situated) -> 
         np.testing.assert_allclose(g, fd, rtol=0, atol=FD_RTOL * scale + FD_ATOL)
         moved |= np.abs(g) > FD_ATOL
         checked += 1
+        if moved[:-1].all():
+            break  # the second layout is there for when the first is at a kink or leaves one still
     assert checked >= 1, "no smooth layout"
     # every parameter moves the score, but base_yaw: the UR5e's joint 1 turns ±2π about the base's own
     # vertical, so turning the base there leaves every reach the same (derivative 0, as FD agrees)

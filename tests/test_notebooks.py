@@ -5,9 +5,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import jax
 import jupytext
 import nbclient
 import pytest
+
+from regrasp_jax.maps.driver import XLA_CACHE_MIN_COMPILE_S
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.py"))
 
@@ -17,18 +20,20 @@ def test_there_are_notebooks() -> None:
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path: Path, tmp_path: Path) -> None:
+def test_notebook_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     nb = jupytext.read(path)
-    env_cache = os.environ.get("REGRASP_CACHE_DIR")
-    os.environ["REGRASP_CACHE_DIR"] = env_cache or str(tmp_path / "cache")
-    try:
-        client = nbclient.NotebookClient(
-            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
-        )
-        client.execute()
-    finally:
-        if env_cache is None:
-            os.environ.pop("REGRASP_CACHE_DIR", None)
+    if not os.environ.get("REGRASP_CACHE_DIR"):
+        monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
+    # the kernel (a process of its own, started with this environment) loads the programs the suite's
+    # other processes compiled, from the session's compilation cache (tests/conftest.py), with its lock
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", os.environ["REGRASP_TEST_XLA"])
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_MAX_SIZE", str(jax.config.jax_compilation_cache_max_size))
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(XLA_CACHE_MIN_COMPILE_S))
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+    )
+    client.execute()
     errors = [
         out
         for cell in nb.cells
