@@ -55,7 +55,14 @@ REFERENCE_BYTES_PER_CANDIDATE = 6_000
 PANDA_CHUNK_CELLS = 4096
 
 
-CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call (fixed shape: one compile)
+CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call of an arm of 8 IK candidates (fixed shape: one compile)
+
+
+# (cell, IK candidate) pairs per `cell_verdict` call: an arm of more candidates than 8 gets fewer cells
+# per call (`close_call_batch`). The reference's temporaries grow with the pairs, and past the cache
+# its time per cell does too: the Panda's 128 candidates took 0.7 ms a cell in calls of 16 cells, 1.5-3.4
+# ms in calls of 256 (its 302 close calls of the 36 x 36 demo map, warm, best of 3, float64).
+CLOSE_CALL_PAIRS = CLOSE_CALL_BATCH * 8
 
 
 IN_FLIGHT = 8  # map chunks dispatched ahead of the one being read back (JAX dispatch is asynchronous)
@@ -796,6 +803,7 @@ def compute_rows(
     if close_rows:
         recompute_close_calls(
             close_fn,
+            close_call_batch(mm),
             layout,
             i,
             j,
@@ -976,8 +984,16 @@ def warm_plan_kernels(mm: MapModel, layout: Layout) -> Job:
     return kernels_for(mm).compile_in_background(_plan_kernels_name(dtype), first_calls)
 
 
+def close_call_batch(mm: MapModel) -> int:
+    """Cells per call of `close_call_kernel`: `CLOSE_CALL_BATCH` for an arm of at most 8 IK candidates,
+    `CLOSE_CALL_PAIRS` / K (at least `MIN_BUCKET`) for K more (a Panda's 128: 16)."""
+    robot = mm.model.robot
+    k = 8 if robot is None else robot.ik_candidates
+    return CLOSE_CALL_BATCH if k <= 8 else max(MIN_BUCKET, CLOSE_CALL_PAIRS // k)
+
+
 def close_call_kernel(mm: MapModel, layout: Layout) -> Job:
-    """``maps.reference.cell_verdict`` over ``CLOSE_CALL_BATCH`` cells, compiled in a background thread
+    """``maps.reference.cell_verdict`` over `close_call_batch` cells, compiled in a background thread
     (a `Job` of the executable: ``(i, j, ϑ, φ, layout)`` → code, branch, deciding margin).
 
     Whether a map has close calls is known only once its cells are computed; compiling the margin
@@ -992,7 +1008,7 @@ def close_call_kernel(mm: MapModel, layout: Layout) -> Job:
             lambda a, b, t, p, lay: ref.cell_verdict(m, lay, a, b, t, p), (0, 0, 0, 0, None)
         )(*args),
     )
-    n = CLOSE_CALL_BATCH
+    n = close_call_batch(mm)
     ints = jax.ShapeDtypeStruct((n,), jnp.int32)
     reals = jax.ShapeDtypeStruct((n,), dtype)
     lay = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), layout)
@@ -1013,13 +1029,13 @@ def aot_compile(fn: Any, args: Sequence[Any], dtype: Any) -> Any:
         return fn.lower(*args).compile()
 
 
-def recompute_close_calls(close_fn, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
-    """Codes of close-call cells through ``maps.reference.cell_verdict`` (the margin path), in place."""
+def recompute_close_calls(close_fn, n, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
+    """Codes of close-call cells through ``maps.reference.cell_verdict`` (the margin path), in place
+    (``close_fn``: `close_call_kernel`, over ``n`` cells a call: `close_call_batch`)."""
     if len(rows) == 0:
         return
     dtype = layout.table_point.dtype
     fn = close_fn.result()
-    n = CLOSE_CALL_BATCH
     batches = [(rows[start : start + n], cols[start : start + n]) for start in range(0, len(rows), n)]
 
     def run(batch):

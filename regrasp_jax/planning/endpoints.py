@@ -8,7 +8,7 @@ two bracketing grid samples (the last feasible and the first infeasible one) to 
 map's own predicate evaluated at that φ, and nowhere else: only boundary cells are evaluated.
 
 All endpoints move in lockstep: one round evaluates every unfinished endpoint at once, in calls of one
-fixed-shape jitted kernel (padded to ``PROBE_CHUNK``), never a call per endpoint. The verdict of a probe
+fixed-shape jitted kernel (padded to its batch, `maps.driver.close_call_batch`), never a call per endpoint. The verdict of a probe
 is `maps.reference.cell_codes` == 0 in the map's dtype (the one definition of each constraint, which the
 fused map equals cell for cell, tests/test_fast_kernel.py); the same call returns the cell's deciding
 margin g (min(hand-table, max over branches of min(IK, arm-table, arm-part)); g > 0 exactly where the
@@ -47,6 +47,7 @@ from regrasp_jax.maps.driver import (
     CLOSE_CALL_BATCH,
     Job,
     aot_compile,
+    close_call_batch,
     close_call_kernel,
     grasp_verdicts,
     host,
@@ -58,8 +59,9 @@ from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.planning.intervals import RowIntervals, grid_to_intervals
 from regrasp_jax.tolerances import close_call_band
 
-#: Probes (row, φ) per call of the reference kernel: the driver's close-call batch (one compiled program
-#: serves every map, round and close call).
+#: Probes (row, φ) per call of the reference kernel for an arm of 8 IK candidates: the driver's close-call
+#: batch (one compiled program serves every map, round and close call; `MapRowPredicate.chunk` is the
+#: model's own, `maps.driver.close_call_batch`).
 PROBE_CHUNK = CLOSE_CALL_BATCH
 
 #: Queries per call of the fused verdict kernel (``MapRowPredicate(kernel="fused")``).
@@ -143,7 +145,7 @@ def _shapes(layout: Layout, n: int, *kinds: str) -> list[Any]:
 def compiled(mm: MapModel, layout: Layout, kind: str = "probe") -> Job:
     """The ``kind`` kernel compiled for ``layout``'s dtype in the driver's compile thread (a `Job` of the
     executable; once per model and dtype). "probe": the driver's close-call kernel
-    (``maps.driver.close_call_kernel``: verdict and deciding margin of ``PROBE_CHUNK`` cells; one
+    (``maps.driver.close_call_kernel``: verdict and deciding margin of `MapRowPredicate.chunk` cells; one
     compiled program serves the map's close calls and the probes); "fused": `fused_kernel`."""
     if kind == "probe":
         return close_call_kernel(mm, layout)
@@ -194,6 +196,11 @@ class MapRowPredicate:
         if self.alive is not None:
             self._known[:] = True
             self._alive[:] = np.asarray(self.alive, dtype=bool).reshape(-1)
+
+    @property
+    def chunk(self) -> int:
+        """Probes per call of the reference kernel (`maps.driver.close_call_batch`: fewer for more IK candidates)."""
+        return close_call_batch(self.mm)
 
     def _alive_rows(self, rows: np.ndarray) -> np.ndarray:
         todo = np.unique(rows[~self._known[rows]])
@@ -249,7 +256,7 @@ class MapRowPredicate:
         if q.size == 0:
             return ok, g
         dtype = self.layout.table_point.dtype
-        n = PROBE_CHUNK
+        n = self.chunk
         rp, pp = _pad(rows[q], n), _pad(phi[q], n)
         ii, jj, tt = host(self.i[rp], np.int32), host(self.j[rp], np.int32), host(self.theta[rp], dtype)
         ph = host(pp, dtype)
@@ -271,7 +278,7 @@ class MapRowPredicate:
         """``cell_codes == 0`` through the driver's close-call kernel (its batch shape, its dtype)."""
         dtype = self.layout.table_point.dtype
         fn = close_call_kernel(self.mm, self.layout).result()
-        n = CLOSE_CALL_BATCH
+        n = self.chunk
         rp, pp = _pad(rows, n), _pad(phi, n)
         outs = list(
             run_chunks(
@@ -526,7 +533,15 @@ def _refine_guided(
     rounds = 0
     if vi.size:
         b[vi], wide[vi], rounds = guided_bisection(
-            pred, rr[vi], a_in[vi], a_out[vi], g_in=g[:m][vi], g_out=g[m:][vi], flat=flat[vi], tol=tol
+            pred,
+            rr[vi],
+            a_in[vi],
+            a_out[vi],
+            g_in=g[:m][vi],
+            g_out=g[m:][vi],
+            flat=flat[vi],
+            tol=tol,
+            chunk=pred.chunk,
         )
     k = idx.size
     new_lo, new_hi = lo.copy(), hi.copy()
