@@ -55,7 +55,7 @@ REFERENCE_BYTES_PER_CANDIDATE = 6_000
 PANDA_CHUNK_CELLS = 4096
 
 
-CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call of an arm of 8 IK candidates (fixed shape: one compile)
+CLOSE_CALL_BATCH = 256  # cells per `cell_verdict` call, 8 IK candidates (fixed shape: one compile)
 
 
 # (cell, IK candidate) pairs per `cell_verdict` call: an arm of more candidates than 8 gets fewer cells
