@@ -11,6 +11,7 @@ Kernels are pure functions of arrays; their static tables (`FusedTables`) are bu
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass
 from typing import Any
@@ -337,6 +338,14 @@ class RowScene:
             tuple(p_wr[a] for a in range(3)),
         )
 
+    def at_cells(self, rows, cols) -> RowScene:
+        """The scene of cells (row ``rows[m]``, φ ``cols[m]``) as (m, 1) arrays: what `part_clear` and
+        `table_clear` read, for a packed subset of the block's cells."""
+        out = copy.copy(self)
+        out.Q, out.kq = self.Q[rows], self.kq[rows]
+        out.cphi, out.sphi = self.cphi[0, cols][:, None], self.sphi[0, cols][:, None]
+        return out
+
     def moving_capsules(self, plan):
         """(kind, frame k, end a, end b, (radius, clearance), is a point) of the capsules joints move."""
         for c, entry in enumerate(plan):
@@ -633,7 +642,16 @@ def _status(ok, close: CloseCalls):
     return ok & ~close.flag, ~ok & ~close.flag
 
 
-PANDA_BLOCK_CELLS = 128  # cells a Panda sub-block holds: its candidates' work is skipped where none needs it
+# Cells a Panda sub-block holds: its candidates' IK work is skipped where none needs it, its arm work
+# runs on the cells that need it (`PANDA_ARM_PACK`). 72 x 72 demo map, warm, one process each, same
+# load: 512 and 1024 cells 1.27 and 1.36 s (close calls included); 128 cells, no packing, 2.4 s.
+PANDA_BLOCK_CELLS = 512
+
+
+# Cells of a Panda sub-block whose arm (FK and capsules) runs at once: only those still open that may
+# pass a (sample, variant)'s IK, packed. On the 36 x 36 demo map those are ~6 % of a block's cells, 17 %
+# of the cells a whole one-row block's arm ran on; 16 and 64 were no faster than 32.
+PANDA_ARM_PACK = 32
 
 
 def cells_panda(
@@ -669,9 +687,10 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     Per q7 sample (a scan over the n_r samples, so that no (cells x K) array is made): `panda_trig_sample`
     once, then per elbow and wrist branch `panda_trig_branches` (both shoulders: q4-q6, and the link
     frames from joint 3 on, are theirs in common) and its limit, reach and wrist tests in their (cos,
-    sin) form; only where some cell of the block may pass them, and has no sure candidate yet, FK on
-    the chain's terms and the moving capsules. An elbow branch whose acos argument is outside its
-    `PandaTrig.elbow_args` in every cell is skipped; one outside them for every target is not traced.
+    sin) form; only on the cells of the block that may pass them and have no sure candidate yet,
+    packed `PANDA_ARM_PACK` at a time, FK on the chain's terms and the moving capsules. An elbow
+    branch whose acos argument is outside its `PandaTrig.elbow_args` in every cell is skipped; one
+    outside them for every target is not traced.
     Each test of a candidate is a sure pass, a sure fail or a close call (within the band plus the
     solver's round-off `panda_roundoff` / cond² of its threshold); the cell is a close call only where
     one could change its code or its first feasible candidate.
@@ -711,18 +730,19 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
             out.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
         return out
 
-    def capsule_status(frame, a_l, b_l, t, point, tol):
+    def capsule_status(scene, frame, a_l, b_l, t, point, tol):
         a_w, b_w = place(frame, a_l), place(frame, b_l)
         table, part = CloseCalls(tol), CloseCalls(tol)
         return (
-            _status(sc.table_clear(a_w, b_w, t, point, table), table),
-            _status(sc.part_clear(a_w, b_w, t, point, part, "world"), part),
+            _status(scene.table_clear(a_w, b_w, t, point, table), table),
+            _status(scene.part_clear(a_w, b_w, t, point, part, "world"), part),
         )
 
-    def arm_status(br, tol_m, c7, s7):
-        """Per shoulder: FK beyond round-off (bool), table (sure, fail), part (sure, fail)."""
-        frames = world_frames([*br["trig"][0], (c7, s7)], len(chain.axes))
-        own = [frames[:2], world_frames(br["trig"][1], 2)]
+    def arm_status(scene, cells, trig, tol_m, c7, s7, R_wt, p_wt):
+        """Per shoulder: FK beyond round-off (bool), table (sure, fail), part (sure, fail), on the
+        ``cells``-shaped arrays of ``scene`` (the block's, or a packed subset's)."""
+        frames = world_frames([*trig[0], (c7, s7)], len(chain.axes))
+        own = [frames[:2], world_frames(trig[1], 2)]
         # FK(q) = T holds by construction; a pose error beyond the round-off is a degenerate target (a
         # set of measure zero) that the reference decides
         R_f, p_f = frames[7]
@@ -731,16 +751,49 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
             jnp.maximum, [jnp.abs(R_f[a][c] - R_wt[a][c]) for a in range(3) for c in range(3)]
         )
         fk_odd = ~(jnp.maximum(ep, er) <= 10.0 * tol_m)
-        sure, fail = jnp.ones(shape, bool), jnp.zeros(shape, bool)
+        sure, fail = jnp.ones(cells, bool), jnp.zeros(cells, bool)
         per_sh: list[list[Any]] = [[sure, fail, sure, fail] for _ in range(2)]  # table (sure, fail), part
         for _, k_frame, a_l, b_l, t, point in caps:
             # frames from joint 3 on are both shoulders' (Rot1 Rot2 Rot3 = Q either way)
-            shared = capsule_status(frames[k_frame], a_l, b_l, t, point, tol_m) if k_frame >= 2 else None
+            shared = (
+                capsule_status(scene, frames[k_frame], a_l, b_l, t, point, tol_m) if k_frame >= 2 else None
+            )
             for sh in range(2):
-                ((ty, tn), (py, pn)) = shared or capsule_status(own[sh][k_frame], a_l, b_l, t, point, tol_m)
+                ((ty, tn), (py, pn)) = shared or capsule_status(
+                    scene, own[sh][k_frame], a_l, b_l, t, point, tol_m
+                )
                 ty0, tn0, py0, pn0 = per_sh[sh]
                 per_sh[sh] = [ty0 & ty, tn0 | tn, py0 & py, pn0 | pn]
-        return (fk_odd, *(x for sh in range(2) for x in per_sh[sh]))
+        return tuple(
+            jnp.broadcast_to(x, cells) for x in (fk_odd, *(x for sh in range(2) for x in per_sh[sh]))
+        )
+
+    n_cell = shape[0] * shape[1]
+    pack = min(n_cell, PANDA_ARM_PACK)
+    skipped = (jnp.zeros(shape, bool),) + (jnp.zeros(shape, bool), jnp.ones(shape, bool)) * 4
+
+    def arm_where(may, trig, tol_m, c7, s7):
+        """`arm_status` of the cells ``may`` holds, ``pack`` at a time (a loop: one traced copy); the
+        others get no arm (a sure fail): their verdicts are decided already, or they fail IK for sure."""
+
+        def pick(at, x):
+            return jnp.broadcast_to(x, shape).reshape(-1)[at].reshape(pack, 1)
+
+        def body(state):
+            left, acc = state
+            idx = jnp.nonzero(left, size=pack, fill_value=n_cell)[0]
+            at = jnp.minimum(idx, n_cell - 1)  # the fill's lanes compute some cell; their writes drop
+            scene = sc.at_cells(at // shape[1], at % shape[1])
+            sub = jax.tree.map(functools.partial(pick, at), (trig, tol_m, R_wt, p_wt))
+            out = arm_status(scene, (pack, 1), sub[0], sub[1], c7, s7, sub[2], sub[3])
+            acc = tuple(
+                base.at[idx].set(x.reshape(-1), mode="drop") for base, x in zip(acc, out, strict=True)
+            )
+            return left.at[idx].set(False, mode="drop"), acc
+
+        init = (may.reshape(-1), tuple(x.reshape(-1) for x in skipped))
+        _, acc = jax.lax.while_loop(lambda st: jnp.any(st[0]), body, init)
+        return tuple(x.reshape(shape) for x in acc)
 
     def variant_bits(pre, v, c7, s7, open_):
         """Six uint8 bit fields of variant v = 2 elbow + wrist (bit 2 v + shoulder): IK, IK and table,
@@ -767,8 +820,7 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         # the arm only where a cell still open may pass IK (elsewhere its candidates fail, or do not
         # matter): a block mostly decided, or out of this branch's reach, skips it
         may = open_ & ~(ik[0][1] & ik[1][1])
-        skipped = (jnp.zeros(shape, bool),) + (jnp.zeros(shape, bool), jnp.ones(shape, bool)) * 4
-        arm = jax.lax.cond(jnp.any(may), lambda: arm_status(br, tol_m, c7, s7), lambda: skipped)
+        arm = arm_where(may, br["trig"], tol_m, c7, s7)
         fk_odd = arm[0]
         acc = [zeros8] * 6
         for sh in range(2):
