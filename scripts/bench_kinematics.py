@@ -172,14 +172,17 @@ def bench_maps(res: int, n_reference: int) -> None:
 PANDA_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("panda", "panda_demo.yaml"))
 
 
-def bench_panda(res: int, n_ik: int) -> None:
+def bench_panda(puma_res: int, panda_res: int, reference_res: int, n_ik: int) -> None:
     """The Panda's IK solves/s (`robot.ik`, all K = 8 n_r candidates of a pose) and its whole map against
-    the PUMA 560's, in one run.
+    the PUMA 560's, in one run, per cell.
 
     The map of the demo scene (the paper's Figure 1 scene for each arm) as ``bench_maps`` times it:
     float64 verdicts, the fused tests in float32 with their close calls re-decided in float64, warm,
-    best of 3; and, as the baseline, the Panda through the reference predicate cell by cell (the
-    driver's "reference" per-cell stage, float64, what its maps used before `maps.fused.cells_panda`).
+    best of 3; each arm at a size whose map takes well above timer and dispatch noise (the PUMA's
+    36 x 36 map is ~15 ms, and ~5x slower per cell than its 360 x 360 one): the PUMA at ``puma_res``²,
+    the Panda at ``panda_res``². As the baseline, the Panda through the reference predicate cell by
+    cell (the driver's "reference" per-cell stage, float64, what its maps used before
+    `maps.fused.cells_panda`) at ``reference_res``², warm, once.
     """
     import jax.numpy as jnp
 
@@ -200,31 +203,40 @@ def bench_panda(res: int, n_ik: int) -> None:
         f"\npanda ik (robot.ik, {k} candidates per pose, float64): {n_ik / t:.3g} poses/s, {k * n_ik / t:.3g} candidates/s"
     )
     tasks = Path(__file__).resolve().parent / "tasks"
-    print(f"\nwhole map, {res}x{res}, warm, best of 3 (cells/s over every (class, placement, theta, phi)):")
+    print(
+        f"\nwhole map, warm, best of 3 (cells/s over every (class, placement, theta, phi)); the PUMA at "
+        f"{puma_res}x{puma_res}, the Panda at {panda_res}x{panda_res} (sizes whose maps take well above "
+        f"noise; compared per cell), the reference at {reference_res}x{reference_res}, once:"
+    )
     rates: dict[str, float] = {}
-    for label, file in PANDA_TASKS:
+    runs = [
+        ("puma560 (OPW)", PANDA_TASKS[0][1], puma_res, None),
+        ("panda", PANDA_TASKS[1][1], panda_res, None),
+    ]
+    runs.append(("panda reference (baseline)", PANDA_TASKS[1][1], reference_res, "reference"))
+    for name, file, res, kind in runs:
         model = load_model(load_task(tasks / file))
         mm = mtypes.map_model(model)
         layout = mtypes.layout_of(model, jnp.float64)
-        kinds = [(label, None)] + (
-            [(label + " reference (baseline)", "reference")] if label == "panda" else []
+        own = driver.cells_kind, driver.fast_precision
+        if kind is not None:  # the per-cell reference stage, as before the fused kernel
+            driver.cells_kind = lambda m: "reference"  # type: ignore[assignment]
+            driver.fast_precision = lambda m, d: jnp.dtype(d)  # type: ignore[assignment]
+
+        def run(mm=mm, layout=layout, res=res):
+            return grid.compute_map(mm, layout, res, res, progress=False)
+
+        try:
+            t0 = time.perf_counter()
+            fmap = run()
+            first = time.perf_counter() - t0
+            t = _best_of(run, repeats=1 if kind is not None else 3)
+        finally:
+            driver.cells_kind, driver.fast_precision = own
+        rates[name] = fmap.rejected_by.size / t
+        print(
+            f"  {name:<28}{res:>4}x{res:<4}{t:>8.3f} s {rates[name]:>12.3g} cells/s  (first map {first:.1f} s)"
         )
-        for name, kind in kinds:
-            own = driver.cells_kind, driver.fast_precision
-            if kind is not None:  # the per-cell reference stage, as before the fused kernel
-                driver.cells_kind = lambda m: "reference"  # type: ignore[assignment]
-                driver.fast_precision = lambda m, d: jnp.dtype(d)  # type: ignore[assignment]
-
-            def run(mm=mm, layout=layout):
-                return grid.compute_map(mm, layout, res, res, progress=False)
-
-            try:
-                fmap = run()
-                t = _best_of(run)
-            finally:
-                driver.cells_kind, driver.fast_precision = own
-            rates[name] = fmap.rejected_by.size / t
-            print(f"  {name:<36}{t:>8.3f} s {rates[name]:>12.3g} cells/s")
     opw, fast, slow = rates["puma560 (OPW)"], rates["panda"], rates["panda reference (baseline)"]
     print(
         f"  Panda map / PUMA map time per cell: {opw / fast:.1f}x (goal <= 24x); "
@@ -241,7 +253,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.panda_only:
-        bench_panda(24 if args.quick else 36, 2_000 if args.quick else 10_000)
+        bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 24, 10_000)))
         return
     if args.maps_only:
         bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
@@ -259,7 +271,7 @@ def main() -> None:
     print(f"\n{'case':<34}{'UR analytic /s':>14}{'numeric /s':>14}{'ratio':>10}")
     print(f"{case:<34}{analytic:>14.3g}{fallback:>14.3g}{analytic / fallback:>9.0f}x")
     bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
-    bench_panda(24 if args.quick else 36, 2_000 if args.quick else 10_000)
+    bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 24, 10_000)))
 
 
 if __name__ == "__main__":

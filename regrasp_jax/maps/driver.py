@@ -901,6 +901,20 @@ def fast_precision(mm: MapModel, dtype: Any) -> Any:
     return jnp.dtype(dtype)
 
 
+def plan_precision(mm: MapModel) -> Any:
+    """The precision a plan maps ``mm`` in (`planning.pipeline.prepare`'s default): float64 for an arm of
+    more than 6 joints whose float64 map runs its fast tests in float32 (`fast_precision`: the Panda
+    family's), float32 otherwise.
+
+    Such an arm's close calls are then re-decided by the float64 reference, not the float32 one, at a
+    float32 map's speed: its 128 candidates' margins in float32 err by ~1e-6 m, its plan's float64
+    joint vectors are read from float64 margins.
+    """
+    robot = mm.model.robot
+    wide = robot is not None and robot.n_joints > 6 and fast_precision(mm, jnp.float64) != jnp.float64
+    return np.dtype(np.float64) if wide else np.dtype(np.float32)
+
+
 def layout_as(layout: Layout, dtype: Any) -> Layout:
     """``layout`` with arrays of ``dtype``, converted on the host (no one-op kernels)."""
     # numpy leaves: a kernel takes them as it takes device arrays

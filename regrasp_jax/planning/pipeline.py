@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from regrasp_jax.maps.driver import (
     compute_rows,
     flange_ik,
     in_background,
+    plan_precision,
     warm_plan_kernels,
 )
 from regrasp_jax.maps.grid import (
@@ -82,6 +84,12 @@ def exact_rows_wanted(task: Task) -> list[tuple[int, float]]:
     return out
 
 
+def x64_for(dtype: Any) -> contextlib.AbstractContextManager:
+    """``jax.enable_x64`` for a float64 ``dtype`` (a thread-local setting), else nothing: a float64 map
+    and plan run in float64 where the caller has not turned it on (the command line does not)."""
+    return jax.enable_x64(True) if jnp.dtype(dtype) == jnp.float64 else contextlib.nullcontext()
+
+
 def prepare(
     task: Task,
     *,
@@ -89,7 +97,7 @@ def prepare(
     use_cache: bool = True,
     progress: bool = True,
     object_dir: Path | None = None,
-    dtype: Any = jnp.float32,
+    dtype: Any = None,
     model: Model | None = None,
     refine_phi: bool = True,
     plan_ahead: bool = False,
@@ -99,6 +107,8 @@ def prepare(
 
     ``cache_dir``: where maps are cached (None: nowhere); ``use_cache=False`` recomputes and replaces
     the entry. ``object_dir``: where outputs will name a built-in part's STL (`model.write_part_file`).
+    ``dtype``: the map's precision (None: `maps.driver.plan_precision`, float32 but for a Panda-family
+    arm's float64 by recheck).
     ``model``: the model of an earlier task with the same part, gripper and robot (`model.model_for`):
     a new table point or base is then only the map, the situations and the search; the kernels of
     the model are reused. ``refine_phi``: the search locates the ends of the map's φ intervals to
@@ -115,40 +125,42 @@ def prepare(
     else:
         model = load_model(task, object_dir=object_dir, cache_dir=cache_dir if use_cache else None)
     mm = mtypes.map_model(model)
-    layout = mtypes.layout_of(model, dtype)
-    classes = mm.n_grasp > 0 and mm.n_place > 0
-    wanted = exact_rows_wanted(task)
-    cached = (
-        use_cache
-        and cache_dir is not None
-        and map_entry(mm, layout, task.n_theta, task.n_phi, Path(cache_dir))[0].is_file()
-    )
-    if classes and (wanted or not cached or (refine_phi and plan_ahead)):
-        # the map's and the exact rows' close calls, and the refinement's probes: compiled first
-        close_call_kernel(mm, layout)
-    # The situations do not need the map: on a first run their kernel compiles while the map's does.
-    situations = in_background(lambda: situation_maps(model, mm, task))
-    if plan_ahead and classes:
-        with jax.enable_x64(True):
-            warm_plan_kernels(mm, mtypes.layout_of(model, jnp.float64))
-    if ahead is not None:
-        ahead(model)
-    t1 = time.perf_counter()
-    fmap, from_cache = cached_map(
-        mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
-    )
-    t2 = time.perf_counter()
-    n_place = mm.n_place
-    ii = np.array([c for c, _ in wanted for _ in range(n_place)], dtype=np.int32)
-    jj = np.array([j for _ in wanted for j in range(n_place)], dtype=np.int32)
-    tt = np.array([a for _, a in wanted for _ in range(n_place)], dtype=np.float64)
-    extra = compute_rows(mm, layout, ii, jj, tt, fmap.phi, progress=False)
-    start_sit, goal_sit = situations.result()
-    t3 = time.perf_counter()
-    seconds = {"model": t1 - t0, "map": t2 - t1, "rows_and_situations": t3 - t2}
-    return Prepared(
-        model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds, refine_phi=refine_phi
-    )
+    dtype = plan_precision(mm) if dtype is None else dtype
+    with x64_for(dtype):  # float64 wherever the caller has not turned it on (the command line)
+        layout = mtypes.layout_of(model, dtype)
+        classes = mm.n_grasp > 0 and mm.n_place > 0
+        wanted = exact_rows_wanted(task)
+        cached = (
+            use_cache
+            and cache_dir is not None
+            and map_entry(mm, layout, task.n_theta, task.n_phi, Path(cache_dir))[0].is_file()
+        )
+        if classes and (wanted or not cached or (refine_phi and plan_ahead)):
+            # the map's and the exact rows' close calls, and the refinement's probes: compiled first
+            close_call_kernel(mm, layout)
+        # The situations do not need the map: on a first run their kernel compiles while the map's does.
+        situations = in_background(lambda: situation_maps(model, mm, task))
+        if plan_ahead and classes:
+            with jax.enable_x64(True):
+                warm_plan_kernels(mm, mtypes.layout_of(model, jnp.float64))
+        if ahead is not None:
+            ahead(model)
+        t1 = time.perf_counter()
+        fmap, from_cache = cached_map(
+            mm, layout, task.n_theta, task.n_phi, cache_dir=cache_dir, use_cache=use_cache, progress=progress
+        )
+        t2 = time.perf_counter()
+        n_place = mm.n_place
+        ii = np.array([c for c, _ in wanted for _ in range(n_place)], dtype=np.int32)
+        jj = np.array([j for _ in wanted for j in range(n_place)], dtype=np.int32)
+        tt = np.array([a for _, a in wanted for _ in range(n_place)], dtype=np.float64)
+        extra = compute_rows(mm, layout, ii, jj, tt, fmap.phi, progress=False)
+        start_sit, goal_sit = situations.result()
+        t3 = time.perf_counter()
+        seconds = {"model": t1 - t0, "map": t2 - t1, "rows_and_situations": t3 - t2}
+        return Prepared(
+            model, mm, layout, fmap, from_cache, extra, start_sit, goal_sit, seconds, refine_phi=refine_phi
+        )
 
 
 def situation_maps(model: Model, mm: MapModel, task: Task) -> tuple[SituationMap | None, SituationMap | None]:
@@ -521,9 +533,14 @@ def solve(task: Task | Prepared, **options: Any) -> Solution:
     ``task``: a task (mapped by `prepare`, which takes ``options``) or what `prepare` returned.
     `RegraspInputError` for a 7-joint arm, before anything is computed (its plans are not supported yet).
     """
+    prep = task if isinstance(task, Prepared) else prepare(task, **{"plan_ahead": True, **options})
+    with x64_for(prep.layout.table_point.dtype):
+        return _solve_prepared(prep)
+
+
+def _solve_prepared(prep: Prepared) -> Solution:
     from regrasp_jax.planning.search import search
 
-    prep = task if isinstance(task, Prepared) else prepare(task, **{"plan_ahead": True, **options})
     t0 = time.perf_counter()
     if prep.model.grasps.n_grasp == 0 or prep.model.placements.n_place == 0:
         from regrasp_jax.planning.plan import Plan, verify_plan
