@@ -253,7 +253,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.panda_only:
-        bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 24, 10_000)))
+        bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 36, 10_000)))
         return
     if args.maps_only:
         bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
@@ -271,7 +271,7 @@ def main() -> None:
     print(f"\n{'case':<34}{'UR analytic /s':>14}{'numeric /s':>14}{'ratio':>10}")
     print(f"{case:<34}{analytic:>14.3g}{fallback:>14.3g}{analytic / fallback:>9.0f}x")
     bench_maps(72 if args.quick else 360, 12 if args.quick else 24)
-    bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 24, 10_000)))
+    bench_panda(*((72, 24, 12, 2_000) if args.quick else (360, 72, 36, 10_000)))
 
 
 if __name__ == "__main__":
