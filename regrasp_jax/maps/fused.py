@@ -997,10 +997,14 @@ def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
     """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs
     (``kinematics.ur.ur_trig_variant``), in the layout's precision.
 
-    Over the block, a loop over the 2 shoulder branches (θ1, the capsules on joint 1's link) and,
-    inside it, over the 2 wrist branches (θ5, θ6, θ234), each with both elbows (θ2, θ3, θ4) and their
-    links' capsules. Its close calls are those of a float64 reference as well as of one in the layout's
-    own precision: in float32 the driver re-decides them in float64 (`maps.driver.fast_precision`).
+    Over the block, a loop over the 4 (wrist, shoulder) variants in the branch order (θ1 and the
+    capsules on joint 1's link, θ5, θ6, θ234), each with elbow 0 then elbow 1 (θ2, θ3, θ4 and their
+    links' capsules). A cell is done at its first branch that is feasible for sure (not a close call),
+    or at a close call: no later branch can change its code or its first feasible branch, so only
+    the branches up to it flag it, and a block whose cells are all done skips the rest (on the demo
+    map 85% of the cells are feasible at branch 0). Its close calls are those of a float64 reference
+    as well as of one in the layout's own precision: in float32 the driver re-decides them in float64
+    (`maps.driver.fast_precision`).
 
     Why the close calls make the map equal the reference's (tests/test_fast_kernel.py):
 
@@ -1050,55 +1054,88 @@ def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
                 part = and_(part, sc.part_clear(a_w, b_w, t, point, close, "world"))
         return arm, part
 
-    def shoulder(sh):
+    fixed, fixed_part, fixed_flag = sc.fixed_capsules(plan, band)
+
+    def merge(carry, b, bits):
+        """Branch b's verdicts (``bits``: bit 0 IK, 1 and clear of the table, 2 feasible, 3 a close
+        call) into the cells still open (no sure feasible branch yet, no close call)."""
+        found, best, close_, any_ik, any_table = carry
+        open_ = ~found & ~close_
+        flag = (bits & 8) > 0
+        close_ = close_ | (open_ & flag)
+        sure = open_ & ((bits & 12) == 4)
+        best = jnp.where(sure, b.astype(jnp.int8), best)
+        return found | sure, best, close_, any_ik | ((bits & 1) > 0), any_table | ((bits & 2) > 0)
+
+    def variant(v, carry):
+        """Branches 4·wrist + 2·shoulder + elbow of variant v = 2·wrist + shoulder, elbow 0 then 1."""
+        sh, wr = v & 1, v >> 1
         sigma = 1.0 - 2.0 * sh.astype(dtype)
+        w = 1.0 - 2.0 * wr.astype(dtype)
         cl = Slacks(band)
         S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
         close0 = CloseCalls(band)
-        f0 = step(sc.world, 0, S["c1"], S["s1"])
-        f0 = _barrier(f0)
+        f0 = _barrier(step(sc.world, 0, S["c1"], S["s1"]))
         arm0, part0 = clear(f0, 0, close0)
+        res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
+        # the angles once: without the barrier XLA copies the IK into every fusion of the capsule tests
+        # that reads an angle
+        ang = _barrier([list(res["trig"][el][1:]) for el in range(2)])
 
-        def wrist(wr):
-            w = 1.0 - 2.0 * wr.astype(dtype)
-            res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
-            # the angles once: without the barrier XLA copies the IK into every fusion of the capsule
-            # tests that reads an angle
-            ang = _barrier([list(res["trig"][el][1:]) for el in range(2)])
-            bits = jnp.zeros(shape, dtype=jnp.uint8)
-            for el in range(2):
-                trig = [None, *ang[el]]
-                close = CloseCalls(band)
-                close.flag = close0.flag
-                fr, arm, part = f0, arm0, part0
-                for kk in range(1, last + 1):
-                    fr = step(fr, kk, *trig[kk])
-                    fr = _barrier(fr)  # each frame once: its terms feed the next frame and the capsules
-                    a, p_ = clear(fr, kk, close)
-                    arm, part = and_(arm, a), and_(part, p_)
-                ok = jnp.broadcast_to(res["valid"][el], shape)
-                arm_ok = and_(ok, arm)
-                flag = res["undecided"][el]
-                if close.flag is not False:
-                    flag = close.flag & ok if flag is False else flag | (close.flag & ok)
-                # bit el: elbow el feasible; bit 2: some IK branch; bit 3: a close call; bit 4 + el:
-                # elbow el clear of the table (the part aside)
-                bits = (
-                    bits
-                    | (jnp.broadcast_to(and_(arm_ok, part), shape).astype(jnp.uint8) << el)
-                    | (ok.astype(jnp.uint8) << 2)
-                    | (jnp.broadcast_to(arm_ok, shape).astype(jnp.uint8) << (4 + el))
-                )
-                if flag is not False:
-                    bits = bits | (jnp.broadcast_to(flag, shape).astype(jnp.uint8) << 3)
+        def elbow_bits(el: int):
+            trig = [None, *ang[el]]
+            close = CloseCalls(band)
+            close.flag = close0.flag
+            fr, arm, part = f0, arm0, part0
+            for kk in range(1, last + 1):
+                fr = step(fr, kk, *trig[kk])
+                fr = _barrier(fr)  # each frame once: its terms feed the next frame and the capsules
+                a, p_ = clear(fr, kk, close)
+                arm, part = and_(arm, a), and_(part, p_)
+            ok = jnp.broadcast_to(res["valid"][el], shape)
+            arm_ok = and_(ok, arm)
+            flag = res["undecided"][el]
+            if close.flag is not False:  # the capsules' close calls matter where IK passes
+                flag = close.flag & ok if flag is False else flag | (close.flag & ok)
+            bits = (
+                ok.astype(jnp.uint8)
+                | (jnp.broadcast_to(arm_ok, shape).astype(jnp.uint8) << 1)
+                | (jnp.broadcast_to(and_(arm_ok, part), shape).astype(jnp.uint8) << 2)
+            )
+            if flag is not False:
+                bits = bits | (jnp.broadcast_to(flag, shape).astype(jnp.uint8) << 3)
             return bits
 
-        return jax.lax.map(wrist, jnp.arange(2, dtype=jnp.int32))  # (2, R, Φ) by wrist
+        def elbow(el: int, carry):
+            # one uint8 per cell out of a conditional (its result is a buffer): fused into the merge,
+            # each of the merge's outputs would recompute the branch's tests in a fusion of its own
+            bits = jax.lax.cond(
+                jnp.any(still_open(carry)), lambda: elbow_bits(el), lambda: jnp.zeros(shape, jnp.uint8)
+            )
+            return merge(carry, 4 * wr + 2 * sh + el, bits)
 
-    per_variant = jax.lax.map(shoulder, jnp.arange(2, dtype=jnp.int32))  # (2, 2, R, Φ)
-    per_variant = per_variant.reshape((4, *shape))  # 2·shoulder + wrist
-    fixed, fixed_part, flag = sc.fixed_capsules(plan, band)
-    # branch 4·wrist + 2·shoulder + elbow: variant 2·shoulder + wrist, bit of its elbow
-    return cell_codes_of(
-        lambda b: (2 * ((b >> 1) & 1) + (b >> 2), 1 << (b & 1)), 8, 48, per_variant, fixed, fixed_part, flag
+        return elbow(1, elbow(0, carry))
+
+    def still_open(carry):
+        found, _, close_, _, _ = carry
+        return ~found & ~close_
+
+    def body(carry, v):
+        # a block whose cells all have a sure feasible branch or a close call skips the branches after
+        return jax.lax.cond(jnp.any(still_open(carry)), lambda c: variant(v, c), lambda c: c, carry), None
+
+    no = jnp.zeros(shape, bool)
+    flag0 = no if fixed_flag is False else jnp.broadcast_to(fixed_flag, shape)
+    init = (no, jnp.full(shape, -1, jnp.int8), flag0, no, no)
+    # variants in the branch order (wrist major): the first feasible branch ends a cell's work
+    (found, best, flag, any_ik, any_table), _ = jax.lax.scan(body, init, jnp.arange(4, dtype=jnp.int32))
+    code = jnp.where(
+        ~any_ik,
+        jnp.uint8(IK),
+        jnp.where(
+            ~(any_table & fixed),
+            jnp.uint8(ARM_TABLE),
+            jnp.where(~(found & fixed & fixed_part), jnp.uint8(ARM_PART), jnp.uint8(0)),
+        ),
     )
+    return code, jnp.where(code == 0, best, jnp.int8(-1)), flag
