@@ -967,33 +967,54 @@ def _barrier(tree):
     return jax.tree.unflatten(treedef, leaves)
 
 
-# Cells per block of `cells_ur`'s loop: a block's temporaries (a few hundred arrays of it) stay in the
-# core's cache. Measured on the demo map's kernel (256 rows x 360, float32): 0.73 µs per cell at 1024,
-# 1.9 at 4096, 2.3 without blocks.
+# Cells per block of `cells_ur`'s second pass: a block's temporaries (a few hundred arrays of it) stay
+# in the core's cache, and a block of cells all done skips its later branches; smaller blocks pay more
+# per block for the kernels XLA:CPU launches (measured: 360 cells per block 1.3x the time of 720).
 UR_BLOCK_CELLS = 1024
 
 
 def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
-    """`cells` for a UR arm: `ur_cells_block` over blocks of ``UR_BLOCK_CELLS`` cells (whole rows).
+    """`cells` for a UR arm, in two passes of `ur_cells_block`.
 
-    Codes (n_row, n_phi) uint8, first feasible branch int8 and close calls (bool), as `cells`.
+    First branch 0 over all rows at once (on the demo map it is the first feasible branch of 85% of
+    the cells); then the rows where some cell is left open (neither feasible at it for sure nor a
+    close call) again, all branches, over blocks of ``UR_BLOCK_CELLS`` cells, the open rows gathered
+    first so that the loop runs over their blocks only. Codes (n_row, n_phi) uint8, first feasible
+    branch int8 and close calls (bool), as `cells`.
     """
     n_row, n_phi = i.shape[0], phi_cos.shape[0]
+    code0, branch0, flag0, open0 = ur_cells_block(
+        mm, tables, layout, i, j, theta, phi_cos, phi_sin, first_only=True
+    )
+    row_open = jnp.any(open0, axis=1)
     B = max(1, min(n_row, UR_BLOCK_CELLS // max(n_phi, 1)))
     nb = -(-n_row // B)
     pad = nb * B - n_row
+    order = jnp.argsort(~row_open, stable=True)  # the open rows first
     ext = lambda x: jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)]) if pad else x  # noqa: E731
-    ib, jb, tb = (ext(x).reshape((nb, B)) for x in (i, j, theta))
+    ib, jb, tb = (ext(x[order]) for x in (i, j, theta))
+    n_blocks = (jnp.sum(row_open, dtype=jnp.int32) + (B - 1)) // B
 
-    def block(args):
-        a, b, t = args
-        return ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
+    def block(k, acc):
+        rows = [jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb)]
+        out = ur_cells_block(mm, tables, layout, *rows, phi_cos, phi_sin)
+        return tuple(
+            jax.lax.dynamic_update_slice_in_dim(a, x, k * B, axis=0) for a, x in zip(acc, out, strict=True)
+        )
 
-    code, branch, flag = jax.lax.map(block, (ib, jb, tb))
-    return tuple(x.reshape((nb * B, n_phi))[:n_row] for x in (code, branch, flag))
+    shape = (nb * B, n_phi)
+    init = (jnp.zeros(shape, jnp.uint8), jnp.zeros(shape, jnp.int8), jnp.zeros(shape, bool))
+    code, branch, flag = jax.lax.fori_loop(0, n_blocks, block, init)
+    where = jnp.argsort(order)  # row r's place among the gathered rows
+    return tuple(
+        jnp.where(row_open[:, None], x[where], x0)
+        for x, x0 in zip((code, branch, flag), (code0, branch0, flag0), strict=True)
+    )
 
 
-def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
+def ur_cells_block(
+    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, first_only: bool = False
+):
     """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs
     (``kinematics.ur.ur_trig_variant``), in the layout's precision.
 
@@ -1114,7 +1135,8 @@ def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
             )
             return merge(carry, 4 * wr + 2 * sh + el, bits)
 
-        return elbow(1, elbow(0, carry))
+        carry = elbow(0, carry)
+        return carry if first_only else elbow(1, carry)
 
     def still_open(carry):
         found, _, close_, _, _ = carry
@@ -1127,8 +1149,11 @@ def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
     no = jnp.zeros(shape, bool)
     flag0 = no if fixed_flag is False else jnp.broadcast_to(fixed_flag, shape)
     init = (no, jnp.full(shape, -1, jnp.int8), flag0, no, no)
-    # variants in the branch order (wrist major): the first feasible branch ends a cell's work
-    (found, best, flag, any_ik, any_table), _ = jax.lax.scan(body, init, jnp.arange(4, dtype=jnp.int32))
+    if first_only:
+        carry = variant(jnp.int32(0), init)
+    else:  # variants in the branch order (wrist major): the first feasible branch ends a cell's work
+        carry, _ = jax.lax.scan(body, init, jnp.arange(4, dtype=jnp.int32))
+    found, best, flag, any_ik, any_table = carry
     code = jnp.where(
         ~any_ik,
         jnp.uint8(IK),
@@ -1138,4 +1163,7 @@ def ur_cells_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, thet
             jnp.where(~(found & fixed & fixed_part), jnp.uint8(ARM_PART), jnp.uint8(0)),
         ),
     )
-    return code, jnp.where(code == 0, best, jnp.int8(-1)), flag
+    branch = jnp.where(code == 0, best, jnp.int8(-1))
+    if first_only:
+        return code, branch, flag, still_open(carry)
+    return code, branch, flag
