@@ -996,8 +996,8 @@ def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi
     n_blocks = (jnp.sum(row_open, dtype=jnp.int32) + (B - 1)) // B
 
     def block(k, acc):
-        rows = [jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb)]
-        out = ur_cells_block(mm, tables, layout, *rows, phi_cos, phi_sin)
+        a, b, t = (jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb))
+        out = ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
         return tuple(
             jax.lax.dynamic_update_slice_in_dim(a, x, k * B, axis=0) for a, x in zip(acc, out, strict=True)
         )
@@ -1013,7 +1013,16 @@ def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi
 
 
 def ur_cells_block(
-    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, first_only: bool = False
+    mm: MapModel,
+    tables: FusedTables,
+    layout: Layout,
+    i,
+    j,
+    theta,
+    phi_cos,
+    phi_sin,
+    *,
+    first_only: bool = False,
 ):
     """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs
     (``kinematics.ur.ur_trig_variant``), in the layout's precision.
