@@ -969,7 +969,7 @@ def _barrier(tree):
 
 # Cells per block of `cells_ur`'s second pass: a block's temporaries (a few hundred arrays of it) stay
 # in the core's cache, and a block of cells all done skips its later branches; smaller blocks pay more
-# per block for the kernels XLA:CPU launches (measured: 360 cells per block 1.3x the time of 720).
+# per block for the kernels XLA:CPU launches (measured: 360 cells per block 1.2x the time of 720).
 UR_BLOCK_CELLS = 1024
 
 
