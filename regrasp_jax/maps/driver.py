@@ -736,8 +736,6 @@ def compute_rows(
     row_codes, status = row_stage(mm, fast_layout, i, j, theta, decide) if stage is None else stage
     codes[:] = row_codes[:, None]
     alive = row_codes == 0
-    c_phi = host(np.cos(phi), dtype)
-    s_phi = host(np.sin(phi), dtype)
     # IK and arm for every open row; the hand against the table per cell on the rows the row test left
     # undecided, by a kernel of its own (compiled only for a map that has such rows)
     todo = [
@@ -784,17 +782,21 @@ def compute_rows(
         lambda m, a, b, t, lay, c, s: fused.hand_table_verdicts(m, lay, a, b, t, c, s),
     )
     cell_fn = cells_kernel(mm, decide if rechecked else None)
+    # the Panda's kernel takes the map's precision and computes its candidates in the fast one
+    # (`fused.cells_panda`); the others take the fast precision
+    exact_inputs = rechecked and kind == "panda"
     for idx, hand in todo:  # the IK codes of the rows first: the hand-table cells amend them
         fn = hand_fn if hand else cell_fn
+        real, lay = (decide, layout) if exact_inputs and not hand else (dtype, fast_layout)
 
-        def run(sel, fn=fn):
+        def run(sel, fn=fn, real=real, lay=lay):
             padded = np.concatenate([sel, np.repeat(sel[:1], chunk - len(sel))])  # fixed shape: one compile
             args = [
                 jax.device_put(host(i[padded], np.int32), rows_sharding),
                 jax.device_put(host(j[padded], np.int32), rows_sharding),
-                jax.device_put(host(theta[padded], dtype), rows_sharding),
+                jax.device_put(host(theta[padded], real), rows_sharding),
             ]
-            return fn(*args, fast_layout, c_phi, s_phi)
+            return fn(*args, lay, host(np.cos(phi), real), host(np.sin(phi), real))
 
         chunks = [idx[start : start + chunk] for start in range(0, len(idx), chunk)]
         for sel, out in zip(chunks, run_chunks(run, chunks), strict=True):
@@ -852,7 +854,8 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
     an elementwise solver, the fused kernel by branch; for any other arm, the reference predicate per cell (`maps.reference.cell_codes`,
     exact and slower), never a kernel that assumes a closed form it lacks.
     ``decide``: the precision whose verdicts the fused kernel's close calls protect (default: the
-    layout's own).
+    layout's own); the Panda's kernel then takes its inputs in ``decide`` and computes its candidates'
+    tests in `fast_precision` (`fused.cells_panda`), the others take them in `fast_precision`.
     """
     kc = kernels_for(mm)
     tables = kc.tables
@@ -866,10 +869,11 @@ def cells_kernel(mm: MapModel, decide: Any = None) -> Callable[..., Any]:
         name = "cells_ur" if decide is None else f"cells_ur_for_{jnp.dtype(decide).name}"
         return kc.jitted(name, lambda m, a, b, t, lay, c, s: fused.cells_ur(m, tables, lay, a, b, t, c, s))
     if kind == "panda":
+        fast = None if decide is None else fast_precision(mm, decide)
         name = "cells_panda" if decide is None else f"cells_panda_for_{jnp.dtype(decide).name}"
         return kc.jitted(
             name,
-            lambda m, a, b, t, lay, c, s: fused.cells_panda(m, tables, lay, a, b, t, c, s, decide=decide),
+            lambda m, a, b, t, lay, c, s: fused.cells_panda(m, tables, lay, a, b, t, c, s, fast=fast),
         )
     if kind == "by_branch":
         return kc.jitted(

@@ -214,8 +214,6 @@ def capsule_plan(robot) -> list[tuple[str, Any, Any]]:
     the wrist axes that no wrist joint moves (in the flange frame, the same for every branch);
     ``("wrist", k, (a, b))``: anything else, per branch.
     """
-    chain = robot.chain
-    T_last = np.asarray(chain.T_last_flange)
     out: list[tuple[str, Any, Any]] = []
     for c in range(robot.n_capsule):
         k = int(robot.capsule_frame[c])
@@ -226,33 +224,59 @@ def capsule_plan(robot) -> list[tuple[str, Any, Any]]:
         if k <= 2:
             out.append(("arm", k, ends))
             continue
-        moved = []
-        for point in ends:
-            p: Any = point.copy()
-            for m in range(k + 1, len(chain.axes)):  # into the frame after joint m, if it leaves it in place
-                T = np.asarray(chain.T_prev_joint[m])
-                u = T[:3, :3].T @ (p - T[:3, 3])
-                if np.linalg.norm(np.cross(u, np.asarray(chain.axes[m]))) > 1e-12:
-                    p = None
-                    break
-                p = u
-            if p is None:
-                break
-            moved.append(T_last[:3, :3].T @ (p - T_last[:3, 3]))  # in the flange frame
-        if len(moved) == 2:
+        moved = [_in_flange(robot.chain, k, point) for point in ends]
+        if moved[0] is not None and moved[1] is not None:
             out.append(("flange", moved[0], moved[1]))
         else:
             out.append(("wrist", k, ends))
     return out
 
 
-def segment_clear(a, b, center, half, t, close=None):
+def _in_flange(chain, k: int, point: np.ndarray) -> np.ndarray | None:
+    """A point of the frame after joint k in the flange frame, if the joints after k leave it in place
+    (it lies on each of their axes), else None."""
+    p: Any = point.copy()
+    for m in range(k + 1, len(chain.axes)):  # into the frame after joint m, if it leaves it in place
+        T = np.asarray(chain.T_prev_joint[m])
+        u = T[:3, :3].T @ (p - T[:3, 3])
+        if np.linalg.norm(np.cross(u, np.asarray(chain.axes[m]))) > 1e-12:
+            return None
+        p = u
+    T_last = np.asarray(chain.T_last_flange)
+    return T_last[:3, :3].T @ (p - T_last[:3, 3])
+
+
+def capsule_anchors(robot, plan) -> tuple[tuple[int, np.ndarray] | None, ...]:
+    """Per capsule, the end of a ``"wrist"`` capsule that no wrist joint moves: (0 for a, 1 for b, its
+    point in the flange frame), or None (the first such end; none for the other kinds).
+
+    Such an end's place is the same for every candidate (T_world_flange times a constant), e.g. the
+    Panda's link-6 capsule's end on the q7 axis, shared with the flange's capsule.
+    """
+    out: list[tuple[int, np.ndarray] | None] = []
+    for entry in plan:
+        anchor = None
+        if entry[0] == "wrist" and not np.allclose(*entry[2]):
+            for e, point in enumerate(entry[2]):
+                moved = _in_flange(robot.chain, entry[1], point)
+                if moved is not None:
+                    anchor = (e, moved)
+                    break
+        out.append(anchor)
+    return tuple(out)
+
+
+def segment_clear(a, b, center, half, t, close=None, anchor=None):
     """Segment ab (3 arrays each) farther than t = (radius, clearance) from an axis-aligned box along some SAT axis (bool).
 
     The verdict of ``segment_aabb_separation(a, b, center, half) > t`` without square roots: a cross
     axis c = h × e_k separates by more than t iff |c·m| − |c|·half > 0 and its square exceeds t²|c|².
     A close call (``close``) is a verdict round-off could turn: some axis within the band of its
     threshold and none clear of it by more than the band (one such axis decides the verdict alone).
+    ``anchor``: b's own face-axis verdicts, decided elsewhere (`anchor_faces`: per axis k, b beyond t
+    from the box, b on its positive side; bool arrays); a face axis then separates iff a and b are on
+    one side and each is beyond t (|m_k| − |h_k| is the nearer end's distance), and only a's test
+    can be a close call.
     """
     band = None if close is None else close.band
     m = [0.5 * (a[k] + b[k]) - center[k] for k in range(3)]
@@ -263,10 +287,21 @@ def segment_clear(a, b, center, half, t, close=None):
     sure: Any = False
     r, clr = t
     for k in range(3):  # the same operations, in the same order, as the margin path (round-off ties)
-        g = ((jnp.abs(m[k]) - ah[k] - half[k]) - r) - clr
-        clear = g > 0 if clear is None else clear | (g > 0)
+        by_b: Any = None
+        if anchor is None:
+            g = ((jnp.abs(m[k]) - ah[k] - half[k]) - r) - clr
+            ok = g > 0
+        else:
+            da = a[k] - center[k]
+            g = ((jnp.abs(da) - half[k]) - r) - clr
+            by_b = anchor[k] & ((da > 0) == anchor[3 + k])  # b beyond t, a on its side
+            ok = by_b & (g > 0)
+        clear = ok if clear is None else clear | ok
         if band is not None:
-            near, sure = near | (jnp.abs(g) < band), sure | (g > band)
+            g_near, g_sure = jnp.abs(g) < band, g > band
+            if by_b is not None:  # b's part decided: a's alone can be a close call
+                g_near, g_sure = by_b & g_near, by_b & g_sure
+            near, sure = near | g_near, sure | g_sure
     tt = r + clr
     hh = h[0] * h[0] + h[1] * h[1] + h[2] * h[2]
     floor = (PARALLEL_EDGE_EPS**2) * jnp.maximum(hh, 1e-30)
@@ -337,6 +372,9 @@ class RowScene:
             tuple(tuple(R_wr[a, b] for b in range(3)) for a in range(3)),
             tuple(p_wr[a] for a in range(3)),
         )
+        # per capsule with an end fixed in the flange frame: that end's `anchor_faces` (set by a kernel
+        # that decides them apart from the candidates)
+        self.anchors: dict[int, Any] = {}
 
     def at_cells(self, rows, cols) -> RowScene:
         """The scene of cells (row ``rows[m]``, φ ``cols[m]``) as (m, 1) arrays: what `part_clear` and
@@ -344,7 +382,28 @@ class RowScene:
         out = copy.copy(self)
         out.Q, out.kq = self.Q[rows], self.kq[rows]
         out.cphi, out.sphi = self.cphi[0, cols][:, None], self.sphi[0, cols][:, None]
+        out.anchors = {c: x[rows, cols][:, None] for c, x in self.anchors.items()}
         return out
+
+    def anchor_faces(self, v, t):
+        """Per cell, the face-axis tests of a point fixed in the flange frame (``v``, m), as `segment_clear`
+        reads an anchored end: (R, Φ, 12) bool, per axis against the table beyond t = (radius,
+        clearance), per axis on the table's positive side, then the same two against the part's box."""
+        M, H, cphi, sphi = self.M, self.H, self.cphi, self.sphi
+        m = M[:, :, :3] @ jnp.asarray(v, dtype=self.dtype) + M[:, :, 3]  # (R, 3) in the rest frame
+        x0, x1, x2 = m[:, 0, None], m[:, 1, None], m[:, 2, None]
+        world = [cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]]
+        r, clr = t
+        out = []
+        for p, center, half in (
+            (world, self.center, self.half),
+            (self.rest_to_box([x0, x1, x2]), (0.0, 0.0, 0.0), self.part_half),
+        ):
+            d = [p[k] - center[k] for k in range(3)]
+            out += [((jnp.abs(d[k]) - half[k]) - r) - clr > 0 for k in range(3)]
+            out += [d[k] > 0 for k in range(3)]
+        shape = (M.shape[0], cphi.shape[1])
+        return jnp.stack([jnp.broadcast_to(x, shape) for x in out], axis=-1)
 
     def moving_capsules(self, plan):
         """(kind, frame k, end a, end b, (radius, clearance), is a point) of the capsules joints move."""
@@ -362,19 +421,21 @@ class RowScene:
         d0, d1, d2 = w[0] - H[0], w[1] - H[1], w[2] - H[2]
         return self.rest_to_box([cphi * d0 + sphi * d1, cphi * d1 - sphi * d0, d2])
 
-    def part_clear(self, a, b, t, point: bool, close, frame: str):
-        """Segment ab (world or rest frame terms) clear of the part's box by t = (radius, clearance)."""
+    def part_clear(self, a, b, t, point: bool, close, frame: str, anchor=None):
+        """Segment ab (world or rest frame terms) clear of the part's box by t = (radius, clearance);
+        ``anchor``: b's `anchor_faces` (its last 6), as `segment_clear` reads them."""
         to_box = self.world_to_box if frame == "world" else self.rest_to_box
         la, lb = to_box(a), to_box(b)
         if point:
             return point_clear(la, (0.0, 0.0, 0.0), self.part_half, t, close)
-        return segment_clear(la, lb, (0.0, 0.0, 0.0), self.part_half, t, close)
+        return segment_clear(la, lb, (0.0, 0.0, 0.0), self.part_half, t, close, anchor)
 
-    def table_clear(self, a, b, t, point: bool, close):
-        """Segment ab (world terms) clear of the table box by t = (radius, clearance)."""
+    def table_clear(self, a, b, t, point: bool, close, anchor=None):
+        """Segment ab (world terms) clear of the table box by t = (radius, clearance); ``anchor``: b's
+        `anchor_faces` (its first 6)."""
         if point:
             return point_clear(a, self.center, self.half, t, close)
-        return segment_clear(a, b, self.center, self.half, t, close)
+        return segment_clear(a, b, self.center, self.half, t, close, anchor)
 
     def base_tool(self, R_root_base, p_root_base, R_tool_flange, p_tool_flange):
         """The IK base-frame tool pose per cell, (R, p) terms of (R, Φ) arrays: cos φ·P_c + sin φ·P_s + P_0.
@@ -406,9 +467,27 @@ class RowScene:
 
     def fixed_capsules(self, plan, band: float):
         """Capsules no branch moves (root-fixed, or on the wrist axes): clear of the table, of the part, close."""
+        close = CloseCalls(band)
+        fixed, fixed_part = self.fixed_tests(plan, close, close)
+        return fixed, fixed_part, close.flag
+
+    def fixed_status(self, plan, band: float | None):
+        """The IK-independent capsules' (table sure, table fail, part sure, part fail) per cell (bool).
+
+        ``band``: their close calls' (neither sure nor fail); None: none, each verdict final (in a
+        float64 scene its round-off, ~1e-15 m, is the float64 reference's own).
+        """
+        table, part = CloseCalls(band), CloseCalls(band)
+        clear_table, clear_part = (jnp.asarray(x) for x in self.fixed_tests(plan, table, part))
+        shape = (self.M.shape[0], self.cphi.shape[1])
+        return tuple(
+            jnp.broadcast_to(x, shape) for x in (*_status(clear_table, table), *_status(clear_part, part))
+        )
+
+    def fixed_tests(self, plan, close_table: CloseCalls, close_part: CloseCalls):
+        """The verdicts (table, part) of the capsules no branch moves, their close calls collected."""
         dtype, M, H, cphi, sphi = self.dtype, self.M, self.H, self.cphi, self.sphi
         R_wr, p_wr = self.R_wr, self.p_wr
-        close = CloseCalls(band)
         fixed: Any = True
         fixed_part: Any = True
         for c, entry in enumerate(plan):
@@ -419,10 +498,10 @@ class RowScene:
                 point = bool(np.allclose(a_l, b_l))
                 a = [R_wr[r] @ jnp.asarray(a_l, dtype=dtype) + p_wr[r] for r in range(3)]
                 b = [R_wr[r] @ jnp.asarray(b_l, dtype=dtype) + p_wr[r] for r in range(3)]
-                fixed = fixed & self.table_clear(a, b, t, point, close)
+                fixed = fixed & self.table_clear(a, b, t, point, close_table)
                 a_c = [jnp.broadcast_to(x, (1, 1)) for x in a]
                 b_c = [jnp.broadcast_to(x, (1, 1)) for x in b]
-                fixed_part = fixed_part & self.part_clear(a_c, b_c, t, point, close, "world")
+                fixed_part = fixed_part & self.part_clear(a_c, b_c, t, point, close_part, "world")
             elif kind == "flange":
                 ends, rest = [], []
                 for v in (entry[1], entry[2]):
@@ -432,9 +511,9 @@ class RowScene:
                     ends.append([cphi * x0 - sphi * x1 + H[0], sphi * x0 + cphi * x1 + H[1], x2 + H[2]])
                     rest.append([x0, x1, x2])
                 point = bool(np.allclose(entry[1], entry[2]))
-                fixed = fixed & self.table_clear(ends[0], ends[1], t, point, close)
-                fixed_part = fixed_part & self.part_clear(rest[0], rest[1], t, point, close, "rest")
-        return fixed, fixed_part, close.flag
+                fixed = fixed & self.table_clear(ends[0], ends[1], t, point, close_table)
+                fixed_part = fixed_part & self.part_clear(rest[0], rest[1], t, point, close_part, "rest")
+        return fixed, fixed_part
 
 
 def place(frame, local):
@@ -654,15 +733,14 @@ PANDA_BLOCK_CELLS = 512
 PANDA_ARM_PACK = 32
 
 
-def cells_panda(
-    mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, decide=None
-):
+def cells_panda(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, fast=None):
     """`cells` for the Panda family (`kinematics.panda`): K = 8 n_r candidates per cell, first feasible first.
 
     The rows go in sub-blocks of about `PANDA_BLOCK_CELLS` cells (a loop: `panda_block`), each over all
     φ; codes (n_row, n_phi) uint8, branches int8 (the candidate's index 8 sample + branch), close calls.
-    ``decide``: as `cells` (the thresholds are zero crossings in every precision; the close calls are
-    those of the computing precision's band and round-off).
+    ``fast``: the precision the candidates' tests compute in (default: the layout's), their close calls
+    those of its band and round-off; the capsules no candidate moves (`capsule_plan`'s root and flange
+    kinds) are decided once per cell in the layout's own precision, finally where it is float64.
     """
     n_row, n_phi = i.shape[0], phi_cos.shape[0]
     rows = max(1, min(n_row, PANDA_BLOCK_CELLS // max(n_phi, 1)))
@@ -675,14 +753,14 @@ def cells_panda(
 
     def one(args):
         a, b, t = args
-        return panda_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
+        return panda_block(mm, tables, layout, a, b, t, phi_cos, phi_sin, fast)
 
     code, branch, flag = jax.lax.map(one, (grouped(i), grouped(j), grouped(theta)))
     return tuple(x.reshape(n_grp * rows, n_phi)[:n_row] for x in (code, branch, flag))
 
 
-def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
-    """`cells_panda` on one sub-block of rows over all φ.
+def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin, fast=None):
+    """`cells_panda` on one sub-block of rows over all φ (``fast``: as there).
 
     Per q7 sample (a scan over the n_r samples, so that no (cells x K) array is made): `panda_trig_sample`
     once, then per elbow and wrist branch `panda_trig_branches` (both shoulders: q4-q6, and the link
@@ -693,13 +771,44 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     outside them for every target is not traced.
     Each test of a candidate is a sure pass, a sure fail or a close call (within the band plus the
     solver's round-off `panda_roundoff` / cond² of its threshold); the cell is a close call only where
-    one could change its code or its first feasible candidate.
+    one could change its code or its first feasible candidate. The capsules no candidate moves are
+    tested first, once per cell: a cell they keep off the table needs only some candidate's IK.
     """
-    dtype = layout.table_point.dtype
+    own = layout.table_point.dtype
+    dtype = jnp.dtype(own if fast is None else fast)
+    plan = tables.capsules
+    if dtype != jnp.dtype(own):
+        # their poses are T_world_flange times constants: in float64 their round-off is ~1e-15 m, the
+        # float64 reference's own (which places them by each candidate's FK), so their verdicts are
+        # final, not close calls; the candidates' tests run in the fast precision
+        exact = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+        fixed_st = exact.fixed_status(plan, None)
+        # so are the face-axis tests of a moving capsule's end that no wrist joint moves: the link-6
+        # capsule's end on the q7 axis (the flange capsule's end) is as near the table as it
+        anchored = {
+            c: (anchor[0], exact.anchor_faces(anchor[1], (exact.radii[c], exact.clr)))
+            for c, anchor in enumerate(capsule_anchors(exact.robot, plan))
+            if anchor is not None
+        }
+        layout = Layout(
+            layout.table_point.astype(dtype),
+            layout.table_center.astype(dtype),
+            layout.T_world_root.astype(dtype),
+        )
+        theta, phi_cos, phi_sin = (x.astype(dtype) for x in (theta, phi_cos, phi_sin))
     sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    if dtype == jnp.dtype(own):
+        fixed_st = sc.fixed_status(plan, close_call_band(dtype))
+        anchored = {}
+    flip = {c: e == 0 for c, (e, _) in anchored.items()}  # the anchored end goes second (b)
+    sc.anchors = {c: x for c, (_, x) in anchored.items()}
     robot = sc.robot
     P = robot.ik_params
-    chain, plan = robot.chain, tables.capsules
+    chain = robot.chain
+    # cells whose fixed capsules surely fail the table need no candidate's arm (only whether some
+    # candidate passes IK); those they surely keep clear of it but not of the part, only the table's
+    no_arm = fixed_st[1]
+    no_part = fixed_st[0] & fixed_st[3]
     K = PandaTrig.of(P)
     assert not P.polish, "a polished Panda model maps through the reference (`maps.driver.cells_kind`)"
     eye, zero = np.eye(3), np.zeros(3)
@@ -710,7 +819,12 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     # a capsule end moves by at most its distance to each of joints 1-6 times that joint's error
     lever = 6.0 * chain_reach(chain)
     samples = jnp.asarray(np.concatenate([K.c7[:, None], K.s7[:, None], K.x7, K.n7], axis=1), dtype=dtype)
-    caps = list(sc.moving_capsules(plan))
+    # the moving capsules, with their index (an anchored one's fixed end second)
+    moving = [c for c, entry in enumerate(plan) if entry[0] in ("arm", "wrist")]
+    caps = [
+        (c, k, *((b, a) if flip.get(c) else (a, b)), t, point)
+        for c, (_, k, a, b, t, point) in zip(moving, sc.moving_capsules(plan), strict=True)
+    ]
     zeros8 = jnp.zeros(shape, dtype=jnp.uint8)
     # the target in the world, for FK on world frames (once per cell, not per candidate)
     R_wt, p_wt = rot_mul(sc.world[0], R_t), vadd(rot_apply(sc.world[0], p_t), sc.world[1])
@@ -730,12 +844,16 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
             out.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
         return out
 
-    def capsule_status(scene, frame, a_l, b_l, t, point, tol):
+    def capsule_status(scene, frame, c, a_l, b_l, t, point, tol):
         a_w, b_w = place(frame, a_l), place(frame, b_l)
         table, part = CloseCalls(tol), CloseCalls(tol)
+        bits = scene.anchors.get(c)
+        at_table, at_part = (
+            (None, None) if bits is None else ([bits[..., k] for k in ks] for ks in (range(6), range(6, 12)))
+        )
         return (
-            _status(scene.table_clear(a_w, b_w, t, point, table), table),
-            _status(scene.part_clear(a_w, b_w, t, point, part, "world"), part),
+            _status(scene.table_clear(a_w, b_w, t, point, table, at_table), table),
+            _status(scene.part_clear(a_w, b_w, t, point, part, "world", at_part), part),
         )
 
     def arm_status(scene, cells, trig, tol_m, c7, s7, R_wt, p_wt):
@@ -753,14 +871,14 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         fk_odd = ~(jnp.maximum(ep, er) <= 10.0 * tol_m)
         sure, fail = jnp.ones(cells, bool), jnp.zeros(cells, bool)
         per_sh: list[list[Any]] = [[sure, fail, sure, fail] for _ in range(2)]  # table (sure, fail), part
-        for _, k_frame, a_l, b_l, t, point in caps:
+        for c, k_frame, a_l, b_l, t, point in caps:
             # frames from joint 3 on are both shoulders' (Rot1 Rot2 Rot3 = Q either way)
             shared = (
-                capsule_status(scene, frames[k_frame], a_l, b_l, t, point, tol_m) if k_frame >= 2 else None
+                capsule_status(scene, frames[k_frame], c, a_l, b_l, t, point, tol_m) if k_frame >= 2 else None
             )
             for sh in range(2):
                 ((ty, tn), (py, pn)) = shared or capsule_status(
-                    scene, own[sh][k_frame], a_l, b_l, t, point, tol_m
+                    scene, own[sh][k_frame], c, a_l, b_l, t, point, tol_m
                 )
                 ty0, tn0, py0, pn0 = per_sh[sh]
                 per_sh[sh] = [ty0 & ty, tn0 | tn, py0 & py, pn0 | pn]
@@ -819,7 +937,7 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
             )
         # the arm only where a cell still open may pass IK (elsewhere its candidates fail, or do not
         # matter): a block mostly decided, or out of this branch's reach, skips it
-        may = open_ & ~(ik[0][1] & ik[1][1])
+        may = open_ & ~no_arm & ~(ik[0][1] & ik[1][1])
         arm = arm_where(may, br["trig"], tol_m, c7, s7)
         fk_odd = arm[0]
         acc = [zeros8] * 6
@@ -864,7 +982,7 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         found, best, m_before, ik_y, ik_m, a_y, a_m = carry
         # a cell is decided once it has a sure candidate, or a close one before any sure one; the
         # others need every candidate's IK and arm verdicts (which test fails first)
-        open_ = ~found & ~m_before
+        open_ = ~found & ~m_before & ~(no_arm & ik_y) & ~(no_part & a_y)
         bik_y, bik_m, ba_y, ba_m, bf_y, bf_m = jax.lax.cond(
             jnp.any(open_), lambda: tuple(sample_bits(s, open_)), lambda: (zeros8,) * 6
         )
@@ -888,13 +1006,23 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     no = jnp.zeros(shape, bool)
     init = (no, jnp.full(shape, -1, jnp.int8), no, no, no, no, no)
     (found, best, m_before, ik_y, ik_m, a_y, a_m), _ = jax.lax.scan(step, init, jnp.arange(K.c7.shape[0]))
-    fixed, fixed_part, fixed_flag = sc.fixed_capsules(plan, band)
-    # close: a candidate before the first sure one might pass; or none passes for sure, and which
-    # test fails first is not sure
-    flag = m_before | (~found & ((~ik_y & ik_m) | (~a_y & a_m)))
-    if fixed_flag is not False:
-        flag = flag | fixed_flag
+    ty_f, py_f = fixed_st[0], fixed_st[2]
+    ik_close, table_close = ~ik_y & ik_m, ~a_y & a_m
+    # close: where the fixed capsules fail the table surely, only whether some candidate passes IK;
+    # where they clear it and fail the part surely, that and whether some candidate clears the table;
+    # elsewhere a candidate before the first sure one might pass, or none passes for sure and which
+    # test fails first is not sure, or a fixed capsule's own verdict is
+    flag = jnp.where(
+        no_arm,
+        ik_close,
+        jnp.where(
+            no_part,
+            ik_close | table_close,
+            m_before | (~found & (ik_close | table_close)) | ~(ty_f & py_f),
+        ),
+    )
     branch = jnp.where(found, best, jnp.int8(-1))
+    fixed, fixed_part = ~no_arm, ~fixed_st[3]  # the sure fails (a close call's code is the reference's)
     any_table = a_y & fixed
     any_arm = found & fixed & fixed_part
     code = jnp.where(
