@@ -51,6 +51,13 @@ FAMILY_DETECT_REL = 1e-5
 # computations' round-off could tell them apart: ~1e5 ulp of a metre-sized quantity in each precision.
 CLOSE_CALL_F64 = 1e-9
 CLOSE_CALL_F32 = 2e-5
+# m: how far below 0 the float64 margin of a capsule that no IK candidate moves may be and still count
+# as clear, where a kernel decides it once per cell (`maps.fused.cells_panda`). Margins that are 0 by
+# construction (the Panda's flange capsule exactly the clearance above the table for every q7) are
+# decided in the float64 reference by the round-off of each candidate's FK (~1e-15 m), and of K
+# candidates some one then nearly always passes: ties go the same way. 1e-3 of the band within which
+# tests take a float64 margin for round-off (1e-12), 100x that FK round-off.
+FIXED_MARGIN_TIE = 1e-13
 
 
 def is_f32(dtype: Any) -> bool:

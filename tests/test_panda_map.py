@@ -437,5 +437,7 @@ def test_the_fused_map_is_the_float64_reference_map(mapped):
     got, got_branch = codes[tuple(cells.T)], fmap.branch[tuple(cells.T)]
     differ = cells[(got != want) | (got_branch != np.where(want == 0, want_branch, -1))]
     assert np.all(_round_off_decided(mm, layout, differ)), differ[:5]
-    assert len(differ) <= 0.01 * len(cells)
+    # the codes in at most 1 % of the cells; the first feasible candidate wherever round-off decides
+    # which of candidates tied at 0 passes first (the kernel decides the flange's capsule once per cell)
+    assert np.count_nonzero(got != want) <= 0.01 * len(cells)
     assert {0, IK} <= set(want.tolist()) and len(np.unique(want_branch[want == 0])) >= 2

@@ -36,7 +36,7 @@ from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_m
 from regrasp_jax.kinematics.ur import Slacks, URConstants, ur_joint_trig, ur_trig_shoulder, ur_trig_variant
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
-from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
+from regrasp_jax.tolerances import FIXED_MARGIN_TIE, PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
 
 ROW_UNDECIDED, ROW_CLEAR, ROW_BLOCKED = 0, 1, 2
 
@@ -782,6 +782,7 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         # float64 reference's own (which places them by each candidate's FK), so their verdicts are
         # final, not close calls; the candidates' tests run in the fast precision
         exact = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+        exact.clr = mm.clearance - FIXED_MARGIN_TIE  # ties as the reference's K candidates break them
         fixed_st = exact.fixed_status(plan, None)
         # so are the face-axis tests of a moving capsule's end that no wrist joint moves: the link-6
         # capsule's end on the q7 axis (the flange capsule's end) is as near the table as it
