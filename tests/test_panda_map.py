@@ -33,7 +33,7 @@ from regrasp_jax.apps.cli import main
 from regrasp_jax.frames import grid_angles as frames_grid
 from regrasp_jax.kinematics import panda as PD
 from regrasp_jax.kinematics.panda import panda_candidates
-from regrasp_jax.maps import driver, grid
+from regrasp_jax.maps import driver, fused, grid
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps import types as mtypes
 from regrasp_jax.maps.store import map_key
@@ -441,3 +441,94 @@ def test_the_fused_map_is_the_float64_reference_map(mapped):
     # which of candidates tied at 0 passes first (the kernel decides the flange's capsule once per cell)
     assert np.count_nonzero(got != want) <= 0.01 * len(cells)
     assert {0, IK} <= set(want.tolist()) and len(np.unique(want_branch[want == 0])) >= 2
+
+
+def _capsule_margins(mm, layout, cells: np.ndarray) -> dict[str, np.ndarray]:
+    """The float64 reference's margins of cells (i, j, a, b): hand-table (n,), IK (n, K), and per
+    candidate and capsule the table's and the part's (n, K, n_capsule), each capsule placed by the
+    candidate's FK (`maps.reference.cell_margins`' terms, per capsule)."""
+    robot = mm.model.robot
+    theta, phi = frames_grid(N), frames_grid(N)
+
+    def one(a, b, t, p):
+        m = ref.cell_margins(mm, layout, a, b, t, p)
+        T_wo = ref.T_world_object_at(mm, b, p, layout.table_point)
+        center, half = ref.table_box(layout, mm)
+        a_r, b_r = robot.link_capsules(m["q"])
+        R, pw = layout.T_world_root[:3, :3], layout.T_world_root[:3, 3]
+        a_w, b_w = a_r @ R.T + pw[None, None], b_r @ R.T + pw[None, None]
+        table = ref.capsule_box_gaps(mm, a_w, b_w, center, half) - mm.clearance
+        a_b, b_b = ref.part_box_frame(mm, layout.T_world_root, T_wo, a_r, b_r)
+        zero, part_half = jnp.zeros(3), jnp.asarray(mm.partbox_half)
+        part = ref.capsule_box_gaps(mm, a_b, b_b, zero, part_half) - mm.clearance
+        return {"hand": m["hand_table"], "ik": m["ik"], "table": table, "part": part}
+
+    i, j, a, b = (jnp.asarray(cells[:, k]) for k in range(4))
+    out = jax.jit(jax.vmap(one))(i, j, jnp.asarray(theta)[a], jnp.asarray(phi)[b])
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(mapped, monkeypatch):
+    """The capsules no IK candidate moves (the base's, the flange's: `fused.capsule_plan`) are decided
+    once per cell in float64 (`fused.fixed_scene`, `RowScene.fixed_status`), finally: their verdicts
+    against the table and the part are the float64 reference's (by each valid candidate's FK) wherever
+    its margin is farther than `ZERO_MARGIN_TOL` from 0, and the cells where they are tied at 0 (the
+    flange's capsule exactly the clearance above the table) are not close calls unless another
+    margin of theirs is within 1e-3 of 0 (m or rad)."""
+    model, mm, _fmap = mapped
+    layout = mtypes.layout_of(model, jnp.float64)
+    plan = driver.kernels_for(mm).tables.capsules
+    fixed = [c for c, e in enumerate(plan) if e[0] in ("root", "flange")]
+    assert any(plan[c][0] == "flange" for c in fixed)
+    # the close calls the map sends to the reference
+    flagged: list[np.ndarray] = []
+    own = driver.recompute_close_calls
+
+    def spy(close_fn, n, lay, i, j, theta, phi, rows, cols, codes, branch):
+        a = np.abs(theta[rows][:, None] - frames_grid(N)[None]).argmin(axis=1)
+        b = np.abs(phi[cols][:, None] - frames_grid(N)[None]).argmin(axis=1)
+        flagged.append(np.stack([i[rows], j[rows], a, b], axis=1))
+        return own(close_fn, n, lay, i, j, theta, phi, rows, cols, codes, branch)
+
+    monkeypatch.setattr(driver, "recompute_close_calls", spy)
+    fmap = grid.compute_map(mm, layout, N, N, progress=False)
+    close = {tuple(c) for c in np.concatenate(flagged)} if flagged else set()
+    # the cells past the hand's tests, where the arm's verdicts matter
+    cells = np.argwhere(np.isin(fmap.rejected_by, (0, IK, ARM_TABLE, ARM_PART)))
+    rng = np.random.default_rng(2)
+    cells = cells[rng.choice(len(cells), min(600, len(cells)), replace=False)]
+    m = _capsule_margins(mm, layout, cells)
+    theta, phi = frames_grid(N), frames_grid(N)
+    i, j, a, b = (jnp.asarray(cells[:, k]) for k in range(4))
+    st = jax.jit(
+        jax.vmap(
+            lambda i_, j_, t_, p_: fused.fixed_scene(
+                mm, layout, i_[None], j_[None], t_[None], jnp.cos(p_)[None], jnp.sin(p_)[None]
+            ).fixed_status(plan, None)
+        )
+    )(i, j, jnp.asarray(theta)[a], jnp.asarray(phi)[b])
+    table_clear, table_fail, part_clear, part_fail = (np.asarray(x).reshape(-1) for x in st)
+    assert np.all(table_clear != table_fail) and np.all(part_clear != part_fail)  # final: no close calls
+    valid = m["ik"] > 0
+    checked = ties = 0
+    for name, verdict in (("table", table_clear), ("part", part_clear)):
+        g = m[name][:, :, fixed].min(axis=2)  # (n, K): the fixed capsules' margin per candidate
+        decided = valid & (np.abs(g) > ZERO_MARGIN_TOL)
+        rows, ks = np.nonzero(decided)
+        np.testing.assert_array_equal(verdict[rows], g[rows, ks] > 0)
+        checked += len(rows)
+        ties += int((valid & (np.abs(g) <= ZERO_MARGIN_TOL)).any(axis=1).sum())
+    assert checked > 1000 and ties >= 20, (checked, ties)
+    # a cell whose fixed capsules are tied at 0 and whose other margins are far from 0 (or tied too)
+    tied = (valid & (np.abs(m["table"][:, :, fixed]).min(axis=2) <= ZERO_MARGIN_TOL)).any(axis=1)
+    per_cand = np.concatenate([m["table"], m["part"]], axis=2)
+    far = lambda x: (np.abs(x) <= ZERO_MARGIN_TOL) | (np.abs(x) > 1e-3)  # noqa: E731
+    clean = (
+        far(m["hand"])
+        & far(m["ik"]).all(axis=1)
+        & np.where(valid[:, :, None], far(per_cand), True).all(axis=(1, 2))
+    )
+    sent = np.array([tuple(c) in close for c in cells])
+    assert (tied & clean).sum() >= 20 and not np.any(sent & tied & clean), np.count_nonzero(
+        sent & tied & clean
+    )

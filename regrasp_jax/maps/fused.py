@@ -516,6 +516,15 @@ class RowScene:
         return fixed, fixed_part
 
 
+def fixed_scene(mm: MapModel, layout: Layout, i, j, theta, phi_cos, phi_sin) -> RowScene:
+    """The scene in which `panda_block` decides the capsules no candidate moves, once per cell: the
+    layout's precision, a margin within `FIXED_MARGIN_TIE` below 0 counted as clear (a tie, broken as
+    the reference's K candidates break it)."""
+    scene = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    scene.clr = mm.clearance - FIXED_MARGIN_TIE
+    return scene
+
+
 def place(frame, local):
     """A point given in a frame (R, p) of terms, in that frame's parent."""
     R, p = frame
@@ -781,8 +790,7 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
         # their poses are T_world_flange times constants: in float64 their round-off is ~1e-15 m, the
         # float64 reference's own (which places them by each candidate's FK), so their verdicts are
         # final, not close calls; the candidates' tests run in the fast precision
-        exact = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
-        exact.clr = mm.clearance - FIXED_MARGIN_TIE  # ties as the reference's K candidates break them
+        exact = fixed_scene(mm, layout, i, j, theta, phi_cos, phi_sin)
         fixed_st = exact.fixed_status(plan, None)
         # so are the face-axis tests of a moving capsule's end that no wrist joint moves: the link-6
         # capsule's end on the q7 axis (the flange capsule's end) is as near the table as it
