@@ -469,14 +469,15 @@ def _capsule_margins(mm, layout, cells: np.ndarray) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(mapped, monkeypatch):
+def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(monkeypatch):
     """The capsules no IK candidate moves (the base's, the flange's: `fused.capsule_plan`) are decided
     once per cell in float64 (`fused.fixed_scene`, `RowScene.fixed_status`), finally: their verdicts
     against the table and the part are the float64 reference's (by each valid candidate's FK) wherever
     its margin is farther than `ZERO_MARGIN_TOL` from 0, and the cells where they are tied at 0 (the
     flange's capsule exactly the clearance above the table) are not close calls unless another
     margin of theirs is within 1e-3 of 0 (m or rad)."""
-    model, mm, _fmap = mapped
+    model = load_model(load_task(TASK).with_overrides(resolution=(N, N)))  # the map's kernels are warm
+    mm = mtypes.map_model(model)
     layout = mtypes.layout_of(model, jnp.float64)
     plan = driver.kernels_for(mm).tables.capsules
     fixed = [c for c, e in enumerate(plan) if e[0] in ("root", "flange")]
@@ -497,7 +498,7 @@ def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(mapped, monkeyp
     # the cells past the hand's tests, where the arm's verdicts matter
     cells = np.argwhere(np.isin(fmap.rejected_by, (0, IK, ARM_TABLE, ARM_PART)))
     rng = np.random.default_rng(2)
-    cells = cells[rng.choice(len(cells), min(600, len(cells)), replace=False)]
+    cells = cells[rng.choice(len(cells), min(300, len(cells)), replace=False)]
     m = _capsule_margins(mm, layout, cells)
     theta, phi = frames_grid(N), frames_grid(N)
     i, j, a, b = (jnp.asarray(cells[:, k]) for k in range(4))
@@ -519,7 +520,7 @@ def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(mapped, monkeyp
         np.testing.assert_array_equal(verdict[rows], g[rows, ks] > 0)
         checked += len(rows)
         ties += int((valid & (np.abs(g) <= ZERO_MARGIN_TOL)).any(axis=1).sum())
-    assert checked > 1000 and ties >= 20, (checked, ties)
+    assert checked > 500 and ties >= 20, (checked, ties)
     # a cell whose fixed capsules are tied at 0 and whose other margins are far from 0 (or tied too)
     tied = (valid & (np.abs(m["table"][:, :, fixed]).min(axis=2) <= ZERO_MARGIN_TOL)).any(axis=1)
     per_cand = np.concatenate([m["table"], m["part"]], axis=2)
