@@ -261,7 +261,7 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dt
     """`ur.ur_trig` (no atan2, no FK check), in float64 and in float32 with the bands and resolutions
     of `fused.cells_ur`, decides every branch as the float64 `ur_kernel`'s valid, except its own close
     calls: few of those away from the targeted singular poses. Its (cos, sin) pairs on the other valid
-    branches are the reference's angles within a fifth of the band (the float32 band's argument)."""
+    branches are the reference's angles within their tests' tolerances, band + round-off × gain."""
     from regrasp_jax.kinematics import ur as UR
     from regrasp_jax.kinematics.robot import load_robot
 
@@ -277,8 +277,8 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dt
     R_terms = [[jnp.asarray(R_bt[:, r, c], dtype=dtype) for c in range(3)] for r in range(3)]
     p_terms = [jnp.asarray(p_bt[:, r], dtype=dtype) for r in range(3)]
     band = close_call_band(dtype)
-    roundoff = fused.UR_ROUNDOFF[jnp.dtype(dtype).itemsize] * K.lever
-    out = jax.jit(lambda R, p: UR.ur_trig(K, R, p, band, roundoff))(R_terms, p_terms)
+    roundoff, roundoff_m = fused.ur_roundoff(K, dtype)
+    out = jax.jit(lambda R, p: UR.ur_trig(K, R, p, band, roundoff, roundoff_m))(R_terms, p_terms)
     n = len(T)
     valid = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["valid"]], axis=1)
     close = np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in out["close"]], axis=1)
@@ -298,8 +298,55 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dt
     sin = np.stack([np.stack([s for _, s in br], -1) for br in pairs], axis=1)
     theta_ref = np.asarray(P.signs) * q_ref
     err = np.maximum(np.abs(cos - np.cos(theta_ref)), np.abs(sin - np.sin(theta_ref))).max(-1)
-    # the bound of `fused.UR_ROUNDOFF`: what is not a close call is within half the band
-    assert err[ref_valid & ~close].max() < 0.5 * band
+    # the bound of `fused.UR_ROUNDOFF`: the limits' tolerances cover the pairs' error
+    gain = np.stack([np.broadcast_to(np.asarray(g, np.float64), (n,)) for g in out["gain"]], axis=1)
+    used = ref_valid & ~close
+    assert (err[used] < band + roundoff * gain[used]).all()
+
+
+def test_ur_roundoff_bounds_the_float32_error_of_every_test():
+    """On a sample of cells of a conveyor layout (the part off the table's centre): every value a UR kernel
+    test reads in float32 (joint-limit slacks, (cos, sin) pairs, capsule ends) is the float64 kernel's
+    within `fused.UR_ROUNDOFF` × its gain (m: × the lever), the round-off part of the test's tolerance."""
+    model = load_model(load_task(TASKS / "families/ur5e_conveyor/t_part.yaml"))
+    mm = mtypes.map_model(model)
+    lay64 = mtypes.layout_of(model, jnp.float64)
+    H = _random_table_point(model, 31)
+    H[2] = np.random.default_rng(31).uniform(0.0, 0.3)
+    lay64 = mtypes.Layout(jnp.asarray(H), lay64.table_center, lay64.T_world_root)
+    tables = fused.fused_tables(mm)
+    K = tables.ur
+    assert K is not None
+    ends = fused.ur_moving_ends(tables.capsules)
+    res = 12
+    theta, phi = grid.grid_angles(res), grid.grid_angles(res)
+    rows = np.random.default_rng(3).choice(mm.n_grasp * mm.n_place * res, 96, replace=False)
+    i, rest = np.divmod(rows, mm.n_place * res)
+    j, a = np.divmod(rest, res)
+
+    def values(lay, t, c, s):
+        sc = fused.RowScene(mm, lay, i.astype(np.int32), j.astype(np.int32), t, c, s)
+        R_bt, p_bt = sc.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
+        return fused.ur_branch_values(K, sc.robot.chain, ends, sc.world, R_bt, p_bt)
+
+    # op by op: the sample is small, and compiling the 8 branches twice would take most of the time
+    v64 = values(lay64, theta[a], np.cos(phi), np.sin(phi))
+    f32 = np.float32
+    lay32 = driver.layout_as(lay64, f32)
+    v32 = values(lay32, theta[a].astype(f32), np.cos(phi).astype(f32), np.sin(phi).astype(f32))
+    pairs_c, links_c = fused.ur_roundoff(K, jnp.float32)
+    n_used = 0
+    for b64, b32 in zip(v64, v32, strict=True):
+        (p64, s64, _, e64, _), (p32, s32, g32, e32, ge32) = (
+            [np.asarray(x, np.float64) for x in b] for b in (b64, b32)
+        )
+        fin = np.isfinite(g32) & np.isfinite(s64)
+        n_used += int(fin.sum())
+        assert (np.abs(s64 - s32)[fin] <= pairs_c * g32[fin]).all()
+        assert (np.abs(p64 - p32).max(axis=1)[fin] <= pairs_c * g32[fin]).all()
+        fin_e = np.isfinite(ge32) & np.isfinite(e64).all(axis=1)
+        assert (np.abs(e64 - e32).max(axis=1)[fin_e] <= links_c * ge32[fin_e]).all()
+    assert n_used > 8 * 6 * 96 * res // 2  # most of the sample's tests are finite: the test has teeth
 
 
 def test_fused_ur_equals_reference_on_a_rounded_urdf(tmp_path):

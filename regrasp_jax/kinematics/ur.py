@@ -68,7 +68,7 @@ from regrasp_jax.kinematics.family import (
 )
 from regrasp_jax.kinematics.opw import CloseCalls, and_, chain_reach, fit_closed_form, line_meet, ry, rz
 from regrasp_jax.kinematics.terms import add, axis_rot, dot3, mul, snap
-from regrasp_jax.tolerances import FAMILY_DETECT_REL, ik_tolerances
+from regrasp_jax.tolerances import FAMILY_DETECT_REL, WRIST_SING, ik_tolerances
 
 
 def axis_rot_numpy(u: np.ndarray, t: float) -> np.ndarray:
@@ -397,11 +397,11 @@ def _lin(*pairs):
 
 
 class Slacks(CloseCalls):
-    """`CloseCalls` that also records a sure failure: some trusted test's slack below −band.
+    """`CloseCalls` that also records a sure failure: some test's slack below minus its tolerance.
 
     A branch that fails one test surely fails whatever its close calls say, so only ``undecided``
-    (a close call and no sure failure) needs the reference. A test whose inputs are not resolved
-    (the wrist near its singularity) records its close calls but no sure failure (``trusted``).
+    (a close call and no sure failure) needs the reference. A test whose inputs are barely resolved
+    (the wrist near its singularity) has a tolerance wide enough to make it a close call.
     """
 
     def __init__(self, band: float | None):
@@ -413,14 +413,15 @@ class Slacks(CloseCalls):
         out.flag, out.sure = self.flag, self.sure
         return out
 
-    def slack(self, x, trusted: Any = True):
-        """Record slack x (> 0 passes) and return the test's verdict."""
+    def slack(self, x, tol: Any = None):
+        """Record slack x (> 0 passes) and return the test's verdict; ``tol``: the test's own close band
+        (per cell; None: ``band``), farther than which from 0 its float slack has the exact one's sign."""
         if self.band is not None:
-            near = jnp.abs(x) < self.band
+            t = self.band if tol is None else tol
+            near = jnp.abs(x) < t
             self.flag = near if self.flag is False else self.flag | near
-            if trusted is not False:
-                fail = x < -self.band if trusted is True else (x < -self.band) & trusted
-                self.sure = fail if self.sure is False else self.sure | fail
+            fail = x < -t
+            self.sure = fail if self.sure is False else self.sure | fail
         return x > 0
 
     @property
@@ -431,27 +432,40 @@ class Slacks(CloseCalls):
         return self.flag & ~self.sure
 
 
-def _unless(x, sure):
-    return x if sure is False else x & ~sure
+def _tol(close: Slacks, roundoff: float, gain):
+    """A test's close band: ``close.band`` plus its round-off bound ``roundoff`` × ``gain`` (None: the band)."""
+    if close.band is None or roundoff <= 0.0:
+        return None
+    return close.band + roundoff * gain
 
 
-def ur_limit_ok(K: URConstants, k: int, c, s, close: Slacks | None = None, trusted: Any = True):
-    """Joint k (model angle θ_k with cosine c, sine s) strictly inside its limits; True for > 2π ranges."""
+def ur_limit_ok(K: URConstants, k: int, c, s, close: Slacks | None = None, tol: Any = None):
+    """Joint k (model angle θ_k with cosine c, sine s) strictly inside its limits; True for > 2π ranges.
+
+    ``tol``: the close band of the slack (cosine units), as `Slacks.slack`."""
     if not K.limited[k]:
         return True
+    slack = ur_limit_slack(K, k, c, s)
+    return slack > 0 if close is None else close.slack(slack, tol)
+
+
+def ur_limit_slack(K: URConstants, k: int, c, s):
+    """cos(θ_k − centre) − cos(half range) of joint k (> 0 inside its limits; cosine units)."""
     ca, sa = _cs(K.alpha[k])
-    slack = add(_lin((ca, c), (sa, s)), -K.limit_cos[k])
-    return slack > 0 if close is None else close.slack(slack, trusted)
+    return add(_lin((ca, c), (sa, s)), -K.limit_cos[k])
 
 
-def ur_trig_shoulder(K: URConstants, R_bt, p_bt, sigma, close: Slacks) -> dict[str, Any]:
+def ur_trig_shoulder(
+    K: URConstants, R_bt, p_bt, sigma, close: Slacks, roundoff: float = 0.0
+) -> dict[str, Any]:
     """θ1 of one shoulder branch (σ = +1 front, −1 back; a traced scalar or a float) as (cos, sin).
 
     ``R_bt`` 3x3 and ``p_bt`` 3 nested lists of equally shaped arrays: T_base_tool (the tool at W).
     θ1 = atan2(w_y, w_x) − atan2(b, σ r), r = √(ρ² − b²): cos θ1 = (σ r w_x + b w_y)/ρ², sin θ1 =
     (σ r w_y − b w_x)/ρ². Returns ``c1``, ``s1``, ``ok`` (reachable: ρ² > b², joint 1 inside its
-    limits; ``close`` records the slacks), ``Q`` = Rz(−θ1) R_bt (rows) and ``gain`` = 1 + |b|/r, the
-    factor by which θ1 multiplies the pose's round-off.
+    limits; ``close`` records the slacks, joint 1's within the band plus ``roundoff`` × gain, as
+    `ur_trig_variant`), ``Q`` = Rz(−θ1) R_bt (rows) and ``gain`` = 1 + |b|/r, the factor by which θ1
+    multiplies the pose's round-off.
     """
     wx, wy, _ = p_bt
     dtype = wx.dtype
@@ -472,14 +486,15 @@ def ur_trig_shoulder(K: URConstants, R_bt, p_bt, sigma, close: Slacks) -> dict[s
         ok = True
         if close.band is not None:  # the convention's verdicts are left to the reference
             close.flag = close.flag | (rho2 < close.band * close.band)
-    ok = and_(ok, ur_limit_ok(K, 0, c1, s1, close))
+    gain = 1.0 + abs(K.b) / r
+    ok = and_(ok, ur_limit_ok(K, 0, c1, s1, close, _tol(close, roundoff, gain)))
     R = R_bt
     Q = [
         [c1 * R[0][j] + s1 * R[1][j] for j in range(3)],
         [c1 * R[1][j] - s1 * R[0][j] for j in range(3)],
         [R[2][j] for j in range(3)],
     ]
-    return {"c1": c1, "s1": s1, "ok": ok, "Q": Q, "gain": 1.0 + abs(K.b) / r}
+    return {"c1": c1, "s1": s1, "ok": ok, "Q": Q, "gain": gain}
 
 
 def ur_trig_variant(
@@ -489,6 +504,7 @@ def ur_trig_variant(
     w,
     close: Slacks,
     roundoff: float = 0.0,
+    roundoff_m: float = 0.0,
 ) -> dict[str, Any]:
     """The UR closed form for one shoulder (``shoulder``: `ur_trig_shoulder`, ``close`` its slacks) and
     wrist (w = +1, −1): both elbow branches, every joint as a normalised (cos, sin) pair, no atan2.
@@ -496,13 +512,18 @@ def ur_trig_variant(
     Returns ``valid``: 2 bools (elbow 0, 1: branch 4·wrist + 2·shoulder + elbow, as `ur_branch_terms`):
     reachable and strictly inside every joint limit, the sign of `ur_kernel`'s margin, FK check
     excluded (the closed form is exact; see `maps.fused.cells_ur`); ``trig``: per elbow six (cos, sin)
-    pairs of the model angles θ; ``undecided``: per elbow, some IK test within ``close.band`` of its
-    threshold and none surely failed, or the closed form's round-off bound above half the band:
-    ``roundoff`` (m: the pose's round-off times the arm's lever) × (1 + 1/|sin(θ5 − γ)|) (θ6, θ234
-    divide by it) × (1 + 1/|sin e|) (the elbow angle e, through an acos; θ2 moves by the 4-5 point's
-    error over c2 sin e, stretched or folded) × (1 + |b|/r) (θ1), the error of every link's position
-    (m) and of every (cos, sin) pair (over the lever), unless a test it does not touch fails surely.
-    ``sin_wrist``: |sin(θ5 − γ)|.
+    pairs of the model angles θ; ``undecided``: per elbow, some IK test within its tolerance of its
+    threshold and none beyond it on the failing side; ``gain``: per elbow, the factor by which the
+    angles multiply the pose's round-off; ``sin_wrist``: |sin(θ5 − γ)|.
+
+    Each test's tolerance is ``close.band`` plus its round-off bound: ``roundoff`` (cosine units) or
+    ``roundoff_m`` (m) times the gain of the angles it reads, (1 + |b|/r) (θ1, θ5) × (1 + 1/|sin(θ5 −
+    γ)|) (θ6, θ234 divide by it; the reach) × (1 + 1/|sin e|) (θ2, θ3, θ4: the elbow angle e comes
+    through an acos, θ2 moves by the 4-5 point's error over c2 sin e). The constants are the measured
+    float32 error over the gain times a safety factor (`maps.fused.UR_ROUNDOFF`), so a slack farther
+    than its tolerance from 0 has the float64 slack's sign: such a test is decided, the others are
+    close calls. Near a singularity the gain, and with it the tolerance, grows without bound: every
+    test reading its angles is a close call there, unless a test that does not read them fails surely.
     """
     wx, wy, wz = p_bt
     dtype = wx.dtype
@@ -534,19 +555,23 @@ def ur_trig_variant(
     y234 = add(dot3(Q[0], N2), -dot3(Q[2], N0))
     n234 = 1.0 / jnp.sqrt(jnp.maximum(x234 * x234 + y234 * y234, tiny))
     c234, s234 = x234 * n234, y234 * n234
-    # beyond half the band, θ6 and θ234 (and what follows from them) are not this precision's to decide
-    gain = shoulder["gain"] * (1.0 + 1.0 / s_wrist)
-    resolved: Any = True if close.band is None or roundoff <= 0.0 else roundoff * gain <= 0.5 * close.band
+    g1 = shoulder["gain"]
+    gain = g1 * (1.0 + 1.0 / s_wrist)  # θ6, θ234 and what follows from them
+    if close.band is not None and roundoff > 0.0:
+        # where the reference may take its wrist's convention (|sin| below WRIST_SING, ×100 for its
+        # own reading of the sine) θ6 and θ234 are not this kernel's: every test after them is a close call
+        gain = jnp.where(s_wrist < 100.0 * WRIST_SING + roundoff * g1, jnp.inf, gain)
     cl = close.copy()
-    ok = and_(shoulder["ok"], ur_limit_ok(K, 4, c5, s5, cl))
-    ok = and_(ok, ur_limit_ok(K, 5, c6, s6, cl, resolved))
+    ok = and_(shoulder["ok"], ur_limit_ok(K, 4, c5, s5, cl, _tol(cl, roundoff, g1)))
+    ok = and_(ok, ur_limit_ok(K, 5, c6, s6, cl, _tol(cl, roundoff, gain)))
     # θ2, θ3: planar 2R from joint 2's axis to where axes 4 and 5 meet
     sp, cp = _lin((cb, s234), (sb, c234)), _lin((cb, c234), (-sb, s234))  # sin, cos(θ234 + β)
     dx = c1 * wx + s1 * wy - K.a1 - K.c4 * sp
     dz = wz - K.c1 - K.c4 * cp
     D2 = dx * dx + dz * dz
     D = jnp.sqrt(jnp.maximum(D2, tiny))
-    reach_ok = cl.slack(K.c2 + K.k - D, resolved) & cl.slack(D - abs(K.c2 - K.k), resolved)
+    tol_d = _tol(cl, roundoff_m, gain)
+    reach_ok = cl.slack(K.c2 + K.k - D, tol_d) & cl.slack(D - abs(K.c2 - K.k), tol_d)
     ok = and_(ok, reach_ok)
     g = jnp.clip((D2 - K.c2 * K.c2 - K.k * K.k) * (1.0 / (2.0 * K.c2 * K.k)), -1.0, 1.0)
     se = jnp.sqrt(jnp.maximum(1.0 - g * g, tiny))
@@ -555,6 +580,8 @@ def ur_trig_variant(
     valid: list[Any] = []
     trig: list[Any] = []
     undecided: list[Any] = []
+    gain_e = gain * (1.0 + 1.0 / se)
+    tol_e = _tol(cl, roundoff, gain_e)
     for e in (1.0, -1.0):  # elbow 0, 1: θ3 = off2 − ang3 ± the elbow angle
         cle = cl.copy()
         ese = e * se
@@ -566,19 +593,13 @@ def ur_trig_variant(
         c2_, s2_ = x2 * n2, y2 * n2
         c23, s23 = c2_ * c3 - s2_ * s3, s2_ * c3 + c2_ * s3
         c4_, s4_ = c234 * c23 + s234 * s23, s234 * c23 - c234 * s23
-        v = and_(ok, ur_limit_ok(K, 1, c2_, s2_, cle, resolved))
-        v = and_(v, ur_limit_ok(K, 2, c3, s3, cle, resolved))
-        v = and_(v, ur_limit_ok(K, 3, c4_, s4_, cle, resolved))
+        v = and_(ok, ur_limit_ok(K, 1, c2_, s2_, cle, tol_e))
+        v = and_(v, ur_limit_ok(K, 2, c3, s3, cle, tol_e))
+        v = and_(v, ur_limit_ok(K, 3, c4_, s4_, cle, tol_e))
         valid.append(v)
         trig.append(((c1, s1), (c2_, s2_), (c3, s3), (c4_, s4_), (c5, s5), (c6, s6)))
-        flag = cle.undecided
-        if cle.band is not None and roundoff > 0.0:
-            # an unresolved wrist may still fail surely at the shoulder (θ1 alone), an unresolved elbow
-            # at any trusted test (the reach among them: the elbow's angle is clipped beyond it)
-            flag = flag | _unless(~resolved, close.sure)
-            flag = flag | _unless(roundoff * gain * (1.0 + 1.0 / se) > 0.5 * cle.band, cle.sure)
-        undecided.append(flag)
-    return {"valid": valid, "trig": trig, "undecided": undecided, "sin_wrist": s_wrist}
+        undecided.append(cle.undecided)
+    return {"valid": valid, "trig": trig, "undecided": undecided, "gain": gain_e, "sin_wrist": s_wrist}
 
 
 def ur_trig(
@@ -587,24 +608,28 @@ def ur_trig(
     p_bt,
     band: float | None = None,
     roundoff: float = 0.0,
+    roundoff_m: float = 0.0,
 ) -> dict[str, Any]:
     """All 8 UR branches of `ur_trig_variant` for a batch of poses T_base_tool (terms as there).
 
     Returns ``valid`` (8 bools) and ``trig`` (8 × six (cos, sin) pairs of θ) in `ur_branch_terms`'
-    branch order, and ``close`` (8 bools, or False without a ``band``: `ur_trig_variant`'s ``undecided``).
+    branch order, ``close`` (8 bools, or False without a ``band``: `ur_trig_variant`'s ``undecided``)
+    and ``gain`` (8 arrays: the angles' gain on the pose's round-off).
     """
     valid: list[Any] = [None] * 8
     trig: list[Any] = [None] * 8
     close: list[Any] = [None] * 8
+    gain: list[Any] = [None] * 8
     for sh, sigma in ((0, 1.0), (1, -1.0)):
         cl = Slacks(band)
-        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
+        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl, roundoff)
         for wr, w in ((0, 1.0), (1, -1.0)):
-            res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
+            res = ur_trig_variant(K, p_bt, S, w, cl, roundoff, roundoff_m)
             for el in range(2):
                 b = 4 * wr + 2 * sh + el
                 valid[b], trig[b], close[b] = res["valid"][el], res["trig"][el], res["undecided"][el]
-    return {"valid": valid, "trig": trig, "close": close}
+                gain[b] = res["gain"]
+    return {"valid": valid, "trig": trig, "close": close, "gain": gain}
 
 
 def ur_joint_trig(K: URConstants, k: int, c, s):

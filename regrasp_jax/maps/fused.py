@@ -33,7 +33,14 @@ from regrasp_jax.kinematics.opw import (
 )
 from regrasp_jax.kinematics.panda import PandaTrig, panda_roundoff, panda_trig_branches, panda_trig_sample
 from regrasp_jax.kinematics.terms import axis_rot, const_frame, rot_apply, rot_mul, vadd
-from regrasp_jax.kinematics.ur import Slacks, URConstants, ur_joint_trig, ur_trig_shoulder, ur_trig_variant
+from regrasp_jax.kinematics.ur import (
+    Slacks,
+    URConstants,
+    ur_joint_trig,
+    ur_limit_slack,
+    ur_trig_shoulder,
+    ur_trig_variant,
+)
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.types import ARM_PART, ARM_TABLE, IK, Layout, MapModel
 from regrasp_jax.tolerances import PARALLEL_EDGE_EPS, close_call_band, ik_tolerances
@@ -1001,12 +1008,78 @@ def fused_tables(mm: MapModel) -> FusedTables:
     return FusedTables(opw, tuple(capsule_plan(robot)), rot, samples, half, hand_corner_table(mm), ur)
 
 
-# The round-off of the UR kernel's pose terms per m of the arm's lever, by the precision it computes in
-# (`ur.ur_trig_variant`'s ``roundoff``): float32 (2^-24 = 6e-8) after the few roundings of the row's and
-# the cell's transforms, measured 3e-7 (tests/test_fast_kernel.py); float64 the same in its ulps (the
-# float64 reference and the kernel differ by 4e-15 where their angles divide it by a sine). A branch
-# whose bound on the round-off of its links (m) and (cos, sin) pairs exceeds half the band is a close call.
-UR_ROUNDOFF = {8: 4e-15, 4: 3e-7}
+# The UR kernel's round-off over the gain of its angles (`ur.ur_trig_variant`), by the precision it computes
+# in: (its (cos, sin) pairs' error, its links' position error per m of the arm's lever). float32: the
+# kernel's values against the same kernel's in float64, measured by scripts/ur_roundoff.py (3000 random
+# UR5e poses, a third of them on the wrist's and the elbow's singularities; the demo and two conveyor
+# maps at 48²): at most 7.0e-7 (pairs; their joint-limit slacks, the tests that read them, 3.5e-7) and
+# 1.2e-7 (links); the constants are 2x the pairs' (4x their slacks') and 3x the links'. float64: the same
+# in its ulps (the float64 reference and the kernel differ by 4e-15 where their angles divide it by a
+# sine). Soundness: a test whose slack is farther than band + constant × gain from its threshold has the
+# float64 slack's sign, in float32 as well as in float64; the others are close calls.
+UR_ROUNDOFF = {8: (4e-15, 4e-15), 4: (1.5e-6, 4e-7)}
+
+
+def ur_roundoff(K: URConstants, dtype) -> tuple[float, float]:
+    """(pairs' round-off, links' round-off in m) per unit of gain of the UR kernel in ``dtype``."""
+    pairs, links = UR_ROUNDOFF[jnp.dtype(dtype).itemsize]
+    return pairs, links * K.lever
+
+
+def ur_link_frame(chain, K: URConstants, prev, kk: int, c, s):
+    """The frame (R, p terms) after joint kk of a UR chain from the one after joint kk − 1, joint kk's
+    model angle as (cos c, sin s)."""
+    R, p = prev
+    Rc, pc = const_frame(np.asarray(chain.T_prev_joint[kk]))
+    p = vadd(rot_apply(R, pc), p)
+    R = rot_mul(R, Rc)
+    cq, sq_ = ur_joint_trig(K, kk, c, s)
+    return rot_mul(R, axis_rot(chain.axes[kk], cq, sq_)), p
+
+
+def ur_moving_ends(plan) -> list[tuple[int, Any, Any]]:
+    """(frame k, end a, end b) of the capsules joints move, from `capsule_plan`'s entries."""
+    return [(e[1], e[2][0], e[2][1]) for e in plan if e[0] in ("arm", "wrist")]
+
+
+def ur_branch_values(K: URConstants, chain, ends, world, R_bt, p_bt) -> list[tuple[Any, ...]]:
+    """What `UR_ROUNDOFF` bounds, per branch of `ur.ur_trig` (to measure it against another precision).
+
+    ``ends``: `ur_moving_ends`; ``world``: the chain's root frame (R, p terms). Per branch: the (cos, sin)
+    pairs (6, 2, ...), the joint-limit slacks (6, ...) and their gains (6, ...), the capsules' ends in
+    world terms (n, 3, ...) and their gains (n, ...).
+    """
+    out = []
+    for sigma in (1.0, -1.0):
+        cl = Slacks(None)
+        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
+        for w in (1.0, -1.0):
+            r = ur_trig_variant(K, p_bt, S, w, cl)
+            g1 = S["gain"]
+            gw = g1 * (1.0 + 1.0 / r["sin_wrist"])
+            for el in range(2):
+                trig = r["trig"][el]
+                shape = jnp.broadcast_shapes(*(jnp.shape(x) for p in trig for x in p), jnp.shape(r["gain"]))
+                bc = functools.partial(_broadcast, shape=shape)
+                pairs = jnp.stack([jnp.stack([bc(c), bc(s)]) for c, s in trig])
+                slack = jnp.stack([bc(ur_limit_slack(K, k, c, s)) for k, (c, s) in enumerate(trig)])
+                ge = bc(r["gain"])
+                gain = jnp.stack([bc(g1), ge, ge, ge, bc(g1), bc(gw)])
+                pts, gains = [], []
+                fr = world
+                for kk in range(1 + max((e[0] for e in ends), default=0)):
+                    fr = ur_link_frame(chain, K, fr, kk, *trig[kk])
+                    for kf, a_l, b_l in ends:
+                        if kf == kk:
+                            for x in (a_l, b_l):
+                                pts.append(jnp.stack([bc(v) for v in place(fr, x)]))
+                                gains.append(bc(g1) if kk == 0 else ge)
+                out.append((pairs, slack, gain, jnp.stack(pts), jnp.stack(gains)))
+    return out
+
+
+def _broadcast(x, shape):
+    return jnp.broadcast_to(jnp.asarray(x), shape)
 
 
 def _barrier(tree):
@@ -1093,15 +1166,16 @@ def ur_cells_block(
     - IK: the same closed form as `kinematics.ur.ur_branch_terms` (θ1, θ5 as there; θ6, θ234, θ2,
       θ3 the same angles as (cos, sin) pairs), every slack tested with close calls within the band of
       the precision (`close_call_band`: m for the shoulder and reach, cosine units for the limits).
-      The angles are the exact ones within the pose's round-off (`UR_ROUNDOFF`) over the sines of
-      the singularities they divide by, the links within that times their lever: where that bound
-      exceeds half the band, the branch is a close call (unless some trusted test fails it surely).
+      The angles are the exact ones within the pose's round-off (`UR_ROUNDOFF`) times their gain (over
+      the sines of the singularities they divide by), the links within that times their lever: each
+      test's close band is the band plus that bound, per cell (a close call unless some test fails
+      the branch surely).
     - The FK check of `family.finish` is not repeated: the closed form is exact for its model, which
       the loader accepts as the URDF's arm only within `FAMILY_VERIFY_TOL` (≪ `IK_POS_TOL`); an arm
       whose URDF misses it by rounded numbers (``model_error``, polished by the reference) widens
       every band to 10·model_error.
     - Capsules: the frames of the chain from those (cos, sin) pairs and the scene's terms, the tests of
-      `cells` (`segment_clear`) with their close calls; a branch whose IK fails surely has none (its
+      `cells` (`segment_clear`) with their close calls within the band plus the links' bound; a branch whose IK fails surely has none (its
       capsules' verdicts are not read).
     """
     dtype = jnp.dtype(layout.table_point.dtype)
@@ -1111,19 +1185,13 @@ def ur_cells_block(
     chain, plan = sc.robot.chain, tables.capsules
     R_bt, p_bt = sc.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
     band = max(close_call_band(dtype), 10.0 * K.model_error)
-    roundoff = UR_ROUNDOFF[dtype.itemsize] * K.lever
+    roundoff, roundoff_m = ur_roundoff(K, dtype)
     caps = list(sc.moving_capsules(plan))
     last = max((c[1] for c in caps), default=0)
     shape = R_bt[0][0].shape
 
     def step(prev, kk: int, c, s):
-        """The frame after joint kk (world terms) from the one after joint kk − 1."""
-        R, p = prev
-        Rc, pc = const_frame(np.asarray(chain.T_prev_joint[kk]))
-        p = vadd(rot_apply(R, pc), p)
-        R = rot_mul(R, Rc)
-        cq, sq_ = ur_joint_trig(K, kk, c, s)
-        return rot_mul(R, axis_rot(chain.axes[kk], cq, sq_)), p
+        return ur_link_frame(chain, K, prev, kk, c, s)
 
     def clear(fr, k_frame: int, close: CloseCalls):
         """The capsules on the frame after joint k_frame: clear of the table, clear of the part."""
@@ -1155,18 +1223,19 @@ def ur_cells_block(
         sigma = 1.0 - 2.0 * sh.astype(dtype)
         w = 1.0 - 2.0 * wr.astype(dtype)
         cl = Slacks(band)
-        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl)
-        close0 = CloseCalls(band)
+        S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl, roundoff)
+        # each capsule test's tolerance: the band plus its links' round-off bound (m), per cell
+        close0 = CloseCalls(band + roundoff_m * S["gain"])
         f0 = _barrier(step(sc.world, 0, S["c1"], S["s1"]))
         arm0, part0 = clear(f0, 0, close0)
-        res = ur_trig_variant(K, p_bt, S, w, cl, roundoff)
+        res = ur_trig_variant(K, p_bt, S, w, cl, roundoff, roundoff_m)
         # the angles once: without the barrier XLA copies the IK into every fusion of the capsule tests
         # that reads an angle
         ang = _barrier([list(res["trig"][el][1:]) for el in range(2)])
 
         def elbow_bits(el: int):
             trig = [None, *ang[el]]
-            close = CloseCalls(band)
+            close = CloseCalls(band + roundoff_m * res["gain"])
             close.flag = close0.flag
             fr, arm, part = f0, arm0, part0
             for kk in range(1, last + 1):
