@@ -285,9 +285,9 @@ def test_ur_trig_decides_every_branch_as_the_ur_kernel_with_its_fk_check(arm, dt
     _, ref_valid, _ = (np.asarray(x) for x in jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T))
     assert ref_valid.any() and (~ref_valid).any()
     np.testing.assert_array_equal(valid[~close], ref_valid[~close])
-    # the targeted singular targets make close calls; random ones a few (float64) or, the bound being
-    # conservative, about an eighth of their branches (float32, measured 0.13 and 0.18)
-    assert close[:1500].any() and close[1500:].mean() < (1e-3 if dtype == jnp.float64 else 0.25)
+    # the targeted singular targets make close calls; random ones a few (float64; float32: each test's
+    # own tolerance, measured 0.0085 of the UR5e's branches, 0.13 with a branch's worst bound for all)
+    assert close[:1500].any() and close[1500:].mean() < (1e-3 if dtype == jnp.float64 else 0.04)
     # the (cos, sin) pairs are the reference's angles on every valid branch away from singularities
     q_ref = np.asarray(jax.vmap(lambda t: UR.ur_kernel(P, t[:3, :3], t[:3, 3]))(T)[0])
     pairs = [
