@@ -32,10 +32,9 @@ if "REGRASP_TEST_XLA" not in os.environ:
     os.environ["REGRASP_TEST_XLA"] = tempfile.mkdtemp(prefix="regrasp-tests-xla-")
     atexit.register(shutil.rmtree, os.environ["REGRASP_TEST_XLA"], ignore_errors=True)
 SESSION_XLA = Path(os.environ["REGRASP_TEST_XLA"])
-# a size limit turns on JAX's file lock around every read and write of the cache, which processes
-# sharing one folder need (without it a reader may see an entry half written); no entry is evicted
-XLA_CACHE_MAX_BYTES = 1 << 40
-jax.config.update("jax_compilation_cache_max_size", XLA_CACHE_MAX_BYTES)
+# No size limit: with one, JAX locks the folder and keeps an access time per entry, and an entry that
+# a process without the limit wrote (the sweep's dask workers, tests/test_sweep.py) then fails every
+# later write. An entry read while another process writes it is a cache error: recompiled, not wrong.
 _driver.enable_compilation_cache(SESSION_XLA)
 _driver.enable_compilation_cache = lambda folder: folder
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import jax
 import jupytext
 import nbclient
 import pytest
@@ -25,9 +24,8 @@ def test_notebook_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPat
     if not os.environ.get("REGRASP_CACHE_DIR"):
         monkeypatch.setenv("REGRASP_CACHE_DIR", str(tmp_path / "cache"))
     # the kernel (a process of its own, started with this environment) loads the programs the suite's
-    # other processes compiled, from the session's compilation cache (tests/conftest.py), with its lock
+    # other processes compiled, from the session's compilation cache (tests/conftest.py)
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", os.environ["REGRASP_TEST_XLA"])
-    monkeypatch.setenv("JAX_COMPILATION_CACHE_MAX_SIZE", str(jax.config.jax_compilation_cache_max_size))
     monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(XLA_CACHE_MIN_COMPILE_S))
     monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
     client = nbclient.NotebookClient(
