@@ -291,6 +291,8 @@ def test_the_half_step_search_is_still_there(prep, tmp_path):
 class _Synthetic:
     """A predicate with known boundaries: feasible where the margin (root − x)·dir > 0, plus round-off."""
 
+    chunk = 256  # probes a call: the reference kernel's batch for an arm of 8 IK candidates
+
     def __init__(self, root, direction, noise=0.0, kink=None):
         self.root, self.dir, self.noise, self.kink = root, direction, noise, kink
         self.queries = 0
@@ -328,6 +330,8 @@ def test_guided_bisection_certifies_every_boundary(noise, kink):
 
 class _Flat:
     """A margin at its threshold all along the bracket: round-off of ~1e-16 that flips the verdict."""
+
+    chunk = 256
 
     def __init__(self):
         self.queries = 0

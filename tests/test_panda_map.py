@@ -486,11 +486,11 @@ def test_the_fixed_capsules_are_decided_once_per_cell_in_float64(monkeypatch):
     flagged: list[np.ndarray] = []
     own = driver.recompute_close_calls
 
-    def spy(close_fn, n, lay, i, j, theta, phi, rows, cols, codes, branch):
+    def spy(mm, lay, i, j, theta, phi, rows, cols, codes, branch):
         a = np.abs(theta[rows][:, None] - frames_grid(N)[None]).argmin(axis=1)
         b = np.abs(phi[cols][:, None] - frames_grid(N)[None]).argmin(axis=1)
         flagged.append(np.stack([i[rows], j[rows], a, b], axis=1))
-        return own(close_fn, n, lay, i, j, theta, phi, rows, cols, codes, branch)
+        return own(mm, lay, i, j, theta, phi, rows, cols, codes, branch)
 
     monkeypatch.setattr(driver, "recompute_close_calls", spy)
     fmap = grid.compute_map(mm, layout, N, N, progress=False)

@@ -728,7 +728,7 @@ def compute_rows(
     branch = np.full((n_row, n_phi), -1, dtype=np.int8)
     if n_row == 0:
         return Rows(i, j, theta, codes, branch)
-    close_fn = close_call_kernel(mm, layout)  # compiles in the background meanwhile
+    close_call_kernel(mm, layout)  # compiles in the background meanwhile
     n_dev = len(jax.devices())
     mesh = device_mesh()
     rows_sharding = NamedSharding(mesh, PartitionSpec("rows"))
@@ -804,8 +804,7 @@ def compute_rows(
     bar.close()
     if close_rows:
         recompute_close_calls(
-            close_fn,
-            close_call_batch(mm),
+            mm,
             layout,
             i,
             j,
@@ -1047,13 +1046,14 @@ def aot_compile(fn: Any, args: Sequence[Any], dtype: Any) -> Any:
         return fn.lower(*args).compile()
 
 
-def recompute_close_calls(close_fn, n, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
+def recompute_close_calls(mm, layout, i, j, theta, phi, rows, cols, codes, branch) -> None:
     """Codes of close-call cells through ``maps.reference.cell_verdict`` (the margin path), in place
-    (``close_fn``: `close_call_kernel`, over ``n`` cells a call: `close_call_batch`)."""
+    (`close_call_kernel`, `close_call_batch` cells a call)."""
     if len(rows) == 0:
         return
     dtype = layout.table_point.dtype
-    fn = close_fn.result()
+    fn = close_call_kernel(mm, layout).result()
+    n = close_call_batch(mm)
     batches = [(rows[start : start + n], cols[start : start + n]) for start in range(0, len(rows), n)]
 
     def run(batch):

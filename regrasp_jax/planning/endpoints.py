@@ -44,7 +44,6 @@ from regrasp_jax.frames import TAU
 from regrasp_jax.maps import fused
 from regrasp_jax.maps import reference as ref
 from regrasp_jax.maps.driver import (
-    CLOSE_CALL_BATCH,
     Job,
     aot_compile,
     close_call_batch,
@@ -58,11 +57,6 @@ from regrasp_jax.maps.fused import ROW_BLOCKED, ROW_UNDECIDED
 from regrasp_jax.maps.types import Layout, MapModel
 from regrasp_jax.planning.intervals import RowIntervals, grid_to_intervals
 from regrasp_jax.tolerances import close_call_band
-
-#: Probes (row, φ) per call of the reference kernel for an arm of 8 IK candidates: the driver's close-call
-#: batch (one compiled program serves every map, round and close call; `MapRowPredicate.chunk` is the
-#: model's own, `maps.driver.close_call_batch`).
-PROBE_CHUNK = CLOSE_CALL_BATCH
 
 #: Queries per call of the fused verdict kernel (``MapRowPredicate(kernel="fused")``).
 FUSED_CHUNK = 1024
@@ -306,7 +300,11 @@ def _pad(x: np.ndarray, n: int) -> np.ndarray:
 
 
 class Prober(Protocol):
-    """What `guided_bisection` probes: verdicts (m,) bool and deciding margins (m,) of rows at angles (rad)."""
+    """What `guided_bisection` probes: verdicts (m,) bool and deciding margins (m,) of rows at angles (rad),
+    ``chunk`` probes a call (a round's last call is padded to it, so its spare slots are free)."""
+
+    @property
+    def chunk(self) -> int: ...
 
     def probe(self, rows: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
@@ -322,7 +320,6 @@ def guided_bisection(
     flat: Bool[np.ndarray, " m"] | None = None,
     tol: float = ENDPOINT_TOL,
     max_rounds: int = MAX_ROUNDS,
-    chunk: int = PROBE_CHUNK,
 ) -> tuple[Float[np.ndarray, " m"], Bool[np.ndarray, " m"], int]:
     """Boundaries (m,) rad of rows ``rows`` between a_in (seen feasible) and a_out (seen infeasible).
 
@@ -332,7 +329,7 @@ def guided_bisection(
     on the first round, then ``_COMB`` probes ``_SPACING``·tol apart around it (any two neighbours that
     disagree close the bracket; the margins' own round-off puts the root's estimate a few 1e-7 rad off),
     once at the middle when the bracket is nearly closed or the last round did not halve it; the slots
-    that the round's last call of ``chunk`` probes would pad get evenly spaced probes across the
+    that the round's last call of ``pred.chunk`` probes would pad get evenly spaced probes across the
     brackets (up to ``_SPARE_MAX`` each: a round of few brackets shrinks them many times over). ``flat``
     (m,): brackets whose margin is within round-off of its threshold at both ends; their first round
     probes ``_FLAT_COMB`` points ``_SPACING``·tol apart from the feasible end instead (a regula-falsi
@@ -380,7 +377,7 @@ def guided_bisection(
         used = comb[:, None] | (slot[None, :] == slot[_COMB // 2])
         # slots the last call of the round would pad: evenly spaced probes (a small round's brackets
         # shrink many times over instead of one round after another)
-        spare = min(int(-np.count_nonzero(used) % chunk) // k.size, _SPARE_MAX)
+        spare = min(int(-np.count_nonzero(used) % pred.chunk) // k.size, _SPARE_MAX)
         if spare:
             even = np.broadcast_to((np.arange(spare) + 1.0) / (spare + 1.0), (k.size, spare))
             frac_at = np.concatenate([frac_at, even], axis=1)
@@ -541,7 +538,6 @@ def _refine_guided(
             g_out=g[m:][vi],
             flat=flat[vi],
             tol=tol,
-            chunk=pred.chunk,
         )
     k = idx.size
     new_lo, new_hi = lo.copy(), hi.copy()
@@ -606,7 +602,6 @@ __all__ = [
     "ENDPOINT_TOL",
     "FUSED_CHUNK",
     "MAX_ROUNDS",
-    "PROBE_CHUNK",
     "MapRowPredicate",
     "Prober",
     "RefinedRows",
