@@ -27,17 +27,16 @@ RESOLUTION = (24, 24)  # coarse: enough for a plan on every example; fine maps a
 def solved(tmp_path_factory) -> dict:
     out = {}
     cache = tmp_path_factory.mktemp("cache")
-    import os
-
-    os.environ["REGRASP_CACHE_DIR"] = str(cache)
-    for path in sorted(TASKS.glob("*.yaml")):
-        task = load_task(path).with_overrides(resolution=RESOLUTION)
-        if chain_joint_count(task.robot_source) != 6:
-            continue  # the 7-joint examples: tests/test_panda_plan.py, tests/test_iiwa_plan.py, coarser
-        solution = solve(task, progress=False, object_dir=cache)
-        write_part_file(solution.model)  # the plan names its part's STL beside its outputs
-        prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
-        out[path.stem] = (prep, result, plan, checks)
+    with pytest.MonkeyPatch.context() as mp:  # the cache folder of these solves only
+        mp.setenv("REGRASP_CACHE_DIR", str(cache))
+        for path in sorted(TASKS.glob("*.yaml")):
+            task = load_task(path).with_overrides(resolution=RESOLUTION)
+            if chain_joint_count(task.robot_source) != 6:
+                continue  # the 7-joint examples: tests/test_panda_plan.py, tests/test_iiwa_plan.py, coarser
+            solution = solve(task, progress=False, object_dir=cache)
+            write_part_file(solution.model)  # the plan names its part's STL beside its outputs
+            prep, result, plan, checks = solution.prepared, solution.search, solution.plan, solution.checks
+            out[path.stem] = (prep, result, plan, checks)
     return out
 
 
