@@ -16,6 +16,7 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import jax
 
@@ -115,14 +116,21 @@ def bench_ur(n_ik: int, n_numeric: int) -> tuple[str, float, float]:
 MAP_TASKS = (("puma560 (OPW)", "l_bracket_fig1.yaml"), ("ur5e (UR)", "ur5e_demo.yaml"))
 
 
-def bench_maps(res: int, n_reference: int) -> None:
+def bench_maps(res: int, n_reference: int, repeats: int = 5) -> None:
     """Whole-map cells/s of the demo scene (the same part, table and goal) on the PUMA 560 and the UR5e.
 
     The map in float64 verdicts (both arms' fused tests run in float32 and re-decide their close calls
-    in float64: `maps.fused.cells`, `maps.fused.cells_ur`), warm, best of 3; both also in float64
-    throughout and as a float32 map (the planner's precision); and, as the baseline, the UR arm through the reference predicate
-    cell by cell (``maps.reference.reference_map``, what its maps used before the fused kernel by
-    branch) at ``n_reference``², warm.
+    in float64: `maps.fused.cells`, `maps.fused.cells_ur`); both also in float64 throughout and as a
+    float32 map (the planner's precision); and, as the baseline, the UR arm through the reference
+    predicate cell by cell (``maps.reference.reference_map``, what its maps used before the fused kernel
+    by branch) at ``n_reference``², warm.
+
+    Every map is computed once first (compiles), then all six are timed in ``repeats`` interleaved
+    rounds (the order reversed every other round), each the best of its rounds, in wall time and in
+    the process's CPU time. Timing one arm's repeats after the other's (as this did before, best of
+    3 of a 0.25 s map) compared maps measured up to a minute apart: on a shared machine whose load
+    changes over seconds the ratio moved between 1.1x and 2.5x from run to run; interleaved, both arms
+    see the same load, and the CPU time (both map threads' work) moves less than the wall time.
     """
     import jax.numpy as jnp
 
@@ -133,8 +141,9 @@ def bench_maps(res: int, n_reference: int) -> None:
     from regrasp_jax.task import load_task
 
     tasks = Path(__file__).resolve().parent / "tasks"
-    rates: dict[str, float] = {}
-    print(f"\nwhole map, {res}x{res}, warm, best of 3 (cells/s over every (class, placement, theta, phi)):")
+    runs: dict[str, Any] = {}
+    n_cells: dict[str, int] = {}
+    ur_model = None
     for label, file in MAP_TASKS:
         model = load_model(load_task(tasks / file))
         mm = mtypes.map_model(model)
@@ -146,26 +155,49 @@ def bench_maps(res: int, n_reference: int) -> None:
             def run(mm=mm, layout=layout, recheck=recheck):
                 return grid.compute_map(mm, layout, res, res, progress=False, recheck=recheck)
 
-            fmap = run()
-            t = _best_of(run)
-            rates[label + suffix] = fmap.rejected_by.size / t
-            print(f"  {label + suffix:<36}{t:>8.3f} s {rates[label + suffix]:>12.3g} cells/s")
-        if not model.robot.is_opw:
-            layout = mtypes.layout_of(model, jnp.float64)
-            ref.reference_map(mm, layout, n_reference, n_reference)
             t0 = time.perf_counter()
-            codes, _ = ref.reference_map(mm, layout, n_reference, n_reference)
-            r = codes.size / (time.perf_counter() - t0)
-            rates[label + " reference"] = r
-            print(
-                f"  {label + ' reference (baseline)':<36}{'':>10} {r:>12.3g} cells/s at {n_reference}x{n_reference}"
-            )
-    opw, ur_ = rates["puma560 (OPW)"], rates["ur5e (UR)"]
+            n_cells[label + suffix] = run().rejected_by.size
+            print(f"  first map {label + suffix}: {time.perf_counter() - t0:.1f} s", flush=True)
+            runs[label + suffix] = run
+        if not model.robot.is_opw:
+            ur_model = (mm, mtypes.layout_of(model, jnp.float64))
+    wall = dict.fromkeys(runs, float("inf"))
+    cpu = dict.fromkeys(runs, float("inf"))
+    for r in range(repeats):
+        for name in list(runs)[:: 1 if r % 2 == 0 else -1]:
+            c0, t0 = time.process_time(), time.perf_counter()
+            runs[name]()
+            wall[name] = min(wall[name], time.perf_counter() - t0)
+            cpu[name] = min(cpu[name], time.process_time() - c0)
     print(
-        f"  UR map / OPW map time per cell: {opw / ur_:.2f}x (goal <= 1.5x); float64 throughout "
-        f"{rates['puma560 (OPW) float64 throughout'] / rates['ur5e (UR) float64 throughout']:.2f}x; "
-        f"float32 maps {rates['puma560 (OPW) float32 map'] / rates['ur5e (UR) float32 map']:.2f}x; "
-        f"UR fused / UR reference: {ur_ / rates['ur5e (UR) reference']:.0f}x"
+        f"\nwhole map, {res}x{res}, warm, best of {repeats} interleaved rounds "
+        f"(cells/s over every (class, placement, theta, phi)):"
+    )
+    rates = {k: n_cells[k] / t for k, t in wall.items()}
+    for k in runs:
+        print(f"  {k:<36}{wall[k]:>8.3f} s {rates[k]:>12.3g} cells/s  (cpu {cpu[k]:.3f} s)")
+    assert ur_model is not None
+    mm, layout = ur_model
+    ref.reference_map(mm, layout, n_reference, n_reference)
+    t0 = time.perf_counter()
+    codes, _ = ref.reference_map(mm, layout, n_reference, n_reference)
+    r = codes.size / (time.perf_counter() - t0)
+    print(
+        f"  {'ur5e (UR) reference (baseline)':<36}{'':>10} {r:>12.3g} cells/s at {n_reference}x{n_reference}"
+    )
+
+    def ratio(suffix: str, t: dict[str, float]) -> float:
+        return (
+            t["ur5e (UR)" + suffix]
+            / n_cells["ur5e (UR)" + suffix]
+            * n_cells["puma560 (OPW)" + suffix]
+            / t["puma560 (OPW)" + suffix]
+        )
+
+    print(
+        f"  UR map / OPW map time per cell: {ratio('', wall):.2f}x (goal <= 1.5x; cpu {ratio('', cpu):.2f}x); "
+        f"float64 throughout {ratio(' float64 throughout', wall):.2f}x; "
+        f"float32 maps {ratio(' float32 map', wall):.2f}x; UR fused / UR reference: {rates['ur5e (UR)'] / r:.0f}x"
     )
 
 

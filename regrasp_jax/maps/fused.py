@@ -1238,17 +1238,17 @@ UR_BLOCK_CELLS = 1024
 def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi_cos, phi_sin):
     """`cells` for a UR arm, in two passes of `ur_cells_block`.
 
-    First branch 0 over all rows at once (on the demo map it is the first feasible branch of 85% of
-    the cells); then the rows where some cell is left open (neither feasible at it for sure nor a
-    close call) again, all branches, over blocks of ``UR_BLOCK_CELLS`` cells, the open rows gathered
-    first so that the loop runs over their blocks only. Codes (n_row, n_phi) uint8, first feasible
-    branch int8 and close calls (bool), as `cells`.
+    First branch 0 over all rows at once (on the demo map it is the first feasible branch of 87% of
+    the cells); then, from the state it leaves, branches 1 to 7 of the rows where some cell is left
+    open (neither feasible at it for sure nor a close call), over blocks of ``UR_BLOCK_CELLS`` cells,
+    the open rows gathered first so that the loop runs over their blocks only. Codes (n_row, n_phi)
+    uint8, first feasible branch int8 and close calls (bool), as `cells`.
     """
     n_row, n_phi = i.shape[0], phi_cos.shape[0]
-    code0, branch0, flag0, open0 = ur_cells_block(
-        mm, tables, layout, i, j, theta, phi_cos, phi_sin, first_only=True
-    )
-    row_open = jnp.any(open0, axis=1)
+    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    state = ur_cells_block(mm, tables, layout, sc, branches=(0, 1))
+    found, _, close_ = state[:3]
+    row_open = jnp.any(~found & ~close_, axis=1)
     B = max(1, min(n_row, UR_BLOCK_CELLS // max(n_phi, 1)))
     nb = -(-n_row // B)
     pad = nb * B - n_row
@@ -1258,45 +1258,58 @@ def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi
     n_blocks = (jnp.sum(row_open, dtype=jnp.int32) + (B - 1)) // B
 
     def block(k, acc):
-        a, b, t = (jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb))
-        out = ur_cells_block(mm, tables, layout, a, b, t, phi_cos, phi_sin)
+        a, b, t, *seed = (jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb, *acc))
+        out = ur_cells_block(
+            mm, tables, layout, RowScene(mm, layout, a, b, t, phi_cos, phi_sin), branches=(1, 8), seed=seed
+        )
         return tuple(
-            jax.lax.dynamic_update_slice_in_dim(a, x, k * B, axis=0) for a, x in zip(acc, out, strict=True)
+            jax.lax.dynamic_update_slice_in_dim(x, y, k * B, axis=0) for x, y in zip(acc, out, strict=True)
         )
 
-    shape = (nb * B, n_phi)
-    init = (jnp.zeros(shape, jnp.uint8), jnp.zeros(shape, jnp.int8), jnp.zeros(shape, bool))
-    code, branch, flag = jax.lax.fori_loop(0, n_blocks, block, init)
+    gathered = jax.lax.fori_loop(0, n_blocks, block, tuple(ext(x[order]) for x in state))
     where = jnp.argsort(order)  # row r's place among the gathered rows
-    return tuple(
-        jnp.where(row_open[:, None], x[where], x0)
-        for x, x0 in zip((code, branch, flag), (code0, branch0, flag0), strict=True)
+    state = tuple(jnp.where(row_open[:, None], x[where], x0) for x, x0 in zip(gathered, state, strict=True))
+    return ur_codes(*state)
+
+
+def ur_codes(found, best, close, any_ik, any_table, fixed, fixed_part):
+    """Codes uint8, first feasible branch int8 and close calls (bool) of `ur_cells_block`'s state."""
+    code = jnp.where(
+        ~any_ik,
+        jnp.uint8(IK),
+        jnp.where(
+            ~(any_table & fixed),
+            jnp.uint8(ARM_TABLE),
+            jnp.where(~(found & fixed & fixed_part), jnp.uint8(ARM_PART), jnp.uint8(0)),
+        ),
     )
+    return code, jnp.where(code == 0, best, jnp.int8(-1)), close
 
 
 def ur_cells_block(
     mm: MapModel,
     tables: FusedTables,
     layout: Layout,
-    i,
-    j,
-    theta,
-    phi_cos,
-    phi_sin,
+    sc: RowScene,
     *,
-    first_only: bool = False,
+    branches: tuple[int, int] = (0, 8),
+    seed: tuple[Any, ...] | None = None,
 ):
-    """`cells` for a block of rows of a UR arm: the closed form in (cos, sin) pairs
-    (``kinematics.ur.ur_trig_variant``), in the layout's precision.
+    """The state of the UR arm's branches ``branches`` = [lo, hi) of a block of rows: the closed form in
+    (cos, sin) pairs (``kinematics.ur.ur_trig_variant``), in the layout's precision.
 
-    Over the block, a loop over the 4 (wrist, shoulder) variants in the branch order (θ1 and the
+    The block: the rows of ``sc`` over all φ. ``seed``: the state its branches before ``lo`` left (None:
+    there are none, ``lo`` = 0). The state, per cell (`ur_codes` reads it): feasible at a branch for
+    sure, the first such branch (int8), a close call, IK at some branch, that and clear of the table,
+    the fixed capsules clear of the table, of the part.
+
+    Over the block, a loop over the (wrist, shoulder) variants in the branch order (θ1 and the
     capsules on joint 1's link, θ5, θ6, θ234), each with elbow 0 then elbow 1 (θ2, θ3, θ4 and their
     links' capsules). A cell is done at its first branch that is feasible for sure (not a close call),
     or at a close call: no later branch can change its code or its first feasible branch, so only
-    the branches up to it flag it, and a block whose cells are all done skips the rest (on the demo
-    map 85% of the cells are feasible at branch 0). Its close calls are those of a float64 reference
-    as well as of one in the layout's own precision: in float32 the driver re-decides them in float64
-    (`maps.driver.fast_precision`).
+    the branches up to it flag it, and a block whose cells are all done skips the rest. Its close calls
+    are those of a float64 reference as well as of one in the layout's own precision: in float32 the
+    driver re-decides them in float64 (`maps.driver.fast_precision`).
 
     Why the close calls make the map equal the reference's (tests/test_fast_kernel.py):
 
@@ -1318,7 +1331,8 @@ def ur_cells_block(
     dtype = jnp.dtype(layout.table_point.dtype)
     K = tables.ur
     assert K is not None, "cells_ur is for the UR family's arms"
-    sc = RowScene(mm, layout, i, j, theta, phi_cos, phi_sin)
+    lo, hi = branches
+    assert (lo == 0) == (seed is None), "the state of the branches before lo seeds a later range"
     chain, plan = sc.robot.chain, tables.capsules
     R_bt, p_bt = sc.base_tool(K.R_root_base, K.p_root_base, K.R_tool_flange, K.p_tool_flange)
     band = max(close_call_band(dtype), 10.0 * K.model_error)
@@ -1341,7 +1355,10 @@ def ur_cells_block(
                 part = and_(part, sc.part_clear(a_w, b_w, t, point, close, "world"))
         return arm, part
 
-    fixed, fixed_part, fixed_flag = sc.fixed_capsules(plan, band)
+    if seed is None:
+        fixed, fixed_part, fixed_flag = sc.fixed_capsules(plan, band)
+    else:  # the cells' own, from the first range (their close calls are in its state)
+        fixed, fixed_part, fixed_flag = seed[5], seed[6], False
 
     def merge(carry, b, bits):
         """Branch b's verdicts (``bits``: bit 0 IK, 1 and clear of the table, 2 feasible, 3 a close
@@ -1357,8 +1374,8 @@ def ur_cells_block(
     def variant(v, carry):
         """Branches 4·wrist + 2·shoulder + elbow of variant v = 2·wrist + shoulder, elbow 0 then 1."""
         sh, wr = v & 1, v >> 1
-        sigma = 1.0 - 2.0 * sh.astype(dtype)
-        w = 1.0 - 2.0 * wr.astype(dtype)
+        sigma = 1.0 - 2.0 * jnp.asarray(sh).astype(dtype)
+        w = 1.0 - 2.0 * jnp.asarray(wr).astype(dtype)
         cl = Slacks(band)
         S = ur_trig_shoulder(K, R_bt, p_bt, sigma, cl, roundoff)
         # each capsule test's tolerance: the band plus its links' round-off bound (m), per cell
@@ -1395,15 +1412,18 @@ def ur_cells_block(
             return bits
 
         def elbow(el: int, carry):
+            b = 2 * v + el  # = 4 wrist + 2 shoulder + elbow
+            if isinstance(b, int) and not lo <= b < hi:
+                return carry
+            run = jnp.any(still_open(carry))
+            if not isinstance(b, int) and (lo % 2 if el == 0 else hi % 2):
+                run = run & (lo <= b) & (b < hi)  # the range's first or last variant, halved
             # one uint8 per cell out of a conditional (its result is a buffer): fused into the merge,
             # each of the merge's outputs would recompute the branch's tests in a fusion of its own
-            bits = jax.lax.cond(
-                jnp.any(still_open(carry)), lambda: elbow_bits(el), lambda: jnp.zeros(shape, jnp.uint8)
-            )
-            return merge(carry, 4 * wr + 2 * sh + el, bits)
+            bits = jax.lax.cond(run, lambda: elbow_bits(el), lambda: jnp.zeros(shape, jnp.uint8))
+            return merge(carry, jnp.asarray(b), bits)
 
-        carry = elbow(0, carry)
-        return carry if first_only else elbow(1, carry)
+        return elbow(1, elbow(0, carry))
 
     def still_open(carry):
         found, _, close_, _, _ = carry
@@ -1415,22 +1435,10 @@ def ur_cells_block(
 
     no = jnp.zeros(shape, bool)
     flag0 = no if fixed_flag is False else jnp.broadcast_to(fixed_flag, shape)
-    init = (no, jnp.full(shape, -1, jnp.int8), flag0, no, no)
-    if first_only:
-        carry = variant(jnp.int32(0), init)
+    init = (no, jnp.full(shape, -1, jnp.int8), flag0, no, no) if seed is None else tuple(seed[:5])
+    v_lo, v_hi = lo // 2, (hi + 1) // 2
+    if v_hi - v_lo == 1:  # one variant: its elbows in the range known when traced
+        carry = variant(v_lo, init)
     else:  # variants in the branch order (wrist major): the first feasible branch ends a cell's work
-        carry, _ = jax.lax.scan(body, init, jnp.arange(4, dtype=jnp.int32))
-    found, best, flag, any_ik, any_table = carry
-    code = jnp.where(
-        ~any_ik,
-        jnp.uint8(IK),
-        jnp.where(
-            ~(any_table & fixed),
-            jnp.uint8(ARM_TABLE),
-            jnp.where(~(found & fixed & fixed_part), jnp.uint8(ARM_PART), jnp.uint8(0)),
-        ),
-    )
-    branch = jnp.where(code == 0, best, jnp.int8(-1))
-    if first_only:
-        return code, branch, flag, still_open(carry)
-    return code, branch, flag
+        carry, _ = jax.lax.scan(body, init, jnp.arange(v_lo, v_hi, dtype=jnp.int32))
+    return (*carry, *(jnp.broadcast_to(x, shape) for x in (fixed, fixed_part)))
