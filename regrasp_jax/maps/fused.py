@@ -1260,7 +1260,12 @@ def cells_ur(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, phi
     def block(k, acc):
         a, b, t, *seed = (jax.lax.dynamic_slice_in_dim(x, k * B, B) for x in (ib, jb, tb, *acc))
         out = ur_cells_block(
-            mm, tables, layout, RowScene(mm, layout, a, b, t, phi_cos, phi_sin), branches=(1, 8), seed=seed
+            mm,
+            tables,
+            layout,
+            RowScene(mm, layout, a, b, t, phi_cos, phi_sin),
+            branches=(1, 8),
+            seed=tuple(seed),
         )
         return tuple(
             jax.lax.dynamic_update_slice_in_dim(x, y, k * B, axis=0) for x, y in zip(acc, out, strict=True)
@@ -1371,6 +1376,10 @@ def ur_cells_block(
         best = jnp.where(sure, b.astype(jnp.int8), best)
         return found | sure, best, close_, any_ik | ((bits & 1) > 0), any_table | ((bits & 2) > 0)
 
+    def in_range(b) -> bool:
+        """Whether branch b may be in the range (a traced b: its variant's elbows are tested per call)."""
+        return not isinstance(b, int) or lo <= b < hi
+
     def variant(v, carry):
         """Branches 4·wrist + 2·shoulder + elbow of variant v = 2·wrist + shoulder, elbow 0 then 1."""
         sh, wr = v & 1, v >> 1
@@ -1384,8 +1393,8 @@ def ur_cells_block(
         arm0, part0 = clear(f0, 0, close0)
         res = ur_trig_variant(K, p_bt, S, w, cl, roundoff, roundoff_m)
         # the angles once: without the barrier XLA copies the IK into every fusion of the capsule tests
-        # that reads an angle
-        ang = _barrier([list(res["trig"][el][1:]) for el in range(2)])
+        # that reads an angle; only the elbows in the range (the barrier keeps whatever it holds)
+        ang = _barrier({el: list(res["trig"][el][1:]) for el in range(2) if in_range(2 * v + el)})
 
         def elbow_bits(el: int):
             trig = [None, *ang[el]]
@@ -1413,7 +1422,7 @@ def ur_cells_block(
 
         def elbow(el: int, carry):
             b = 2 * v + el  # = 4 wrist + 2 shoulder + elbow
-            if isinstance(b, int) and not lo <= b < hi:
+            if not in_range(b):
                 return carry
             run = jnp.any(still_open(carry))
             if not isinstance(b, int) and (lo % 2 if el == 0 else hi % 2):
