@@ -130,7 +130,8 @@ def bench_maps(res: int, n_reference: int, repeats: int = 5) -> None:
     the process's CPU time. Timing one arm's repeats after the other's (as this did before, best of
     3 of a 0.25 s map) compared maps measured up to a minute apart: on a shared machine whose load
     changes over seconds the ratio moved between 1.1x and 2.5x from run to run; interleaved, both arms
-    see the same load, and the CPU time (both map threads' work) moves less than the wall time.
+    see the same load, and the CPU time (both map threads' work) moves less than the wall time (under
+    load the two threads often share one core, and the wall time then measures the scheduler).
     """
     import jax.numpy as jnp
 
