@@ -575,9 +575,11 @@ def _cdot(a, b):
 
 def _rot_const(u, c, s, x):
     """Rot(u; c, s) x for constant unit u and x (Rodrigues: c x + s u × x + (1 − c)(u · x) u), terms."""
+    # Python floats, not numpy scalars: a float64 numpy scalar is not weakly typed, and would turn a
+    # float32 solver's terms into float64 from here on
     ux = float(np.dot(u, x))
     uxx = np.cross(u, x)
-    return [c * (x[m] - ux * u[m]) + s * float(uxx[m]) + ux * u[m] for m in range(3)]
+    return [c * float(x[m] - ux * u[m]) + s * float(uxx[m]) + float(ux * u[m]) for m in range(3)]
 
 
 def panda_trig_sample(K: PandaTrig, R_root_flange, p_root_flange, c7, s7, x7, n7) -> dict[str, Any]:
