@@ -290,9 +290,10 @@ def _near_special(robot, rng, n: int) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _trig_all(P, T: np.ndarray, dtype) -> list[dict]:
+def _trig_all(P, T: np.ndarray, dtype, raw: bool = False) -> list[dict]:
     """`panda_trig_branches` of every sample and variant, for targets T (n, 4, 4), in ``dtype``: per
-    (sample, elbow, wrist) the solver's output and the sample's terms, as numpy float64."""
+    (sample, elbow, wrist) the solver's output and the sample's terms, as numpy float64 (``raw``: the
+    float terms of both as they are)."""
     K = PD.PandaTrig.of(P)
     Rt = [[jnp.asarray(T[:, a, b], dtype) for b in range(3)] for a in range(3)]
     pt = [jnp.asarray(T[:, a, 3], dtype) for a in range(3)]
@@ -303,6 +304,9 @@ def _trig_all(P, T: np.ndarray, dtype) -> list[dict]:
         for elbow in range(2):
             for wrist in range(2):
                 br = PD.panda_trig_branches(K, pre, elbow, wrist)
+                if raw:
+                    out.append(dict(pre=pre, br=br))
+                    continue
                 f = lambda x: np.broadcast_to(np.asarray(x, np.float64), (len(T),))  # noqa: E731
                 out.append(
                     dict(
@@ -386,6 +390,16 @@ def test_float32_round_off_is_within_the_kernels_bound(panda_targets):
                 assert np.all((np.abs(o32["limits"][sh][k] - o64["limits"][sh][k]) < bound)[reach_ok])
                 worst = max(worst, float((err * cond**2)[reach_ok].max(initial=0.0)))
     assert worst > 0.05 * r32  # the bound is not vacuous: float32 comes within 20x of it
+
+
+def test_the_float32_solver_computes_in_float32(panda_targets):
+    """Every term `panda_trig_sample` and `panda_trig_branches` return for float32 targets is float32:
+    a float64 constant (a numpy scalar is not weakly typed) would run the fused kernel's candidates in
+    float64, at half its speed, and its round-off bound would no longer be float32's."""
+    robot, T = panda_targets
+    out = _trig_all(robot.ik_params, T[:4], jnp.float32, raw=True)
+    leaves = jax.tree.leaves(out)
+    assert leaves and {jnp.result_type(x) for x in leaves} == {jnp.dtype(jnp.float32)}
 
 
 def _round_off_decided(mm, layout, cells: np.ndarray) -> np.ndarray:
