@@ -981,9 +981,12 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
             K, R_t, p_t, c7, s7, [row[2 + m] for m in range(3)], [row[5 + m] for m in range(3)]
         )
         # outside an elbow's span by more than the argument's round-off, its q4 is surely outside the
-        # limits: a block where no cell is inside it skips that elbow's work
+        # limits: a block where no open cell is inside it skips that elbow's work (a decided cell's
+        # later candidates change nothing, `step`)
         pad = 1e-3
-        need = jnp.stack([jnp.any((pre["arg"] >= lo - pad) & (pre["arg"] <= hi + pad)) for lo, hi in spans])
+        need = jnp.stack(
+            [jnp.any(open_ & (pre["arg"] >= lo - pad) & (pre["arg"] <= hi + pad)) for lo, hi in spans]
+        )
 
         def one(v):
             return jax.lax.cond(
