@@ -449,7 +449,7 @@ FAMILY = IKFamily(
 # angle through it), rr = sin θn sin θa (ψ's cone) and the sine of ψ's acos (the cone tangent to the
 # plane ⟂ axis 6). Two of them compound (q4's error moves ψ's argument), so an angle's (cos, sin) pair
 # is off by at most ROUNDOFF / cond² (float32: q4's acos argument alone carries ~4e-7 from
-# |W_t − S|² over 2|r_s||r_w| = 0.26 m²; measured worst 1.4e-6 · cond⁻² on 3000 random poses x 128
+# |W_t − S|² over 2|r_s||r_w| = 0.26 m²; measured worst 1.6e-6 · cond⁻² on random poses x 128
 # candidates, tests/test_panda_map.py): a test that reads an angle is a close call within
 # band + ROUNDOFF / cond² of its threshold (a limit in cosine units moves by at most the angle's
 # error, a capsule by at most its lever times it). The reference computing in the same precision
