@@ -513,8 +513,10 @@ def ur_trig_variant(
     reachable and strictly inside every joint limit, the sign of `ur_kernel`'s margin, FK check
     excluded (the closed form is exact; see `maps.fused.cells_ur`); ``trig``: per elbow six (cos, sin)
     pairs of the model angles θ; ``undecided``: per elbow, some IK test within its tolerance of its
-    threshold and none beyond it on the failing side; ``gain``: per elbow, the factor by which the
-    angles multiply the pose's round-off; ``sin_wrist``: |sin(θ5 − γ)|.
+    threshold and none beyond it on the failing side; ``gain``: the factor by which the angles
+    multiply the pose's round-off (the largest, θ2–θ4's: the same for both elbows); ``joint_gains``:
+    the six angles' own gains, as their limit tests' tolerances use them (θ1 … θ6); ``sin_wrist``:
+    |sin(θ5 − γ)|.
 
     Each test's tolerance is ``close.band`` plus its round-off bound: ``roundoff`` (cosine units) or
     ``roundoff_m`` (m) times the gain of the angles it reads, (1 + |b|/r) (θ1, θ5) × (1 + 1/|sin(θ5 −
@@ -599,7 +601,14 @@ def ur_trig_variant(
         valid.append(v)
         trig.append(((c1, s1), (c2_, s2_), (c3, s3), (c4_, s4_), (c5, s5), (c6, s6)))
         undecided.append(cle.undecided)
-    return {"valid": valid, "trig": trig, "undecided": undecided, "gain": gain_e, "sin_wrist": s_wrist}
+    return {
+        "valid": valid,
+        "trig": trig,
+        "undecided": undecided,
+        "gain": gain_e,
+        "joint_gains": (g1, gain_e, gain_e, gain_e, g1, gain),
+        "sin_wrist": s_wrist,
+    }
 
 
 def ur_trig(

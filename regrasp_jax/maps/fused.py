@@ -1196,7 +1196,6 @@ def ur_branch_values(K: URConstants, chain, ends, world, R_bt, p_bt) -> list[tup
         for w in (1.0, -1.0):
             r = ur_trig_variant(K, p_bt, S, w, cl)
             g1 = S["gain"]
-            gw = g1 * (1.0 + 1.0 / r["sin_wrist"])
             for el in range(2):
                 trig = r["trig"][el]
                 shape = jnp.broadcast_shapes(*(jnp.shape(x) for p in trig for x in p), jnp.shape(r["gain"]))
@@ -1204,7 +1203,7 @@ def ur_branch_values(K: URConstants, chain, ends, world, R_bt, p_bt) -> list[tup
                 pairs = jnp.stack([jnp.stack([bc(c), bc(s)]) for c, s in trig])
                 slack = jnp.stack([bc(ur_limit_slack(K, k, c, s)) for k, (c, s) in enumerate(trig)])
                 ge = bc(r["gain"])
-                gain = jnp.stack([bc(g1), ge, ge, ge, bc(g1), bc(gw)])
+                gain = jnp.stack([bc(g) for g in r["joint_gains"]])
                 pts, gains = [], []
                 fr = world
                 for kk in range(1 + max((e[0] for e in ends), default=0)):
