@@ -25,7 +25,7 @@ def main() -> None:
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split(","))
     with Explorer(demo_task(), port=0, resolution=args.resolution, use_cache=False) as explorer:
-        print(browser_screenshot(explorer.url, Path(args.out), size=(width, height), wait_ms=30000))
+        print(browser_screenshot(explorer.url, Path(args.out), size=(width, height)))
 
 
 if __name__ == "__main__":

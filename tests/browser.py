@@ -5,10 +5,18 @@ It lives beside the tests, not in the package: the package never starts another 
 
 from __future__ import annotations
 
+import base64
+import json
 import shutil
 import subprocess
 import tempfile
+import time
+import urllib.request
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import websockets.sync.client
 
 
 def find_chromium() -> str | None:
@@ -25,21 +33,28 @@ def browser_screenshot(
     out: Path,
     *,
     size: tuple[int, int] = (1400, 860),
-    wait_ms: int = 15000,
+    settle_s: float = 1.5,
+    ready: Callable[[], bool] | None = None,
     chromium: str | None = None,
     timeout: float = 180.0,
 ) -> Path:
     """Load ``url`` in headless Chromium (software WebGL) and save a PNG screenshot at ``out``.
 
-    ``wait_ms`` of virtual time let the page connect and draw. Raises FileNotFoundError without a
-    Chromium, RuntimeError when it writes no picture.
+    The picture is taken in real time, through the DevTools protocol, once ``ready()`` holds (e.g. the
+    server has the page as a client) and two pictures ``settle_s`` s apart are the same: the page has
+    all its messages and has drawn them, however slow the machine. (Chromium's own ``--screenshot``
+    waits a budget of virtual time, which a busy machine's page can spend before its messages come.)
+    Raises FileNotFoundError without a Chromium, TimeoutError when the page does not settle within
+    ``timeout`` s.
     """
     exe = chromium or find_chromium()
     if exe is None:
         raise FileNotFoundError("no Chromium found (install the Debian package `chromium`)")
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="regrasp-chromium-") as profile:
+    deadline = time.monotonic() + timeout
+    # its helper processes may still write the profile for a moment after it exits
+    with tempfile.TemporaryDirectory(prefix="regrasp-chromium-", ignore_cleanup_errors=True) as profile:
         cmd = [
             exe,
             "--headless",
@@ -50,13 +65,92 @@ def browser_screenshot(
             "--enable-unsafe-swiftshader",
             "--hide-scrollbars",
             "--no-first-run",
+            "--remote-debugging-address=127.0.0.1",
+            "--remote-debugging-port=0",  # Chromium writes the port it took to DevToolsActivePort
             f"--user-data-dir={profile}",
             f"--window-size={size[0]},{size[1]}",
-            f"--virtual-time-budget={wait_ms}",
-            f"--screenshot={out}",
-            url,
+            "about:blank",
         ]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
-    if not out.is_file():
-        raise RuntimeError(f"chromium wrote no screenshot (exit {proc.returncode}): {proc.stderr[-800:]}")
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            port = _devtools_port(Path(profile) / "DevToolsActivePort", proc, deadline)
+            with _Page(port, deadline) as page:
+                page.call("Page.enable")
+                page.call(  # the page's viewport itself, not a window with a frame around it
+                    "Emulation.setDeviceMetricsOverride",
+                    width=size[0],
+                    height=size[1],
+                    deviceScaleFactor=1,
+                    mobile=False,
+                )
+                page.call("Page.navigate", url=url)
+                while ready is not None and not ready():
+                    _check_time(deadline, "the page did not connect")
+                    time.sleep(0.2)
+                shot = page.screenshot()
+                while True:
+                    time.sleep(settle_s)
+                    again = page.screenshot()
+                    if again == shot:
+                        break
+                    _check_time(deadline, "the page kept changing")
+                    shot = again
+        finally:
+            proc.terminate()  # lets it stop its renderer and GPU processes too
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    out.write_bytes(shot)
     return out
+
+
+def _check_time(deadline: float, what: str) -> None:
+    if time.monotonic() > deadline:
+        raise TimeoutError(f"chromium: {what} before the timeout")
+
+
+def _devtools_port(path: Path, proc: subprocess.Popen[str], deadline: float) -> int:
+    while not (path.is_file() and path.read_text().strip()):
+        if proc.poll() is not None:
+            raise RuntimeError(
+                f"chromium exited ({proc.returncode}): {(proc.stderr.read() if proc.stderr else '')[-800:]}"
+            )
+        _check_time(deadline, "started no DevTools server")
+        time.sleep(0.1)
+    return int(path.read_text().split()[0])
+
+
+class _Page:
+    """A DevTools session on the browser's first page (requests answered in order)."""
+
+    def __init__(self, port: int, deadline: float) -> None:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as reply:
+            targets = json.load(reply)
+        page = next(t for t in targets if t.get("type") == "page")
+        self._ws = websockets.sync.client.connect(page["webSocketDebuggerUrl"], max_size=None)
+        self._deadline = deadline
+        self._id = 0
+
+    def __enter__(self) -> _Page:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._ws.close()
+
+    def call(self, method: str, **params: Any) -> dict[str, Any]:
+        self._id += 1
+        self._ws.send(json.dumps({"id": self._id, "method": method, "params": params}))
+        while True:
+            left = self._deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"chromium did not answer {method} before the timeout")
+            message = json.loads(self._ws.recv(timeout=left))
+            if message.get("id") == self._id:  # events between are not ours
+                if "error" in message:
+                    raise RuntimeError(f"chromium: {method}: {message['error']}")
+                return message.get("result", {})
+
+    def screenshot(self) -> bytes:
+        return base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])

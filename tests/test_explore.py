@@ -167,23 +167,26 @@ def test_the_page_renders_in_a_real_browser(explorer, tmp_path):
         )
     from PIL import Image
 
-    counts: list[tuple[int, int, float]] = []
-    # virtual time runs on while the page waits for its messages: on a busy machine, look again longer
-    for wait_ms in (15000, 45000):
-        shot = browser_screenshot(explorer.url, tmp_path / "explorer.png", size=(1100, 700), wait_ms=wait_ms)
-        img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-        h, w, _ = img.shape
-        scene = img[int(0.2 * h) :, : int(0.7 * w)]  # left of the control panel, below the notifications
-        r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
-        arm = (np.abs(scene - np.array(ARM_RGB)).max(axis=-1) < 70) & (r - b > 90)  # the links, shaded
-        table = (r > 140) & (r < 250) & (np.abs(r - g) < 45) & (r - b > 15) & (r - b < 90)
-        counts.append((int(arm.sum()), int(table.sum()), float(scene.std())))
-        if counts[-1][0] > 2000 and counts[-1][1] > 5000 and counts[-1][2] > 10:
-            break
-    arm_px, table_px, spread = counts[-1]
-    assert spread > 10, f"a blank canvas: {shot}"
-    assert arm_px > 2000, f"no arm in the screenshot (orange pixels per try: {counts}): {shot}"
-    assert table_px > 5000, f"no table in the screenshot (table pixels per try: {counts}): {shot}"
+    clients_before = len(explorer.server.get_clients())
+    # the picture is taken once the server has the page as a client and the page has stopped changing
+    shot = browser_screenshot(
+        explorer.url,
+        tmp_path / "explorer.png",
+        size=(1100, 700),
+        ready=lambda: len(explorer.server.get_clients()) > clients_before,
+    )
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    scene = img[int(0.2 * h) :, : int(0.7 * w)]  # left of the control panel, below the notifications
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    arm = (np.abs(scene - np.array(ARM_RGB)).max(axis=-1) < 70) & (r - b > 90)  # the links, shaded
+    table = (r > 140) & (r < 250) & (np.abs(r - g) < 45) & (r - b > 15) & (r - b < 90)
+    arm_px, table_px, spread = int(arm.sum()), int(table.sum()), float(scene.std())
+    links = {k: tuple(np.round(T[:3, 3], 3)) for k, T in explorer.scene_link_poses().items()}
+    seen = f"{arm_px} arm, {table_px} table pixels; the scene's links at {links}: {shot}"
+    assert spread > 10, f"a blank canvas: {seen}"
+    assert arm_px > 2000, f"no arm in the screenshot: {seen}"
+    assert table_px > 5000, f"no table in the screenshot: {seen}"
 
 
 def test_cli_has_the_explore_command(capsys):
