@@ -57,17 +57,30 @@ def chain_frames(chain: Chain, q: Float[ArrayLike, "*batch n"]) -> list[tuple[Ro
 def chain_frames_of(chain: Chain, trig: Sequence[tuple[Any, Any]]) -> list[tuple[Rot, Vec]]:
     """`chain_frames` from each joint's (cos q_k, sin q_k) terms (n pairs, any one shape)."""
     frames: list[tuple[Rot, Vec]] = []
-    R: Rot = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    p: Vec = (0.0, 0.0, 0.0)
+    frame: tuple[Rot, Vec] = (((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 0.0))
     for k in range(len(chain.axes)):
-        Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
-        p = vadd(rot_apply(R, pc), p)
-        R = rot_mul(R, Rc)
-        R = rot_mul(R, axis_rot(chain.axes[k], *trig[k]))
-        frames.append((R, p))
-    Rc, pc = const_frame(np.asarray(chain.T_last_flange))
-    frames.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
+        frame = chain_step(chain, k, frame, *trig[k])
+        frames.append(frame)
+    frames.append(chain_flange(chain, frame))
     return frames
+
+
+def chain_step(chain: Chain, k: int, frame: tuple[Rot, Vec], c: Any, s: Any) -> tuple[Rot, Vec]:
+    """The frame after joint k from the frame after joint k − 1 (R, p terms), joint k's angle as (cos, sin).
+
+    The one definition of a joint's step: the fast map kernels build their frames with it, in the same
+    operation order, so that their FK is the reference's to the bit.
+    """
+    R, p = frame
+    Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
+    return rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], c, s)), vadd(rot_apply(R, pc), p)
+
+
+def chain_flange(chain: Chain, frame: tuple[Rot, Vec]) -> tuple[Rot, Vec]:
+    """The flange frame from the frame after the last joint (R, p terms)."""
+    R, p = frame
+    Rc, pc = const_frame(np.asarray(chain.T_last_flange))
+    return rot_mul(R, Rc), vadd(rot_apply(R, pc), p)
 
 
 def chain_fk(chain: Chain, q: Float[ArrayLike, "*batch n"]) -> Float[Array, "*batch 4 4"]:

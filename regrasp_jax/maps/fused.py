@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from regrasp_jax.kinematics.chain import chain_frames_of
+from regrasp_jax.kinematics.chain import chain_flange, chain_frames_of, chain_step
 from regrasp_jax.kinematics.family import wrap_to_limits
 from regrasp_jax.kinematics.ik import family_of
 from regrasp_jax.kinematics.opw import (
@@ -848,16 +848,12 @@ def panda_block(mm: MapModel, tables: FusedTables, layout: Layout, i, j, theta, 
     def world_frames(trig, n: int):
         """`chain_frames_of`'s frames after the first n joints (and the flange, for n = 7), in the world:
         the capsules' ends are then placed without a move out of the root frame each."""
-        R, p = sc.world
-        out = []
+        frame, out = sc.world, []
         for k in range(n):
-            Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
-            p = vadd(rot_apply(R, pc), p)
-            R = rot_mul(rot_mul(R, Rc), axis_rot(chain.axes[k], *trig[k]))
-            out.append((R, p))
+            frame = chain_step(chain, k, frame, *trig[k])
+            out.append(frame)
         if n == len(chain.axes):
-            Rc, pc = const_frame(np.asarray(chain.T_last_flange))
-            out.append((rot_mul(R, Rc), vadd(rot_apply(R, pc), p)))
+            out.append(chain_flange(chain, frame))
         return out
 
     def capsule_status(scene, frame, c, a_l, b_l, t, point, tol):
@@ -1169,12 +1165,7 @@ def ur_roundoff(K: URConstants, dtype) -> tuple[float, float]:
 def ur_link_frame(chain, K: URConstants, prev, kk: int, c, s):
     """The frame (R, p terms) after joint kk of a UR chain from the one after joint kk − 1, joint kk's
     model angle as (cos c, sin s)."""
-    R, p = prev
-    Rc, pc = const_frame(np.asarray(chain.T_prev_joint[kk]))
-    p = vadd(rot_apply(R, pc), p)
-    R = rot_mul(R, Rc)
-    cq, sq_ = ur_joint_trig(K, kk, c, s)
-    return rot_mul(R, axis_rot(chain.axes[kk], cq, sq_)), p
+    return chain_step(chain, kk, prev, *ur_joint_trig(K, kk, c, s))
 
 
 def ur_moving_ends(plan) -> list[tuple[int, Any, Any]]:
