@@ -34,6 +34,7 @@ def browser_screenshot(
     *,
     size: tuple[int, int] = (1400, 860),
     settle_s: float = 1.5,
+    settle_timeout: float = 60.0,
     ready: Callable[[], bool] | None = None,
     chromium: str | None = None,
     timeout: float = 180.0,
@@ -42,10 +43,10 @@ def browser_screenshot(
 
     The picture is taken in real time, through the DevTools protocol, once ``ready()`` holds (e.g. the
     server has the page as a client) and two pictures ``settle_s`` s apart are the same: the page has
-    all its messages and has drawn them, however slow the machine. (Chromium's own ``--screenshot``
-    waits a budget of virtual time, which a busy machine's page can spend before its messages come.)
-    Raises FileNotFoundError without a Chromium, TimeoutError when the page does not settle within
-    ``timeout`` s.
+    all its messages and has drawn them, however slow the machine (after ``settle_timeout`` s it is
+    taken as it is). Chromium's own ``--screenshot`` waits a budget of virtual time instead, which a
+    busy machine's page can spend before its messages come. Raises FileNotFoundError without a
+    Chromium, TimeoutError when Chromium or the page does not start within ``timeout`` s.
     """
     exe = chromium or find_chromium()
     if exe is None:
@@ -88,12 +89,13 @@ def browser_screenshot(
                     _check_time(deadline, "the page did not connect")
                     time.sleep(0.2)
                 shot = page.screenshot()
-                while True:
+                # a page that never stops (an animation) is pictured as it is after settle_timeout s
+                settled_by = min(deadline - 30.0, time.monotonic() + settle_timeout)
+                while time.monotonic() < settled_by:
                     time.sleep(settle_s)
                     again = page.screenshot()
                     if again == shot:
                         break
-                    _check_time(deadline, "the page kept changing")
                     shot = again
         finally:
             proc.terminate()  # lets it stop its renderer and GPU processes too
