@@ -25,7 +25,14 @@ def main() -> None:
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split(","))
     with Explorer(demo_task(), port=0, resolution=args.resolution, use_cache=False) as explorer:
-        print(browser_screenshot(explorer.url, Path(args.out), size=(width, height)))
+        clients = len(explorer.server.get_clients())
+        shot = browser_screenshot(
+            explorer.url,
+            Path(args.out),
+            size=(width, height),
+            ready=lambda: len(explorer.server.get_clients()) > clients,
+        )
+        print(shot)
 
 
 if __name__ == "__main__":

@@ -85,6 +85,7 @@ def browser_screenshot(
                     mobile=False,
                 )
                 page.call("Page.navigate", url=url)
+                page.wait_for("Page.loadEventFired")  # until then the page is being swapped in
                 while ready is not None and not ready():
                     _check_time(deadline, "the page did not connect")
                     time.sleep(0.2)
@@ -134,6 +135,7 @@ class _Page:
         self._ws = websockets.sync.client.connect(page["webSocketDebuggerUrl"], max_size=None)
         self._deadline = deadline
         self._id = 0
+        self._events: list[str] = []  # the events that came while we waited for an answer
 
     def __enter__(self) -> _Page:
         return self
@@ -141,18 +143,28 @@ class _Page:
     def __exit__(self, *exc: object) -> None:
         self._ws.close()
 
+    def _next(self, what: str) -> dict[str, Any]:
+        left = self._deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError(f"chromium: no {what} before the timeout")
+        message: dict[str, Any] = json.loads(self._ws.recv(timeout=left))
+        if "method" in message:
+            self._events.append(message["method"])
+        return message
+
     def call(self, method: str, **params: Any) -> dict[str, Any]:
         self._id += 1
         self._ws.send(json.dumps({"id": self._id, "method": method, "params": params}))
         while True:
-            left = self._deadline - time.monotonic()
-            if left <= 0:
-                raise TimeoutError(f"chromium did not answer {method} before the timeout")
-            message = json.loads(self._ws.recv(timeout=left))
-            if message.get("id") == self._id:  # events between are not ours
+            message = self._next(f"answer to {method}")
+            if message.get("id") == self._id:
                 if "error" in message:
                     raise RuntimeError(f"chromium: {method}: {message['error']}")
                 return message.get("result", {})
+
+    def wait_for(self, event: str) -> None:
+        while event not in self._events:
+            self._next(event)
 
     def screenshot(self) -> bytes:
         return base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
