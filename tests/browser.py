@@ -14,7 +14,7 @@ import time
 import urllib.request
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import websockets.sync.client
 
@@ -72,9 +72,11 @@ def browser_screenshot(
             f"--window-size={size[0]},{size[1]}",
             "about:blank",
         ]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        # its log goes to a file: a pipe nobody reads while it runs could fill and stop it
+        log = tempfile.TemporaryFile(mode="w+")
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, text=True)
         try:
-            port = _devtools_port(Path(profile) / "DevToolsActivePort", proc, deadline)
+            port = _devtools_port(Path(profile) / "DevToolsActivePort", proc, log, deadline)
             with _Page(port, deadline) as page:
                 page.call("Page.enable")
                 page.call(  # the page's viewport itself, not a window with a frame around it
@@ -105,6 +107,7 @@ def browser_screenshot(
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+            log.close()
     out.write_bytes(shot)
     return out
 
@@ -114,12 +117,11 @@ def _check_time(deadline: float, what: str) -> None:
         raise TimeoutError(f"chromium: {what} before the timeout")
 
 
-def _devtools_port(path: Path, proc: subprocess.Popen[str], deadline: float) -> int:
+def _devtools_port(path: Path, proc: subprocess.Popen[str], log: IO[str], deadline: float) -> int:
     while not (path.is_file() and path.read_text().strip()):
         if proc.poll() is not None:
-            raise RuntimeError(
-                f"chromium exited ({proc.returncode}): {(proc.stderr.read() if proc.stderr else '')[-800:]}"
-            )
+            log.seek(0)
+            raise RuntimeError(f"chromium exited ({proc.returncode}): {log.read()[-800:]}")
         _check_time(deadline, "started no DevTools server")
         time.sleep(0.1)
     return int(path.read_text().split()[0])
