@@ -68,8 +68,8 @@ def chain_frames_of(chain: Chain, trig: Sequence[tuple[Any, Any]]) -> list[tuple
 def chain_step(chain: Chain, k: int, frame: tuple[Rot, Vec], c: Any, s: Any) -> tuple[Rot, Vec]:
     """The frame after joint k from the frame after joint k − 1 (R, p terms), joint k's angle as (cos, sin).
 
-    The one definition of a joint's step: the fast map kernels build their frames with it, in the same
-    operation order, so that their FK is the reference's to the bit.
+    The one definition of a joint's step: the fast map kernels build their frames with it too, so that
+    from the same (cos, sin) terms their frames are `chain_frames_of`'s to the bit.
     """
     R, p = frame
     Rc, pc = const_frame(np.asarray(chain.T_prev_joint[k]))
