@@ -14,7 +14,7 @@ from regrasp_jax.resources import demo_task
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))  # the tests' browser runner: the package starts no programs
-from browser import browser_screenshot  # noqa: E402
+from browser import browser_screenshot, new_client_of  # noqa: E402
 
 
 def main() -> None:
@@ -25,14 +25,8 @@ def main() -> None:
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split(","))
     with Explorer(demo_task(), port=0, resolution=args.resolution, use_cache=False) as explorer:
-        clients = len(explorer.server.get_clients())
-        shot = browser_screenshot(
-            explorer.url,
-            Path(args.out),
-            size=(width, height),
-            ready=lambda: len(explorer.server.get_clients()) > clients,
-        )
-        print(shot)
+        ready = new_client_of(explorer.server)
+        print(browser_screenshot(explorer.url, Path(args.out), size=(width, height), ready=ready))
 
 
 if __name__ == "__main__":

@@ -28,6 +28,12 @@ def find_chromium() -> str | None:
     return None
 
 
+def new_client_of(server: Any) -> Callable[[], bool]:
+    """A ``ready`` for `browser_screenshot`: whether the viser ``server`` has one client more than now."""
+    before = len(server.get_clients())
+    return lambda: len(server.get_clients()) > before
+
+
 def browser_screenshot(
     url: str,
     out: Path,

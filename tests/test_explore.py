@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from browser import browser_screenshot, find_chromium
+from browser import browser_screenshot, find_chromium, new_client_of
 
 import regrasp_jax as rj
 from regrasp_jax.apps.explore import (
@@ -167,13 +167,9 @@ def test_the_page_renders_in_a_real_browser(explorer, tmp_path):
         )
     from PIL import Image
 
-    clients_before = len(explorer.server.get_clients())
     # the picture is taken once the server has the page as a client and the page has stopped changing
     shot = browser_screenshot(
-        explorer.url,
-        tmp_path / "explorer.png",
-        size=(1100, 700),
-        ready=lambda: len(explorer.server.get_clients()) > clients_before,
+        explorer.url, tmp_path / "explorer.png", size=(1100, 700), ready=new_client_of(explorer.server)
     )
     img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     h, w, _ = img.shape
